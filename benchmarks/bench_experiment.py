@@ -29,7 +29,7 @@ FULL_EPISODES = 500        #: per (direction, policy) cell in the full experimen
 def measure(policies: list[str], highd: str, ngsim: str, episodes: int, mode: str) -> dict[str, dict]:
     """Per cell (scenario, policy): mean wall s per episode over ``episodes`` per direction."""
     from sil_sumo.experiments.batch import EpisodeSpec, run_spec
-    from sil_sumo.scenario import load_scenario
+    from sil_sumo.core.scenario import load_scenario
     from sil_sumo.sources import ensure_converted
 
     cells: dict[str, dict] = {}

@@ -13,7 +13,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sil_sumo.perception import Ego, Neighbours, neighbours_from_frame, perceive  # noqa: E402
+from sil_sumo.core.perception import Ego, Neighbours, neighbours_from_frame, perceive  # noqa: E402
 from sil_sumo.sim.collision import Box, overlaps  # noqa: E402
 
 

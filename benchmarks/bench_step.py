@@ -19,8 +19,8 @@ import numpy as np
 
 def random_scenes(scenario, n: int = 200):
     """``n`` perceptions of random scenes (0-11 vehicles within 90 m, seeded) and one ego state."""
-    from sil_sumo.perception import Ego, Neighbours, perceive
-    from sil_sumo.policies.base import EgoState
+    from sil_sumo.core.perception import Ego, Neighbours, perceive
+    from sil_sumo.core.decision import EgoState
 
     rng = np.random.default_rng(0)
     percs = []
@@ -67,7 +67,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=4)
     args = ap.parse_args()
     from sil_sumo.experiments.bench import format_breakdown, run_bench
-    from sil_sumo.scenario import load_scenario
+    from sil_sumo.core.scenario import load_scenario
     from sil_sumo.sources import ensure_converted
 
     figures = []

@@ -1,5 +1,5 @@
 """HighD reader and converter: ``NN_tracks.csv``, ``NN_tracksMeta.csv``, ``NN_recordingMeta.csv`` ->
-the normalised track table (``converters.schema``) -> a SUMO scenario folder.
+the normalised track table (``sil_sumo.core.schema``) -> a SUMO scenario folder.
 
 HighD facts used (DESIGN.md §3, checked against the dataset's tools): (x, y) is the top-left
 corner of the bounding box with y growing downward; ``width`` is the extent along x (the length)
@@ -24,7 +24,7 @@ import pandas as pd
 
 from converters.errors import DatasetError
 from converters.netbuild import EdgeSpec, LaneSpec, NetworkSpec, NodeSpec
-from converters.schema import TRACK_COLUMN_NAMES, ScenarioFiles
+from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
 
 log = logging.getLogger(__name__)
 

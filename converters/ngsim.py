@@ -2,7 +2,7 @@
 
 Both are read into one table of the dataset's own columns (feet, ft/s, front-centre positions),
 checked row by row (bad input -> ``DatasetError`` naming file, line and column), then turned
-into the normalised track table of ``converters.schema``: metres, SUMO frame (travel along +x,
+into the normalised track table of ``sil_sumo.core.schema``: metres, SUMO frame (travel along +x,
 y up), centre and front-bumper positions smoothed with a Savitzky-Golay filter, speed and
 acceleration re-derived from the smoothed positions, vehicle ids unique per period.
 """
@@ -20,7 +20,7 @@ import pandas as pd
 
 from converters import us101
 from converters.errors import DatasetError
-from converters.schema import TRACK_COLUMN_NAMES, ScenarioFiles
+from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
 
 log = logging.getLogger(__name__)
 

@@ -26,7 +26,7 @@ from lxml import etree
 from converters import demand, netbuild
 from converters.errors import DatasetError, OutputRefused
 from converters.netbuild import NetworkSpec
-from converters.schema import TRACK_COLUMN_NAMES, TRACK_COLUMNS, ScenarioFiles
+from sil_sumo.core.schema import TRACK_COLUMN_NAMES, TRACK_COLUMNS, ScenarioFiles
 
 log = logging.getLogger(__name__)
 

@@ -11,7 +11,7 @@ import sys
 from typing import Sequence
 
 from converters.errors import DatasetError
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 
 #: Command modules, in the order their commands appear in ``--help``.
 COMMAND_MODULES: tuple[str, ...] = (

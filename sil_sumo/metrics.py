@@ -161,7 +161,7 @@ def cell_metrics(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
         if rs:
             out[f"SR_c_{regime}"] = (1.0 - sum(bool(r["collided"]) for r in rs) / len(rs)) * 100.0
             out[f"SR_c_AV_{regime}"] = (1.0 - sum(bool(r["at_fault"]) for r in rs) / len(rs)) * 100.0
-    from sil_sumo.params import SafetyParams  # noqa: PLC0415
+    from sil_sumo.core.params import SafetyParams  # noqa: PLC0415
 
     sp = SafetyParams()
     for name, col, limit in (("TTC", "min_ttc_s", sp.critical_ttc_s), ("THW", "min_thw_s", sp.critical_headway_s)):

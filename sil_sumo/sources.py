@@ -13,9 +13,9 @@ import logging
 import os
 from pathlib import Path
 
-from converters.schema import ScenarioFiles
-from sil_sumo.errors import SilSumoError
-from sil_sumo.scenario import Scenario
+from sil_sumo.core.schema import ScenarioFiles
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.scenario import Scenario
 
 log = logging.getLogger("sil_sumo")
 

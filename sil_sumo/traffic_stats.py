@@ -3,7 +3,7 @@
 The figures are those the highD and NGSIM papers publish, so a recording (real or synthetic) can
 be read against them: flow per direction, per-lane speed, the share of slow vehicle-frames,
 lane changes per vehicle, truck share, time headways at a cross-section and vehicles per frame.
-Input is the table of ``converters.schema.TRACK_COLUMNS`` (SI units, SUMO frame); only numpy
+Input is the table of ``sil_sumo.core.schema.TRACK_COLUMNS`` (SI units, SUMO frame); only numpy
 and pandas are needed.
 """
 from __future__ import annotations

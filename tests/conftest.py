@@ -37,7 +37,7 @@ def small_highd(nets_dir) -> Path:
     text = text.replace("track_length_m = 2100.0", "track_length_m = 900.0")
     path = nets_dir / "highd_test.toml"
     path.write_text(text)
-    from sil_sumo.scenario import load_scenario
+    from sil_sumo.core.scenario import load_scenario
     from sil_sumo.sources import ensure_converted
 
     ensure_converted(load_scenario(path), None, quiet=True)

@@ -6,7 +6,7 @@ import math
 import pytest
 
 from sil_sumo.experiments.batch import EpisodeSpec, ResultStore, execute, plan
-from sil_sumo.policies.base import BRAKE, CATCH_UP, LK, Decision, Policy
+from sil_sumo.core.decision import BRAKE, CATCH_UP, LK, Decision, Policy
 from sil_sumo.sim.episode import Episode, World, run_episode
 
 pytestmark = pytest.mark.e2e
@@ -175,7 +175,7 @@ def test_bench_stage_breakdown_times_every_stage_and_leaves_the_episode_unchange
     """The breakdown pass times each stage of the real loop and gives the same episode as a plain run."""
     from sil_sumo.experiments.bench import STAGES, stage_breakdown
     from sil_sumo.policies import make_policy
-    from sil_sumo.scenario import load_scenario
+    from sil_sumo.core.scenario import load_scenario
 
     world = World.get(str(small_highd))
     sc = load_scenario(str(small_highd))

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from sil_sumo.experiments.batch import EpisodeSpec, ResultStore, execute
+from sil_sumo.core.spec import EpisodeSpec
+from sil_sumo.experiments.batch import ResultStore, execute
 from sil_sumo.experiments.paper import Manifest, PaperConfig, check_policies, experiment_plan, run_experiment
 from sil_sumo.experiments.report import render_report, render_table_csv, render_table_md
 from sil_sumo.metrics import EpisodeResult
@@ -200,7 +201,7 @@ def test_both_protocols_into_one_store_and_one_report(small_highd, tmp_path):
 
 def test_experiment_rows_carry_their_inputs_and_a_mix_is_refused(small_highd, tmp_path):
     """Each cell's rows record data source and rules hash; a store made from other inputs is refused."""
-    from sil_sumo.errors import SilSumoError
+    from sil_sumo.core.errors import SilSumoError
     from sil_sumo.experiments.paper import cell_inputs
 
     cfg = _cfg(small_highd, episodes=1, seeds=(0,), policies=("sil",))

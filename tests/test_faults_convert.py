@@ -11,8 +11,8 @@ import pytest
 
 from converters.scenario import MARKER_FILE
 from sil_sumo import cli
-from sil_sumo.errors import ScenarioError
-from sil_sumo.scenario import load_scenario
+from sil_sumo.core.errors import ScenarioError
+from sil_sumo.core.scenario import load_scenario
 from test_highd_data import write_small
 
 ROOT = Path(__file__).resolve().parents[1]

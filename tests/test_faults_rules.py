@@ -11,7 +11,7 @@ import pytest
 from sil_sumo.logic.prolog import Literal
 from sil_sumo.logic.rulebase import MAX_CONJUNCTIONS, RuleError, parse_rules
 from sil_sumo.policies.sil import RuleBase, RuleFileError
-from sil_sumo.predicates import HEADS
+from sil_sumo.core.predicates import HEADS
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_RULES = ROOT / "tests" / "data" / "sil_rules_paper.pl"

@@ -13,7 +13,7 @@ from lxml import etree
 from converters import highd, netbuild
 from converters.errors import DatasetError
 from converters.scenario import read_tracks
-from converters.schema import ScenarioFiles
+from sil_sumo.core.schema import ScenarioFiles
 from test_highd_data import LOWER, UPPER, write_small
 
 pytestmark = pytest.mark.e2e

@@ -8,7 +8,7 @@ import pytest
 
 from converters import highd
 from converters.errors import DatasetError
-from converters.schema import TRACK_COLUMN_NAMES
+from sil_sumo.core.schema import TRACK_COLUMN_NAMES
 from test_highd_data import LANE_Y, vehicles, write_small
 
 

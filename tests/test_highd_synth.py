@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from converters import highd, synth_highd
-from converters.schema import ScenarioFiles
+from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.sim.replay import check_replay
 
 pytestmark = pytest.mark.e2e

@@ -8,7 +8,7 @@ from sil_sumo.logic.knowledge import (
 )
 from sil_sumo.logic.prolog import parse_program
 from sil_sumo.logic.task import load_task
-from sil_sumo.predicates import ALL_HEADS, HEADS, PREDICATES, SAFETY_HEADS
+from sil_sumo.core.predicates import ALL_HEADS, HEADS, PREDICATES, SAFETY_HEADS
 
 #: Heads whose N+/N- follow from the paper's definitions over 10 free binary predicates.
 MATCHES_PAPER = ("rlc_isFatal", "llc_isFatal", "llc_isBetter", "rlc_isBetter",

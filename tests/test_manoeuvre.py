@@ -1,6 +1,6 @@
 """The manoeuvre executor: a begun lane change is held until it completes; an abort goes back."""
 from sil_sumo.metrics import EpisodeResult
-from sil_sumo.policies.base import CATCH_UP, LK, LLC, RLC, Decision
+from sil_sumo.core.decision import CATCH_UP, LK, LLC, RLC, Decision
 from sil_sumo.sim.episode import AVState, execute_manoeuvre
 
 

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 import torch
 
-from sil_sumo.params import LongitudinalParams, PerceptionParams
-from sil_sumo.perception import Ego, Neighbours, perceive
+from sil_sumo.core.params import LongitudinalParams, PerceptionParams
+from sil_sumo.core.perception import Ego, Neighbours, perceive
 from sil_sumo.policies import make_policy
-from sil_sumo.policies.base import EgoState
+from sil_sumo.core.decision import EgoState
 from sil_sumo.policies.neural import NeuralPolicy
 from sil_sumo.policies.reference import paper_phase
 from sil_sumo.training.models import BCMDN, DNNIL
@@ -52,9 +52,9 @@ def test_stochastic_mdn_policy_is_seeded_by_reset():
 
 
 def test_missing_checkpoint_names_the_train_command(small_highd, tmp_path, monkeypatch):
-    from sil_sumo.errors import SilSumoError
+    from sil_sumo.core.errors import SilSumoError
     from sil_sumo.policies.neural import load_neural_policy
-    from sil_sumo.scenario import load_scenario
+    from sil_sumo.core.scenario import load_scenario
 
     monkeypatch.setenv("SIL_SUMO_MODELS", str(tmp_path))
     with pytest.raises(SilSumoError, match="python -m sil_sumo train --policy gail"):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from converters import ngsim, us101
-from converters.schema import TRACK_COLUMN_NAMES
+from sil_sumo.core.schema import TRACK_COLUMN_NAMES
 from tests.test_ngsim_data import (LANE_X_FT, T0805_MS, small_rows, vehicle_rows, write_combined,
                               write_raw)
 

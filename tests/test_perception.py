@@ -6,12 +6,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sil_sumo.params import KMH, PerceptionParams
-from sil_sumo.perception import (
+from sil_sumo.core.params import KMH, PerceptionParams
+from sil_sumo.core.perception import (
     FEATURE_NAMES, FEATURE_NAMES_WITH_SPEEDS, Ego, FeatureScale, Neighbours, front_to_centre,
     neighbours_from_frame, perceive,
 )
-from sil_sumo.predicates import GAP, INDEX, PREDICATES, SECTORS
+from sil_sumo.core.predicates import GAP, INDEX, PREDICATES, SECTORS
 
 L_AV, W_AV = 4.5, 1.9
 EGO = Ego(speed_mps=30.0, length_m=L_AV, width_m=W_AV, left_valid=True, right_valid=True)

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from converters.netbuild import EdgeSpec, LaneSpec, NodeSpec, build_network
-from sil_sumo.perception import Ego, front_to_centre, neighbours_from_frame, perceive
-from sil_sumo.predicates import SECTORS
+from sil_sumo.core.perception import Ego, front_to_centre, neighbours_from_frame, perceive
+from sil_sumo.core.predicates import SECTORS
 from sil_sumo.sim.collision import INTO_LEADER, REAR_ENDED, Box, classify, overlaps
 from sil_sumo.sim.session import Session
 
@@ -115,7 +115,7 @@ def test_sectors_from_sumo(sumocfg: Path, route: str) -> None:
 
 
 def p_eta() -> float:
-    from sil_sumo.params import PerceptionParams
+    from sil_sumo.core.params import PerceptionParams
 
     return PerceptionParams().velocity_threshold_mps
 

@@ -14,7 +14,7 @@ import pytest
 from sil_sumo.plugin import ARRIVED, DRIVING, SILController, VehicleNotFoundError
 from sil_sumo.plugin.attach import drive
 from sil_sumo.plugin.studies import grid_study, merge_study
-from sil_sumo.predicates import SECTORS
+from sil_sumo.core.predicates import SECTORS
 from sil_sumo.sim.session import import_libsumo
 
 pytestmark = pytest.mark.e2e

@@ -11,9 +11,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sil_sumo.experiments.batch import EpisodeSpec
-from sil_sumo.params import LongitudinalParams, PaperProtocolParams, RegimeParams
-from sil_sumo.policies.base import CATCH_UP, LK, Decision, Policy
+from sil_sumo.core.spec import EpisodeSpec
+from sil_sumo.core.params import LongitudinalParams, PaperProtocolParams, RegimeParams
+from sil_sumo.core.decision import CATCH_UP, LK, Decision, Policy
 from sil_sumo.sim import collision
 from sil_sumo.sim.episode import Episode, World, start_regime
 from sil_sumo.sim.replay import ReplaySchedule
@@ -156,7 +156,7 @@ def test_start_regime_rule(small_highd):
 
 
 def test_a_recording_too_short_for_the_start_window_says_so_in_one_line(small_highd):
-    from sil_sumo.scenario import load_scenario
+    from sil_sumo.core.scenario import load_scenario
     from sil_sumo.sim.episode import start_window_note
 
     sc = load_scenario(small_highd)                      # earliest start 20 s, time limit 40 s

@@ -10,7 +10,7 @@ import pytest
 
 from converters import highd
 from converters.scenario import read_step_length, read_tracks
-from converters.schema import ScenarioFiles
+from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.sim.replay import (DEFAULT_LANE_CHANGE_MODE, DEFAULT_SPEED_MODE, ReplaySchedule,
                                  ReplayTraffic, check_replay)
 from sil_sumo.sim.session import Session

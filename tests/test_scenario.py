@@ -3,9 +3,9 @@ from pathlib import Path
 
 import pytest
 
-from sil_sumo.errors import ScenarioError
-from sil_sumo.params import KMH
-from sil_sumo.scenario import available_scenarios, load_scenario
+from sil_sumo.core.errors import ScenarioError
+from sil_sumo.core.params import KMH
+from sil_sumo.core.scenario import available_scenarios, load_scenario
 
 
 def test_shipped_scenarios_load():

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 from converters import synth_highd, synth_ngsim
-from converters.schema import ScenarioFiles
+from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo import sources
-from sil_sumo.errors import ScenarioError
-from sil_sumo.scenario import load_scenario
+from sil_sumo.core.errors import ScenarioError
+from sil_sumo.core.scenario import load_scenario
 
 
 def _with_congestion(name: str, level: str):

@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sil_sumo.experiments.batch import EpisodeSpec
+from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.policies import make_policy
-from sil_sumo.policies.base import BRAKE, LK, Decision, Policy
+from sil_sumo.core.decision import BRAKE, LK, Decision, Policy
 from sil_sumo.sim.episode import Episode, World
 
 pytestmark = pytest.mark.e2e

@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 import torch
 
-from sil_sumo.perception import FEATURE_NAMES, Ego, FeatureScale, Neighbours, perceive
-from sil_sumo.policies.base import LANE_ACTIONS
+from sil_sumo.core.perception import FEATURE_NAMES, Ego, FeatureScale, Neighbours, perceive
+from sil_sumo.core.decision import LANE_ACTIONS
 from sil_sumo.training.bc import (BCConfig, class_weights, classification_report, mean_loss, split_by_vehicle, train_bc)
 from sil_sumo.training.checkpoint import load_checkpoint, save_checkpoint
 from sil_sumo.training.dataset import (ACTION_INDEX, ExtractionParams, extract_pairs, label_actions,
@@ -29,7 +29,7 @@ def models_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def small(small_highd, models_dir):
-    from sil_sumo.scenario import load_scenario
+    from sil_sumo.core.scenario import load_scenario
     from sil_sumo.sources import ensure_converted
 
     sc = load_scenario(small_highd)
@@ -201,7 +201,7 @@ def test_checkpoint_round_trip_gives_identical_actions(tmp_path, model):
 
 
 def test_bad_checkpoint_is_a_clear_error(tmp_path):
-    from sil_sumo.errors import SilSumoError
+    from sil_sumo.core.errors import SilSumoError
 
     bad = tmp_path / "x.pt"
     bad.write_text("not torch")

@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 
 #: Options added to the user's configuration: quieter logs only, nothing that changes the run.
 QUIET_OPTIONS: tuple[str, ...] = ("--no-step-log", "true", "--duration-log.disable", "true")

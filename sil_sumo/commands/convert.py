@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -144,7 +144,7 @@ def cmd_synth_highd(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------ check-replay
 
 def cmd_check_replay(args: argparse.Namespace) -> int:
-    from converters.schema import ScenarioFiles  # noqa: PLC0415
+    from sil_sumo.core.schema import ScenarioFiles  # noqa: PLC0415
     from sil_sumo.sim.replay import check_replay  # noqa: PLC0415
 
     files = ScenarioFiles(args.scenario_dir)

@@ -11,7 +11,7 @@ import argparse
 import os
 from pathlib import Path
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 
 
 def register_ngsim(conv_sub: argparse._SubParsersAction, synth_sub: argparse._SubParsersAction) -> None:

@@ -6,7 +6,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 
 MODE_CHOICES = ("replay", "reactive", "hybrid")
 

@@ -10,8 +10,8 @@ import json
 import re
 from pathlib import Path
 
-from sil_sumo.errors import SilSumoError
-from sil_sumo.predicates import SECTORS
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.predicates import SECTORS
 
 _NAME = re.compile(r"^(?P<direction>l2r|r2l)_(?P<mode>\w+?)_(?P<policy>\w+)_s(?P<seed>\d+)_e(?P<episode>\d+)\.jsonl$")
 

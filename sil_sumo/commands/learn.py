@@ -15,15 +15,15 @@ import sys
 import tempfile
 from pathlib import Path
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 from sil_sumo.logic.ilp import LearnResult, learn_task
 from sil_sumo.logic.knowledge import SPECS, make_dataset, write_all
-from sil_sumo.predicates import ALL_HEADS
+from sil_sumo.core.predicates import ALL_HEADS
 
 #: Header of the committed rule base.
 RULE_BASE_HEADER = """\
-% SIL rule base: the paper's h1-h10 (text order, sil_sumo.predicates.HEADS) and our h11-h18
-% (gaps in the adjacent lanes, lanes that end; sil_sumo.predicates.SAFETY_HEADS), each learned by
+% SIL rule base: the paper's h1-h10 (text order, sil_sumo.core.predicates.HEADS) and our h11-h18
+% (gaps in the adjacent lanes, lanes that end; sil_sumo.core.predicates.SAFETY_HEADS), each learned by
 % sil_sumo.logic.ilp (exact mode: the smallest program consistent with every example) from a
 % freshly generated clean knowledge-acquisition dataset (sil_sumo.logic.knowledge).
 % Regenerate with:  python -m sil_sumo learn --all --out rules/sil_rules.pl
@@ -171,7 +171,7 @@ def _scenario_folder(arg: str) -> Path:
     path = Path(arg)
     if (path / "tracks.parquet").is_file():
         return path
-    from sil_sumo.scenario import load_scenario  # noqa: PLC0415
+    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
     from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
 
     scenario = load_scenario(arg)

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 
 DIRECTION_CHOICES = ("l2r", "r2l", "both")
 MODE_CHOICES = ("replay", "reactive", "hybrid")
@@ -66,7 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _prepare(args: argparse.Namespace) -> tuple[Any, Any]:
-    from sil_sumo.scenario import load_scenario  # noqa: PLC0415
+    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
     from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
 
     scenario = load_scenario(args.scenario)
@@ -220,7 +220,7 @@ def _has_checkpoint(scenario: Any, kind: str, data_dir: str | None) -> bool:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     from sil_sumo.experiments.bench import format_breakdown, run_bench  # noqa: PLC0415
-    from sil_sumo.scenario import load_scenario  # noqa: PLC0415
+    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
     from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
 
     figures = []

@@ -10,7 +10,7 @@ import argparse
 import json
 from pathlib import Path
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,7 +35,7 @@ def _resolve(target: str, data_dir_arg: str | None) -> Path:
             if not (path / name).is_file():
                 raise SilSumoError(f"{path}: not a converted scenario folder (no {name})")
         return path
-    from sil_sumo.scenario import SCENARIOS_DIR, load_scenario  # noqa: PLC0415
+    from sil_sumo.core.scenario import SCENARIOS_DIR, load_scenario  # noqa: PLC0415
     from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
 
     if path.suffix != ".toml" and not (SCENARIOS_DIR / f"{target}.toml").is_file() \

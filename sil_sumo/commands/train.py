@@ -5,7 +5,7 @@ import argparse
 import json
 from pathlib import Path
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 
 BASELINES = ("dnnil", "bcmdn", "gail")
 

@@ -27,8 +27,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sil_sumo.perception import FEATURE_NAMES, FeatureScale
-from sil_sumo.policies.base import LANE_ACTIONS, Decision, EgoState, Policy
+from sil_sumo.core.spec import EpisodeSpec
+from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale
+from sil_sumo.core.decision import LANE_ACTIONS, Decision, EgoState, Policy
 from sil_sumo.policies.reference import paper_phase, phase_decision
 
 TERMINAL_ENDS = frozenset({"collision", "off_road", "track_length"})
@@ -110,7 +111,6 @@ class HighwayReplayEnv(gym.Env):
             self._seed, self._episode_index = int(seed), 0
         else:
             self._episode_index += 1
-        from sil_sumo.experiments.batch import EpisodeSpec  # noqa: PLC0415
         from sil_sumo.sim.episode import Episode  # noqa: PLC0415
 
         c = self.config

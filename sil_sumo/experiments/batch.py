@@ -24,12 +24,12 @@ import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.spec import EpisodeSpec, spec_inputs
 from sil_sumo.metrics import EpisodeResult, episode_key
 
 EPISODES_FILE = "episodes.jsonl"
@@ -48,38 +48,6 @@ FULL_HASH_MAX_BYTES = 64 << 20
 CAUSE_EPISODE = "episode"          #: the episode itself raised (policy, simulation)
 CAUSE_INPUT = "input/io"           #: cache, files, I/O, bad input: outside the policy
 CAUSE_WORKER_LOST = "worker_lost"  #: the worker process died (killed, out of memory)
-
-
-@dataclass(frozen=True)
-class EpisodeSpec:
-    """Everything that determines one episode (same spec -> identical result row)."""
-
-    scenario: str
-    direction: str
-    mode: str
-    policy: str
-    seed: int
-    episode: int
-    #: Policy options (e.g. {'rules': 'rules/sil_rules.pl'}), as sorted (key, value) pairs.
-    policy_options: tuple[tuple[str, Any], ...] = ()
-    #: Real data folder, or '' for the synthetic stand-in.
-    data_dir: str = ""
-    #: Per-step explanations / FCD output folder, or '' for none.
-    record_dir: str = ""
-    fcd: bool = False
-    explain: bool = False
-    #: Evaluation protocol: 'strict' (ours, the default) or 'paper' (the authors' loop).
-    protocol: str = "strict"
-    #: What the rows are made from besides the key, as sorted (name, value) pairs (``run_inputs``).
-    inputs: tuple[tuple[str, Any], ...] = ()
-
-    def key(self) -> tuple:
-        return (self.scenario, self.direction, self.mode, self.protocol, self.policy, self.seed, self.episode)
-
-
-def spec_inputs(spec: EpisodeSpec) -> dict[str, Any]:
-    """The inputs a row of ``spec`` records (and a rerun must match): ``spec.inputs`` + protocol."""
-    return {"protocol": getattr(spec, "protocol", "strict"), **dict(spec.inputs)}
 
 
 def row_inputs(row: dict[str, Any]) -> dict[str, Any]:
@@ -111,7 +79,7 @@ def file_hash(path: str | Path) -> str:
 def canonical_scenario(arg: str, scenario: Any) -> str:
     """One name per scenario: a shipped scenario (``highd_25``, ``scenarios/highd_25.toml``, its
     absolute path) or ``highd_NN`` is its name; any other .toml file its absolute path."""
-    from sil_sumo.scenario import SCENARIOS_DIR  # noqa: PLC0415
+    from sil_sumo.core.scenario import SCENARIOS_DIR  # noqa: PLC0415
 
     src = Path(scenario.source).resolve() if scenario.source is not None else None
     if src == (SCENARIOS_DIR / f"{scenario.name}.toml").resolve():

@@ -12,10 +12,10 @@ import time
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator
 
-from converters.schema import ScenarioFiles
-from sil_sumo.experiments.batch import EpisodeSpec
+from sil_sumo.core.schema import ScenarioFiles
+from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.policies import make_policy
-from sil_sumo.scenario import Scenario
+from sil_sumo.core.scenario import Scenario
 from sil_sumo.sim.episode import Episode, World
 
 

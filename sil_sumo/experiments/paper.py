@@ -16,8 +16,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from sil_sumo.errors import SilSumoError
-from sil_sumo.experiments.batch import EpisodeSpec, ResultStore, execute
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.spec import EpisodeSpec
+from sil_sumo.experiments.batch import ResultStore, execute
 
 #: The paper's policies (Table 'tabresults'), traffic modes and scenarios.
 PAPER_POLICIES: tuple[str, ...] = ("sil", "dnnil", "bcmdn", "gail")
@@ -53,7 +54,7 @@ class PaperConfig:
 
     def cells(self) -> list[tuple[str, str, str]]:
         """(scenario, direction, policy) of every column of the table, in table order."""
-        from sil_sumo.scenario import load_scenario  # noqa: PLC0415
+        from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
 
         dirs = list(load_scenario(self.highd).episode.directions)
         out = [(self.highd, d, p) for d in dirs for p in self.policies]
@@ -99,7 +100,7 @@ def cell_inputs(cfg: PaperConfig, checkpoints: Mapping[str, str]) -> dict[tuple[
     and hash, rules or checkpoint hash, scenario file hash), so that a rerun of the experiment
     with other data, rules or checkpoints into the same store is refused, never mixed."""
     from sil_sumo.experiments.batch import run_inputs  # noqa: PLC0415
-    from sil_sumo.scenario import load_scenario  # noqa: PLC0415
+    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
     from sil_sumo.sources import data_dir_from, ensure_converted, read_meta  # noqa: PLC0415
 
     out: dict[tuple[str, str], dict[str, Any]] = {}
@@ -115,7 +116,7 @@ def cell_inputs(cfg: PaperConfig, checkpoints: Mapping[str, str]) -> dict[tuple[
 
 def scenario_sources(cfg: PaperConfig) -> dict[str, dict[str, Any]]:
     """Convert each scenario if needed (in this process, before workers start); its data source."""
-    from sil_sumo.scenario import load_scenario  # noqa: PLC0415
+    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
     from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
 
     out: dict[str, dict[str, Any]] = {}
@@ -139,7 +140,7 @@ def check_policies(cfg: PaperConfig, say: Callable[[str], None] = print,
     A neural baseline without a checkpoint is trained first on the HighD scenario's L2R traffic
     (as in the paper), unless ``cfg.train`` is False; any failure makes it unavailable, said why."""
     from sil_sumo.policies import REGISTRY, make_policy  # noqa: PLC0415
-    from sil_sumo.scenario import load_scenario  # noqa: PLC0415
+    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
 
     scenario = load_scenario(cfg.highd)
     ok: list[str] = []
@@ -252,7 +253,7 @@ def run_experiment(cfg: PaperConfig, out: str | Path, workers: int = 1, backend:
     store = ResultStore(out)
     store.lock(command or None)
     sources = scenario_sources(cfg)
-    from sil_sumo.scenario import load_scenario  # noqa: PLC0415
+    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
     from sil_sumo.sim.episode import PROTOCOLS, start_window_note  # noqa: PLC0415
 
     bad = [p for p in cfg.protocols if p not in PROTOCOLS]

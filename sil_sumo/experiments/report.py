@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 from sil_sumo.experiments.batch import EPISODES_FILE, ResultStore
 from sil_sumo.experiments.paper import Manifest, PAPER_POLICIES, config_from_dict
 from sil_sumo.metrics import PAPER_RESULTS, aggregate, section_key

@@ -2,7 +2,7 @@
 
 From a converted scenario's ``tracks.parquet`` every recorded vehicle is, in turn, the 'AV':
 once per ``sample_period_s`` its perception predicate vector is computed with the simulation's
-own ``sil_sumo.perception`` from the other vehicles of that frame, and labelled with what the
+own ``sil_sumo.core.perception`` from the other vehicles of that frame, and labelled with what the
 driver then did: a left or right lane change starting within ``lane_change_horizon_s`` (SUMO's
 lane index grows leftwards), or braking harder than ``brake_decel_mps2``. Each label becomes a
 Popper task over all 36 predicates, learned with the noisy (MDL) learner, and compared with what
@@ -18,12 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from converters.schema import ScenarioFiles
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.schema import ScenarioFiles
+from sil_sumo.core.errors import SilSumoError
 from sil_sumo.logic.ilp import Hypothesis, LearnResult, learn_task
 from sil_sumo.logic.knowledge import files_sha256, write_task
-from sil_sumo.perception import Ego, neighbours_from_frame, perceive
-from sil_sumo.predicates import PREDICATES
+from sil_sumo.core.perception import Ego, neighbours_from_frame, perceive
+from sil_sumo.core.predicates import PREDICATES
 
 
 @dataclass(frozen=True)

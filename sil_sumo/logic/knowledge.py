@@ -27,7 +27,7 @@ from itertools import product
 from pathlib import Path
 from typing import Callable, Iterable, Mapping
 
-from sil_sumo.predicates import (
+from sil_sumo.core.predicates import (
     ALL_HEADS, BUSY, DISTANCE, GAP, HEADS, LANE_END, PREDICATES, SECTORS, VALID, VELOCITY_CLASSES,
 )
 

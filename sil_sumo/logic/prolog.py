@@ -15,7 +15,7 @@ from __future__ import annotations
 import re
 from typing import Iterable, NamedTuple, Sequence, Union
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 
 __all__ = [
     "PrologSyntaxError", "Var", "Struct", "Atom", "Not", "And", "Or", "IfThenElse", "Cut", "CUT",

@@ -10,13 +10,13 @@ from itertools import product
 from pathlib import Path
 from typing import Iterable
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 from sil_sumo.logic.ilp import Hypothesis
 from sil_sumo.logic.prolog import (
     And, Atom, Clause, Cut, Formula, IfThenElse, Literal, Not, Or, Program, Var, parse_file,
     parse_program,
 )
-from sil_sumo.predicates import ALL_HEADS, PREDICATES
+from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
 
 __all__ = ["RuleError", "dnf", "rules_from_program", "load_rule_base", "parse_rules"]
 
@@ -228,7 +228,7 @@ def rules_from_program(prog: Program, known: Iterable[str] | None = PREDICATES,
                 for lit in cl:
                     if lit.predicate not in names:
                         raise RuleError(f"{loc}: unknown predicate {lit.predicate!r} (neither a "
-                                        f"perception predicate of sil_sumo.predicates nor defined here)")
+                                        f"perception predicate of sil_sumo.core.predicates nor defined here)")
         acc = clauses.setdefault(head.predicate, [])
         acc.extend(x for x in conj if x not in acc)
     return {h: Hypothesis(h, tuple(cs)) for h, cs in clauses.items()}

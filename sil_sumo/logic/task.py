@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 from sil_sumo.logic.prolog import (
     TRUE, And, Atom, Clause, Cut, Formula, IfThenElse, Not, Or, Program,
     PrologSyntaxError, Struct, Term, Var, parse_program,

@@ -14,7 +14,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 from sil_sumo.plugin.controller import DRIVING, ControlStep, SILController
 from sil_sumo.sim.collision import Box, overlaps
 

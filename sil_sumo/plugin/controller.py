@@ -1,7 +1,7 @@
 """``SILController``: the SIL policy driving one vehicle of any SUMO simulation, step by step.
 
 Each ``step()`` (call it once after every ``simulationStep``) reads the vehicle's surroundings
-from SUMO (``sil_sumo.plugin.sensing``), perceives them with ``sil_sumo.perception.perceive``,
+from SUMO (``sil_sumo.plugin.sensing``), perceives them with ``sil_sumo.core.perception.perceive``,
 decides with ``SILPolicy`` and applies the decision:
 
 * longitudinal: the paper's phase acceleration through ``LongitudinalController`` becomes
@@ -47,14 +47,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sil_sumo.errors import SilSumoError
-from sil_sumo.params import LaneEndParams
-from sil_sumo.perception import Perception, perceive
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.params import LaneEndParams
+from sil_sumo.core.perception import Perception, perceive
 from sil_sumo.plugin.params import LANE_CHANGE_MODE, SPEED_MODE, ControllerParams
 from sil_sumo.plugin.sensing import Sensor, Surroundings
-from sil_sumo.policies.base import LK, LLC, RLC, Decision, EgoState
+from sil_sumo.core.decision import LK, LLC, RLC, Decision, EgoState
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase, SILPolicy
-from sil_sumo.predicates import SECTORS
+from sil_sumo.core.predicates import SECTORS
 from sil_sumo.sim.controllers import LongitudinalController
 
 __all__ = ["SILController", "ControlStep", "VehicleNotFoundError", "DRIVING", "ARRIVED",
@@ -171,7 +171,7 @@ class SILController:
 
     ``rules``: a rule-base file or a loaded ``RuleBase`` (default ``rules/sil_rules.pl``);
     ``params``: ``ControllerParams`` (or anything with ``perception`` and ``longitudinal``,
-    e.g. ``sil_sumo.params.Config``). The vehicle must be in the network (departed). Raises
+    e.g. ``sil_sumo.core.params.Config``). The vehicle must be in the network (departed). Raises
     ``VehicleNotFoundError`` naming it otherwise.
     """
 

@@ -1,10 +1,10 @@
 """Parameters of SIL as a plug-in controller on any SUMO network (ours; the paper drives straight
-highways only). The paper's perception and longitudinal parameters come from ``sil_sumo.params``."""
+highways only). The paper's perception and longitudinal parameters come from ``sil_sumo.core.params``."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from sil_sumo.params import LongitudinalParams, PerceptionParams
+from sil_sumo.core.params import LongitudinalParams, PerceptionParams
 
 #: speedMode used for the controlled vehicle: bit 3 (right of way at intersections) + bit 4
 #: (brake for red lights) = 24. Bits 0-2 (safe speed to the leader, max accel, max decel) are

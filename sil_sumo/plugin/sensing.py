@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from sil_sumo.perception import Ego, Neighbours
+from sil_sumo.core.perception import Ego, Neighbours
 from sil_sumo.plugin.params import ControllerParams
 
 __all__ = ["LaneInfo", "Surroundings", "Sensor"]

@@ -4,8 +4,8 @@ from __future__ import annotations
 import importlib
 from typing import Any, Callable
 
-from sil_sumo.errors import SilSumoError
-from sil_sumo.policies.base import Decision, EgoState, Policy
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.decision import Decision, EgoState, Policy
 
 #: name -> "module:factory"; a factory takes (scenario, **options) and returns a Policy.
 REGISTRY: dict[str, str] = {

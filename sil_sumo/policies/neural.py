@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from sil_sumo.errors import SilSumoError
-from sil_sumo.params import LongitudinalParams, PerceptionParams
-from sil_sumo.perception import FEATURE_NAMES, FeatureScale
-from sil_sumo.policies.base import LANE_ACTIONS, Decision, EgoState, Policy
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.params import LongitudinalParams, PerceptionParams
+from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale
+from sil_sumo.core.decision import LANE_ACTIONS, Decision, EgoState, Policy
 from sil_sumo.policies.numpy_nets import export
 from sil_sumo.policies.reference import paper_phase, phase_decision
 

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from sil_sumo.params import LongitudinalParams, PerceptionParams
-from sil_sumo.policies.base import BRAKE, CATCH_UP, FOLLOW_UP, MATCH, LK, Decision, EgoState, Policy
+from sil_sumo.core.params import LongitudinalParams, PerceptionParams
+from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, MATCH, LK, Decision, EgoState, Policy
 from sil_sumo.sim.controllers import phase_acceleration
 
-FRONT = 0  #: index of the front sector in sil_sumo.predicates.SECTORS
+FRONT = 0  #: index of the front sector in sil_sumo.core.predicates.SECTORS
 
 
 def paper_phase(perception: Any, perception_params: PerceptionParams) -> str:

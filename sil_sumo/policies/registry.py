@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from sil_sumo.errors import SilSumoError
-from sil_sumo.policies.base import Policy
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.decision import Policy
 
 
 def make_keep(scenario: Any, **_: Any) -> Policy:

@@ -3,7 +3,7 @@ the longitudinal phase; the controllers execute. Every decision carries its expl
 
 Behaviour comes from the rule-base file only (default ``rules/sil_rules.pl``, produced by the
 learner): its clauses are compiled into Python closures over the perception predicate vector
-(``sil_sumo.predicates.PREDICATES``), so no rule is written here.
+(``sil_sumo.core.predicates.PREDICATES``), so no rule is written here.
 
 Aggregation, in this fixed, documented order:
   1. fatal actions are removed: h1 ``rlc_isFatal``, h2 ``llc_isFatal`` and ours h11
@@ -44,11 +44,11 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from sil_sumo.errors import SilSumoError
-from sil_sumo.params import LaneEndParams, LongitudinalParams, PerceptionParams
-from sil_sumo.policies.base import BRAKE, CATCH_UP, FOLLOW_UP, MATCH, LK, LLC, RLC, Decision, EgoState, Policy
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.params import LaneEndParams, LongitudinalParams, PerceptionParams
+from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, MATCH, LK, LLC, RLC, Decision, EgoState, Policy
 from sil_sumo.logic.prolog import Literal
-from sil_sumo.predicates import ALL_HEADS, HEADS, INDEX, SAFETY_HEADS, SECTORS
+from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, SAFETY_HEADS, SECTORS
 from sil_sumo.sim.controllers import phase_acceleration
 
 #: The shipped rule base, produced by ``python -m sil_sumo learn --all``.

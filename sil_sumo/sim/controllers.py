@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import math
 
-from sil_sumo.params import LateralParams, LongitudinalParams
-from sil_sumo.policies.base import BRAKE, CATCH_UP, FOLLOW_UP, MATCH
+from sil_sumo.core.params import LateralParams, LongitudinalParams
+from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, MATCH
 
 #: Smallest distance used in the follow-up/brake denominators, m (the equations diverge at 0).
 MIN_DISTANCE_M = 0.5

@@ -3,7 +3,7 @@
 Each step k (simulation time t_k):
   1. the neighbours of the AV are gathered (``Traffic.nearby``) and the collision of record is
      checked (oriented-box overlap, ``sil_sumo.sim.collision``);
-  2. perception turns them into the paper's predicate vector (``sil_sumo.perception``);
+  2. perception turns them into the paper's predicate vector (``sil_sumo.core.perception``);
   3. the policy decides a lane action and a longitudinal acceleration;
   4. the manoeuvre executor holds a begun lane change until it completes (or the policy aborts
      it), and the controllers (``sil_sumo.sim.controllers``) give acceleration and lateral speed;
@@ -35,15 +35,15 @@ from typing import Any
 
 import numpy as np
 
-from converters.schema import ScenarioFiles
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.schema import ScenarioFiles
+from sil_sumo.core.errors import SilSumoError
 from sil_sumo.metrics import EpisodeResult, section_key
-from sil_sumo.params import AVParams, PaperProtocolParams, RegimeParams
-from sil_sumo.perception import Ego, Neighbours, Perception, perceive
+from sil_sumo.core.params import AVParams, PaperProtocolParams, RegimeParams
+from sil_sumo.core.perception import Ego, Neighbours, Perception, perceive
 from sil_sumo.policies import Decision, EgoState, Policy, make_policy
-from sil_sumo.policies.base import LK, LLC, RLC
-from sil_sumo.predicates import SECTORS
-from sil_sumo.scenario import Scenario, load_scenario
+from sil_sumo.core.decision import LK, LLC, RLC
+from sil_sumo.core.predicates import SECTORS
+from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.sim import collision
 from sil_sumo.sim.controllers import LateralController, LongitudinalController, heading_deg
 from sil_sumo.sim.road import Carriageway, read_carriageways

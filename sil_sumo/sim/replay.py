@@ -1,6 +1,6 @@
 """Replay of recorded traffic in SUMO: every recorded vehicle exactly at its recorded place.
 
-Frame convention (``converters.schema``): frame ``f`` is the state after ``f`` simulation steps,
+Frame convention (``sil_sumo.core.schema``): frame ``f`` is the state after ``f`` simulation steps,
 at simulation time ``f * step_length_s``. ``ReplayTraffic.advance(k)`` is called right before the
 ``simulationStep()`` that takes the simulation from step ``k`` to ``k + 1``; after that step every
 vehicle recorded at frame ``k + 1`` is at its recorded front-bumper position, angle, lane and speed.
@@ -298,7 +298,7 @@ def check_replay(scenario_dir: Path, position_bound_m: float | None = None,
     Returns max / p95 / mean centre error (m), lane agreement and presence agreement (fraction of
     recorded vehicle-frames present, and count of extra vehicle-frames), and ``passed``.
     """
-    from converters.schema import ScenarioFiles  # noqa: PLC0415
+    from sil_sumo.core.schema import ScenarioFiles  # noqa: PLC0415
     from converters.scenario import read_step_length, read_tracks  # noqa: PLC0415
     from sil_sumo.sim.session import Session  # noqa: PLC0415
 

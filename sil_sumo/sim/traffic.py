@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from converters.schema import ScenarioFiles
+from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.sim.replay import ReplaySchedule, ReplayTraffic
 
 AV_ID = "av"
@@ -424,7 +424,7 @@ def thinned(data: TrafficData, fraction: float, seed: int) -> frozenset[str]:
 
 def make_traffic(mode: str, data: TrafficData, conn: Any, dropped: frozenset[str] = frozenset()) -> Traffic:
     if mode not in MODES:
-        from sil_sumo.errors import SilSumoError  # noqa: PLC0415
+        from sil_sumo.core.errors import SilSumoError  # noqa: PLC0415
 
         raise SilSumoError(f"unknown traffic mode {mode!r} (known: {', '.join(MODES)})")
     return MODES[mode](data, conn, dropped)

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from sil_sumo.policies.base import LANE_ACTIONS
+from sil_sumo.core.decision import LANE_ACTIONS
 from sil_sumo.training.models import BCMDN, DNNIL, N_ACTIONS
 
 

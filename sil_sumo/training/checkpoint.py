@@ -12,7 +12,7 @@ from typing import Any
 
 import torch
 
-from sil_sumo.errors import SilSumoError
+from sil_sumo.core.errors import SilSumoError
 from sil_sumo.training.dataset import models_root
 from sil_sumo.training.models import BCMDN, DNNIL, ActorCritic
 

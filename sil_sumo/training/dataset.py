@@ -23,11 +23,11 @@ from typing import Any, Callable
 import numpy as np
 import pandas as pd
 
-from converters.schema import ScenarioFiles
-from sil_sumo.params import PerceptionParams
-from sil_sumo.perception import (FEATURE_NAMES, FEATURE_NAMES_WITH_SPEEDS, Ego, FeatureScale,
+from sil_sumo.core.schema import ScenarioFiles
+from sil_sumo.core.params import PerceptionParams
+from sil_sumo.core.perception import (FEATURE_NAMES, FEATURE_NAMES_WITH_SPEEDS, Ego, FeatureScale,
                                  Neighbours, perceive)
-from sil_sumo.policies.base import LANE_ACTIONS, LK, LLC, RLC
+from sil_sumo.core.decision import LANE_ACTIONS, LK, LLC, RLC
 from sil_sumo.sim.road import Carriageway, read_carriageways
 
 #: Integer code of each lane action in datasets and model outputs (LANE_ACTIONS order).
@@ -115,7 +115,7 @@ def extract_pairs(tracks: pd.DataFrame, roads: dict[str, Carriageway], step_leng
                   progress: Callable[[int], None] | None = None) -> pd.DataFrame:
     """One row per (vehicle, frame): ``FEATURE_NAMES_WITH_SPEEDS`` columns, ``action`` code, keys.
 
-    ``tracks`` is the normalised track table (converters.schema.TRACK_COLUMNS); ``progress`` is
+    ``tracks`` is the normalised track table (sil_sumo.core.schema.TRACK_COLUMNS); ``progress`` is
     called with the number of frames done since the last call."""
     horizon = max(1, int(round(params.horizon_s / step_length_s)))
     parts = []

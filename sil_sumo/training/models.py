@@ -1,6 +1,6 @@
 """The baselines' networks (torch, CPU): DNNIL classifier, BC-MDN, GAIL actor-critic and discriminator.
 
-All map the DNNIL state (``sil_sumo.perception.FEATURE_NAMES``, 17 values) to the three lane
+All map the DNNIL state (``sil_sumo.core.perception.FEATURE_NAMES``, 17 values) to the three lane
 actions in ``LANE_ACTIONS`` order (LK, LLC, RLC); ``act`` gives the action code of one state.
 """
 from __future__ import annotations

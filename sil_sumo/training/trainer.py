@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from sil_sumo.errors import SilSumoError
-from sil_sumo.perception import FEATURE_NAMES, FeatureScale
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale
 from sil_sumo.training.bc import BCConfig, classification_report, config_dict, split_by_vehicle, train_bc
 from sil_sumo.training.checkpoint import KINDS, checkpoint_path, save_checkpoint
 from sil_sumo.training.dataset import ExtractionParams, load_or_extract
@@ -42,7 +42,7 @@ def train_baseline(kind: str, scenario: str, data_dir: str | None = None, *, see
                    horizon_s: float | None = None, class_weight_power: float | None = None,
                    quiet: bool = False) -> tuple[Path, dict[str, Any]]:
     """Train ``kind`` ('dnnil', 'bcmdn', 'gail') on ``scenario``; (checkpoint path, summary)."""
-    from sil_sumo.scenario import load_scenario  # noqa: PLC0415
+    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
     from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
 
     if kind not in KINDS:

@@ -2,7 +2,7 @@
 
 One vectorised call per simulation step, ``perceive(ego, neighbours)``, turns the surrounding
 vehicles (already expressed in the AV's frame, see ``neighbours_from_frame``) into a
-``Perception``: the boolean predicate vector in the order of ``sil_sumo.predicates.PREDICATES``
+``Perception``: the boolean predicate vector in the order of ``sil_sumo.core.predicates.PREDICATES``
 (what the SIL rules read), the per-sector nearest vehicle with its gap and speeds (what the
 longitudinal phases read) and ``features()``, the continuous state of the neural baselines. The
 simulation calls it on SUMO's neighbours; the baseline trainers call it on recorded tracks, so
@@ -51,8 +51,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sil_sumo.params import KMH, PerceptionParams
-from sil_sumo.predicates import DISTANCE, GAP, INDEX, LANE_END, PREDICATES, SECTORS
+from sil_sumo.core.params import KMH, PerceptionParams
+from sil_sumo.core.predicates import DISTANCE, GAP, INDEX, LANE_END, PREDICATES, SECTORS
 
 __all__ = [
     "Ego", "Neighbours", "Perception", "FeatureScale", "FEATURE_NAMES", "FEATURE_NAMES_WITH_SPEEDS",

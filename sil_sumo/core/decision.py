@@ -1,6 +1,6 @@
 """The ``Policy`` interface every driving policy implements (SIL, neural baselines, references).
 
-Each step the simulation hands the policy the AV's ``Perception`` (sil_sumo.perception) and the
+Each step the simulation hands the policy the AV's ``Perception`` (sil_sumo.core.perception) and the
 policy returns a ``Decision``: a lane action and a longitudinal acceleration command. Controllers
 (sil_sumo.sim.controllers) turn the decision into motion; the policy never touches SUMO.
 """

@@ -15,12 +15,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_type_hints
 
-from converters.schema import DIRECTIONS
-from sil_sumo.errors import ScenarioError
-from sil_sumo.params import AVParams, LateralParams, LongitudinalParams, PerceptionParams
+from sil_sumo.core.schema import DIRECTIONS
+from sil_sumo.core.errors import ScenarioError
+from sil_sumo.core.params import AVParams, LateralParams, LongitudinalParams, PerceptionParams
 
 #: Folder of the shipped scenario definitions.
-SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 
 DATASETS = ("highd", "ngsim")
 #: Congestion levels of the synthetic stand-in recordings ([data] synthetic_congestion).

@@ -20,7 +20,7 @@ VELOCITY: tuple[str, ...] = tuple(f"{s}Vel_{c}" for s in SECTORS for c in VELOCI
 DISTANCE: tuple[str, ...] = ("backDist_isSafe", "frontDist_isSafe")
 
 #: Ours (issue 12): the gap to every vehicle behind / ahead in an adjacent lane is longer than
-#: the gap needed at the current speeds (``sil_sumo.perception``, ``PerceptionParams``):
+#: the gap needed at the current speeds (``sil_sumo.core.perception``, ``PerceptionParams``):
 #: gap_m > gap_min_m + c * gap_reaction_s + c^2 / (2 * gap_closing_decel_mps2), c = the closing
 #: speed (follower minus AV behind, AV minus leader ahead), 0 when they separate. True when no
 #: vehicle is within ``gap_range_m``. Diagonal sectors only: alongside is h1/h2's business.

@@ -1,0 +1,41 @@
+"""What determines one episode: ``EpisodeSpec`` (same spec -> identical result row).
+
+The spec travels from the commands through the batch machinery to the simulation worker, so it
+lives in the bottom layer that all of them share.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything that determines one episode (same spec -> identical result row)."""
+
+    scenario: str
+    direction: str
+    mode: str
+    policy: str
+    seed: int
+    episode: int
+    #: Policy options (e.g. {'rules': 'rules/sil_rules.pl'}), as sorted (key, value) pairs.
+    policy_options: tuple[tuple[str, Any], ...] = ()
+    #: Real data folder, or '' for the synthetic stand-in.
+    data_dir: str = ""
+    #: Per-step explanations / FCD output folder, or '' for none.
+    record_dir: str = ""
+    fcd: bool = False
+    explain: bool = False
+    #: Evaluation protocol: 'strict' (ours, the default) or 'paper' (the authors' loop).
+    protocol: str = "strict"
+    #: What the rows are made from besides the key, as sorted (name, value) pairs (``run_inputs``).
+    inputs: tuple[tuple[str, Any], ...] = ()
+
+    def key(self) -> tuple:
+        return (self.scenario, self.direction, self.mode, self.protocol, self.policy, self.seed, self.episode)
+
+
+def spec_inputs(spec: EpisodeSpec) -> dict[str, Any]:
+    """The inputs a row of ``spec`` records (and a rerun must match): ``spec.inputs`` + protocol."""
+    return {"protocol": getattr(spec, "protocol", "strict"), **dict(spec.inputs)}
