@@ -22,6 +22,8 @@ import numpy as np
 import pandas as pd
 from lxml import etree
 
+from converters.netbuild import signed_lateral_offsets
+
 #: vClass per track-table class.
 SUMO_VCLASS: dict[str, str] = {"car": "passenger", "truck": "truck", "motorcycle": "motorcycle"}
 
@@ -125,8 +127,6 @@ def write_routes(path: Path, deps: pd.DataFrame, comment: str = "") -> Path:
 
 def front_positions_along(tracks: pd.DataFrame, lane_shapes: Mapping[str, list[np.ndarray]]) -> dict[str, float]:
     """Vehicle id -> front-bumper position (m) along its first-frame lane, clipped onto the lane."""
-    from converters.netbuild import signed_lateral_offsets  # noqa: PLC0415
-
     first = tracks.groupby("vehicle_id", sort=False).head(1)
     out: dict[str, float] = {}
     for (edge, lane), grp in first.groupby(["edge_id", "lane_index"], sort=False):

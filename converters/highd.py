@@ -24,6 +24,7 @@ import pandas as pd
 
 from converters.errors import DatasetError
 from converters.netbuild import EdgeSpec, LaneSpec, NetworkSpec, NodeSpec
+from converters.scenario import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario  # noqa: PLC0415
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
 
 log = logging.getLogger(__name__)
@@ -486,9 +487,6 @@ def convert(data_dir: Path, recording: int, out: Path,
     """Read recording ``recording`` from ``data_dir`` and write the scenario folder ``out``
     (``validate``: see ``write_scenario``; ``lane_tolerance_m``: lane-centre check bound, default
     ``scenario.LANE_CENTRE_TOLERANCE_M``)."""
-    from converters.scenario import (LANE_CENTRE_TOLERANCE_M, check_output, source_entry,  # noqa: PLC0415
-                                     write_scenario)
-
     check_output(out, (Path(data_dir),))   # refuse a bad --out before any reading
     rec = read_recording(data_dir, recording)
     tracks = normalise(rec)

@@ -13,7 +13,9 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
+import sumolib
 from lxml import etree
+from sumolib import checkBinary
 
 #: netconvert options every network is built with (DESIGN.md §4).
 NETCONVERT_OPTIONS: tuple[str, ...] = (
@@ -136,8 +138,6 @@ def build_network(nodes: Sequence[NodeSpec], edges: Sequence[EdgeSpec],
                   extra_options: Iterable[str] = ()) -> Path:
     """Run netconvert on generated plain XML and return ``out_net`` (the plain files sit beside it
     in a ``plain/`` folder, kept so users can edit and rebuild)."""
-    from sumolib import checkBinary  # noqa: PLC0415  (sumolib is heavy; import on use)
-
     out_net = Path(out_net).resolve()
     plain = out_net.parent / "plain"
     nod, edg, con = write_plain_xml(nodes, edges, connections, plain, stem=out_net.name.split(".")[0])
@@ -160,8 +160,6 @@ def build(spec: NetworkSpec, out_net: Path) -> Path:
 
 def lane_shapes(net_file: Path) -> dict[str, list[np.ndarray]]:
     """Edge id -> per-lane centre-line shapes (index 0 = rightmost), as (n, 2) arrays in m."""
-    import sumolib  # noqa: PLC0415
-
     net = sumolib.net.readNet(str(net_file))
     return {e.getID(): [np.asarray(lane.getShape(), dtype=float) for lane in e.getLanes()]
             for e in net.getEdges()}
@@ -169,8 +167,6 @@ def lane_shapes(net_file: Path) -> dict[str, list[np.ndarray]]:
 
 def edge_geometry(net_file: Path) -> dict[str, dict]:
     """Per edge: length, lane count, lane widths and mean lane-centre y, x range (for meta.json)."""
-    import sumolib  # noqa: PLC0415
-
     net = sumolib.net.readNet(str(net_file))
     out: dict[str, dict] = {}
     for e in net.getEdges():

@@ -20,6 +20,7 @@ import pandas as pd
 
 from converters import us101
 from converters.errors import DatasetError
+from converters.scenario import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
 
 log = logging.getLogger(__name__)
@@ -508,7 +509,7 @@ def _heading_deg(vx: np.ndarray, vy: np.ndarray, hold_speed_mps: float) -> np.nd
 def smooth_tracks(rec: NgsimRecording, params: SmoothingParams = SmoothingParams()) -> NgsimTracks:
     """Metres, SUMO frame, smoothed front/centre, re-derived speed/acceleration; broken tracks
     (frame gaps, shorter than the filter window, jumps) are dropped and counted by reason."""
-    from scipy.signal import savgol_filter  # noqa: PLC0415  (lazy: the CLI starts without scipy)
+    from scipy.signal import savgol_filter  # lazy: scipy (0.4-2 s): only this step uses it
     df = rec.rows
     v, t = df["Vehicle_ID"].to_numpy(), df["Global_Time"].to_numpy()
     if not bool(np.all((v[1:] > v[:-1]) | ((v[1:] == v[:-1]) & (t[1:] > t[:-1])))):
@@ -699,8 +700,6 @@ def convert(source: Path, out: Path, period: str | None = None,
     ``lane_tolerance_m``: the lane-centre check's bound (default ``LANE_CENTRE_TOLERANCE_M``).
     Vehicles drifting off every lane are dropped and counted (``place_layout``).
     """
-    from converters.scenario import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario  # noqa: PLC0415
-
     check_output(out, (Path(source),))   # refuse a bad --out before any reading
     path = find_source(Path(source), period)
     marker = synthetic_marker(path)

@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+import sumolib
 from lxml import etree
 
 from converters import demand, netbuild
@@ -167,8 +168,6 @@ def lane_centre_check(tracks: pd.DataFrame, shapes: Mapping[str, list[np.ndarray
 
 def _readback(files: ScenarioFiles, n_vehicles: int, edge_ids: set[str]) -> dict[str, Any]:
     """Read the written XML back with sumolib; raise if anything is missing."""
-    import sumolib  # noqa: PLC0415
-
     net = sumolib.net.readNet(str(files.net))
     got_edges = {e.getID() for e in net.getEdges()}
     if not edge_ids <= got_edges:

@@ -21,20 +21,22 @@ default took 129 s wall on the shared 2-core machine.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
 import tempfile
+import warnings
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import libsumo as conn
 import numpy as np
 import pandas as pd
 from lxml import etree
 
-from converters.highd import (RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS, LaneLayout,
-                              file_names)
+from converters.highd import RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS, LaneLayout, file_names
 from converters.netbuild import EdgeSpec, LaneSpec, NodeSpec, build_network
 
 #: 2.0.0: free-flowing default calibrated to the published highD figures; congestion is an explicit
@@ -214,8 +216,6 @@ def _demand(p: SynthHighDParams, rng: np.random.Generator, sim_s: float, record_
 
 def _simulate(p: SynthHighDParams, seed: int, duration_s: float, work: Path) -> tuple[pd.DataFrame, dict]:
     """Run SUMO; return one row per (in-window vehicle, frame): frame, sumo id, centre x/y (SUMO)."""
-    import warnings
-
     rng = np.random.default_rng(seed)
     net = work / "synth.net.xml"
     rou = work / "synth.rou.xml"
@@ -225,7 +225,6 @@ def _simulate(p: SynthHighDParams, seed: int, duration_s: float, work: Path) -> 
     dt = 1.0 / p.frame_rate_hz
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        import libsumo as conn  # noqa: PLC0415
     conn.start(["sumo", "-n", str(net), "-r", str(rou), "--step-length", repr(dt), "--seed", str(int(seed)),
                 "--lanechange.duration", str(p.lane_change_duration_s), "--no-step-log", "true",
                 "--no-warnings", "true", "--duration-log.disable", "true", "--time-to-teleport", "-1",
@@ -292,7 +291,7 @@ def _derivative(v: np.ndarray, start: np.ndarray, end: np.ndarray, dt: float) ->
 def _smooth_per_track(v: np.ndarray, track: np.ndarray, sigma_frames: float) -> np.ndarray:
     """Gaussian smoothing within each track (rows grouped by track): SUMO's continuous lane
     change moves at constant lateral speed; drivers' lateral motion is S-shaped."""
-    from scipy.ndimage import gaussian_filter1d  # noqa: PLC0415
+    from scipy.ndimage import gaussian_filter1d  # lazy: scipy (0.4-2 s): only this step uses it
 
     out = v.copy()
     bounds = np.flatnonzero(np.r_[True, track[1:] != track[:-1], True])
@@ -482,8 +481,6 @@ def _min_positive(values: pd.Series, ids: pd.Series) -> np.ndarray:
 def params_digest(params: SynthHighDParams) -> str:
     """sha256 of the parameters (the cache key of a synthetic recording includes it, so a changed
     parameter is never served from an older cached recording)."""
-    import hashlib  # noqa: PLC0415
-
     return hashlib.sha256(json.dumps(asdict(params), sort_keys=True).encode()).hexdigest()
 
 

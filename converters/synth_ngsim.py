@@ -12,6 +12,7 @@ file written here gets a ``<file>.synthetic.json`` marker, so conversions say "s
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import tempfile
@@ -21,14 +22,24 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+import libsumo
 import numpy as np
 import pandas as pd
 from lxml import etree
 
 from converters import netbuild, us101
-from converters.ngsim import (COMBINED_COLUMNS, FRAME_MS, FT_TO_M, LOCAL_UTC_OFFSET_S, PERIODS,
-                              RAW_COLUMNS, RAW_FILE_PATTERN, STEP_LENGTH_S, US101_LOCATION,
-                              synthetic_marker)
+from converters.ngsim import (
+    COMBINED_COLUMNS,
+    FRAME_MS,
+    FT_TO_M,
+    LOCAL_UTC_OFFSET_S,
+    PERIODS,
+    RAW_COLUMNS,
+    RAW_FILE_PATTERN,
+    STEP_LENGTH_S,
+    US101_LOCATION,
+    synthetic_marker,
+)
 
 log = logging.getLogger(__name__)
 
@@ -128,7 +139,6 @@ def _period_start_epoch_ms(period: str) -> int:
 def _import_libsumo() -> Any:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        import libsumo  # noqa: PLC0415
     return libsumo
 
 
@@ -362,8 +372,6 @@ def period_params(period: str, congestion: str = "none", params: SynthParams = S
 
 def params_digest(params: SynthParams) -> str:
     """sha256 of the parameters and the driver types (part of the synthetic recording's cache key)."""
-    import hashlib  # noqa: PLC0415
-
     blob = {"params": asdict(params), "drivers": [asdict(d) for d in DRIVERS]}
     return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()
 

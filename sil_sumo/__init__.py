@@ -1,10 +1,5 @@
-__version__ = '0.1.0'
+"""sil_sumo: SUMO co-simulation of Symbolic Imitation Learning driving policies (docs/architecture.md).
 
-
-def __getattr__(name: str):
-    """Lazy exports (importing sil_sumo stays cheap): ``from sil_sumo import SILController``."""
-    if name == "SILController":
-        from sil_sumo.plugin import SILController  # noqa: PLC0415
-
-        return SILController
-    raise AttributeError(f"module 'sil_sumo' has no attribute {name!r}")
+The plug-in controller for your own SUMO study: ``from sil_sumo.plugin import SILController``.
+"""
+__version__ = "0.1.0"

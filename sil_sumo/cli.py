@@ -1,7 +1,8 @@
 """``python -m sil_sumo COMMAND ...``: one entry point, one module per command group.
 
-Each module in ``COMMAND_MODULES`` defines ``register(subparsers)``, which adds its
-sub-commands and sets ``func`` (taking the parsed args, returning the exit code).
+``sil_sumo.commands.COMMANDS`` lists every command with its module and help. ``--help`` is
+built from that table alone; a command imports its own module only, whose ``register(subparsers)``
+adds its parser and sets ``func`` (taking the parsed args, returning the exit code).
 """
 from __future__ import annotations
 
@@ -11,44 +12,31 @@ import sys
 from typing import Sequence
 
 from converters.errors import DatasetError
+from sil_sumo.commands import COMMANDS
 from sil_sumo.core.errors import SilSumoError
-
-#: Command modules, in the order their commands appear in ``--help``.
-COMMAND_MODULES: tuple[str, ...] = (
-    "sil_sumo.commands.run",
-    "sil_sumo.commands.convert",
-    "sil_sumo.commands.learn",
-    "sil_sumo.commands.explain",
-    "sil_sumo.commands.train",
-    "sil_sumo.commands.attach",
-    "sil_sumo.commands.experiment",
-    "sil_sumo.commands.stats",
-)
-
-#: Commands whose module is known without importing every command module: ``python -m
-#: sil_sumo learn ...`` then imports only that module (start-up ~0.1 s instead of ~1.3 s, as
-#: the other modules pull in pandas/scipy/libsumo). Any other first argument builds the full
-#: parser.
-FAST_COMMANDS: dict[str, str] = {"learn": "sil_sumo.commands.learn", "stats": "sil_sumo.commands.stats"}
 
 #: Errors reported as one line on stderr with exit code 2.
 USER_ERRORS: tuple[type[BaseException], ...] = (SilSumoError, DatasetError)
 
 
-def build_parser(modules: Sequence[str] = COMMAND_MODULES) -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``command``, that command's module registers its full parser, and the
+    other commands appear by name and help only (they are not imported)."""
     parser = argparse.ArgumentParser(
         prog="python -m sil_sumo",
         description="SUMO co-simulation of Symbolic Imitation Learning driving policies.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in modules:
-        importlib.import_module(name).register(sub)
+    if command in COMMANDS:
+        importlib.import_module(COMMANDS[command].module).register(sub)
+    for name, cmd in COMMANDS.items():
+        if name not in sub.choices:
+            sub.add_parser(name, help=cmd.help, add_help=False)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    first = (sys.argv[1:] if argv is None else list(argv))[:1]
-    fast = FAST_COMMANDS.get(first[0]) if first else None
-    parser = build_parser((fast,) if fast else COMMAND_MODULES)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv else None)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

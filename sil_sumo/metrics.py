@@ -22,6 +22,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from sil_sumo.core.params import SafetyParams
+
 #: Student-t 97.5 % quantiles for small numbers of seeds (df = n - 1); normal beyond the table.
 _T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
          9: 2.262, 10: 2.228, 15: 2.131, 20: 2.086, 30: 2.042}
@@ -161,8 +163,6 @@ def cell_metrics(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
         if rs:
             out[f"SR_c_{regime}"] = (1.0 - sum(bool(r["collided"]) for r in rs) / len(rs)) * 100.0
             out[f"SR_c_AV_{regime}"] = (1.0 - sum(bool(r["at_fault"]) for r in rs) / len(rs)) * 100.0
-    from sil_sumo.core.params import SafetyParams  # noqa: PLC0415
-
     sp = SafetyParams()
     for name, col, limit in (("TTC", "min_ttc_s", sp.critical_ttc_s), ("THW", "min_thw_s", sp.critical_headway_s)):
         if not any(col in r for r in ok):

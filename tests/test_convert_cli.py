@@ -15,19 +15,15 @@ pytestmark = pytest.mark.e2e
 
 
 @pytest.fixture(autouse=True)
-def only_convert_commands(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Other command groups are other engineers' work in progress; test this group alone."""
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("sil_sumo.commands.convert",))
+def no_data_env(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("SIL_SUMO_DATA", raising=False)
 
 
 @pytest.fixture(scope="module")
 def synth_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("cli") / "data"
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(cli, "COMMAND_MODULES", ("sil_sumo.commands.convert",))
-        assert cli.main(["synth", "highd", "--recording", "25", "--out", str(d), "--duration-s", "20",
-                         "--seed", "2"]) == 0
+    assert cli.main(["synth", "highd", "--recording", "25", "--out", str(d), "--duration-s", "20",
+                     "--seed", "2"]) == 0
     return d
 
 

@@ -19,8 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(autouse=True)
-def only_convert_commands(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("sil_sumo.commands.convert",))
+def no_data_env(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("SIL_SUMO_DATA", raising=False)
 
 

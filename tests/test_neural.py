@@ -17,7 +17,7 @@ from sil_sumo.policies import make_policy
 from sil_sumo.core.decision import EgoState
 from sil_sumo.policies.neural import NeuralPolicy
 from sil_sumo.policies.reference import paper_phase
-from sil_sumo.training.models import BCMDN, DNNIL
+from sil_sumo.policies.networks import BCMDN, DNNIL
 
 
 def _scene():
@@ -58,7 +58,11 @@ def test_missing_checkpoint_names_the_train_command(small_highd, tmp_path, monke
 
     monkeypatch.setenv("SIL_SUMO_MODELS", str(tmp_path))
     with pytest.raises(SilSumoError, match="python -m sil_sumo train --policy gail"):
-        load_neural_policy("gail", load_scenario(small_highd), train_if_missing=False)
+        load_neural_policy("gail", load_scenario(small_highd))
+    # The registry only builds: no checkpoint is an error, never a 10-minute training run.
+    with pytest.raises(SilSumoError, match="python -m sil_sumo train --policy dnnil"):
+        make_policy("dnnil", load_scenario(small_highd))
+    assert not any(tmp_path.iterdir())
     with pytest.raises(SilSumoError, match="no such checkpoint"):
         make_policy("dnnil", load_scenario(small_highd), checkpoint=str(tmp_path / "none.pt"))
 
@@ -77,7 +81,7 @@ def test_run_dnnil_trains_first_then_drives(small_highd, tmp_path):
     r = cli("run", "--scenario", str(small_highd), "--policy", "dnnil", "--episodes", "1",
             "--direction", "l2r", "--out", str(out), "--quiet", models=models)
     assert r.returncode == 0, r.stderr
-    assert "no dnnil checkpoint" in r.stderr and "training one now" in r.stderr
+    assert "no dnnil checkpoint" in r.stderr and "training one first" in r.stderr
     ckpt = models / "highd_test-synthetic" / "dnnil.pt"
     assert ckpt.is_file()
     meta = torch.load(ckpt, weights_only=True)
@@ -123,7 +127,7 @@ def test_train_cli_bad_input_is_one_line_exit_2(tmp_path):
 def test_numpy_inference_gives_torchs_actions_on_a_held_out_batch(kind):
     """The hot path's numpy twin of each network picks the same action as torch, state by state."""
     from sil_sumo.policies.numpy_nets import export
-    from sil_sumo.training.models import ActorCritic
+    from sil_sumo.policies.networks import ActorCritic
 
     torch.manual_seed(3)
     model = {"dnnil": DNNIL, "bcmdn": BCMDN, "gail": ActorCritic}[kind](17)

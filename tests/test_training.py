@@ -10,11 +10,11 @@ import torch
 from sil_sumo.core.perception import FEATURE_NAMES, Ego, FeatureScale, Neighbours, perceive
 from sil_sumo.core.decision import LANE_ACTIONS
 from sil_sumo.training.bc import (BCConfig, class_weights, classification_report, mean_loss, split_by_vehicle, train_bc)
-from sil_sumo.training.checkpoint import load_checkpoint, save_checkpoint
+from sil_sumo.policies.checkpoint import load_checkpoint, save_checkpoint
 from sil_sumo.training.dataset import (ACTION_INDEX, ExtractionParams, extract_pairs, label_actions,
                                        load_or_extract, road_lanes)
 from sil_sumo.training.gail import GAILConfig, gae, train_gail
-from sil_sumo.training.models import BCMDN, DNNIL, ActorCritic
+from sil_sumo.policies.networks import BCMDN, DNNIL, ActorCritic
 
 from conftest import private_dir
 

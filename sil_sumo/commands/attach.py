@@ -17,14 +17,20 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from sumolib import checkBinary
+
+from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.plugin.attach import drive
+from sil_sumo.policies.sil import RuleBase
+from sil_sumo.sim.session import import_libsumo
 
 #: Options added to the user's configuration: quieter logs only, nothing that changes the run.
 QUIET_OPTIONS: tuple[str, ...] = ("--no-step-log", "true", "--duration-log.disable", "true")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("attach", help="let SIL drive one vehicle of your own SUMO study",
+    p = sub.add_parser("attach", help=help_of("attach"),
                        description="Run STUDY.sumocfg unchanged, wait for vehicle ID to depart and let "
                                    "the SIL policy drive it (SUMO's own neighbourhood queries, lane "
                                    "changes through SUMO) until it arrives or --until; write its "
@@ -58,16 +64,12 @@ def _start_quiet(sumocfg: Path, gui: bool, use_traci: bool, err: Any) -> Any:
         raise SilSumoError("--gui needs a display (DISPLAY is not set); run without --gui or under xvfb-run")
     try:
         if gui or use_traci:
-            import traci  # noqa: PLC0415
-            from sumolib import checkBinary  # noqa: PLC0415
-
+            import traci  # lazy: traci: only sumo-gui / --traci runs use it
             label = f"sil_attach_{os.getpid()}"
             binary = checkBinary("sumo-gui" if gui else "sumo")
             traci.start([binary, *args, *(["--start", "true"] if gui else [])], label=label,
                         numRetries=20, stdout=subprocess.DEVNULL)
             return traci.getConnection(label)
-        from sil_sumo.sim.session import import_libsumo  # noqa: PLC0415
-
         conn = import_libsumo()
         conn.start(["sumo", *args])
         return conn
@@ -88,9 +90,6 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def cmd_attach(args: argparse.Namespace) -> int:
-    from sil_sumo.plugin.attach import drive  # noqa: PLC0415
-    from sil_sumo.policies.sil import RuleBase  # noqa: PLC0415
-
     cfg: Path = args.sumocfg
     if not cfg.is_file():
         raise SilSumoError(f"{cfg}: no such .sumocfg")

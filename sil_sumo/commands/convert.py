@@ -4,6 +4,10 @@
   ``$SIL_SUMO_DATA``); the replay check runs before the folder is installed, its figures go into
   meta.json, and a missed bound exits 1 (the folder is kept for inspection).
 - ``synth highd --recording 25 --out DIR``: a synthetic recording in HighD's exact format.
+- ``convert ngsim --source FILE [--period 0750am-0805am] [--out sumo_nets/ngsim_us101]``: a raw
+  US-101 text file (``trajectories-0750am-0805am.txt``), the combined CSV (filtered to us-101),
+  or a folder holding them (default ``$SIL_SUMO_DATA``); the replay check is the validate step.
+- ``synth ngsim --out FILE [--seed 0] [--duration-s 60] [--format raw|combined] [--all-periods]``.
 - ``check-replay SCENARIO_DIR``: replay with no AV in libsumo; exits 1 when a bound is missed.
 Bad input exits 2 with the file, line and column (``DatasetError``), leaving no output folder.
 """
@@ -16,27 +20,28 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from converters import highd, ngsim, synth_highd, synth_ngsim
+from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.schema import ScenarioFiles
+from sil_sumo.sim.replay import check_replay, format_figures
+from sil_sumo.sources import nets_root
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    conv = sub.add_parser("convert", help="convert a dataset recording into a SUMO scenario folder",
+    conv = sub.add_parser("convert", help=help_of("convert"),
                           description="Convert real dataset files into sumo_nets/<name>/ (.net.xml, "
                                       ".rou.xml, tracks.parquet, .sumocfg, meta.json) and check that "
                                       "replaying it in SUMO reproduces the recording.")
     conv_sub = conv.add_subparsers(dest="dataset", required=True, metavar="DATASET")
-    synth = sub.add_parser("synth", help="generate a synthetic recording in a dataset's exact file format",
+    synth = sub.add_parser("synth", help=help_of("synth"),
                            description="Generate a seeded synthetic recording by running SUMO, written "
                                        "in the dataset's own format (marked as synthetic).")
     synth_sub = synth.add_subparsers(dest="dataset", required=True, metavar="DATASET")
     _register_highd(conv_sub, synth_sub)
-    # --- NGSIM US-101: `convert ngsim` and `synth ngsim` are registered here (NGSIM engineer),
-    #     e.g. `_register_ngsim(conv_sub, synth_sub)`, reusing `_run_convert` and `_print_figures`.
-    register_ngsim = _ngsim_registrar()
-    if register_ngsim is not None:
-        register_ngsim(conv_sub, synth_sub)
+    _register_ngsim(conv_sub, synth_sub)
 
-    chk = sub.add_parser("check-replay", help="replay a converted scenario with no AV and measure its fidelity",
+    chk = sub.add_parser("check-replay", help=help_of("check-replay"),
                          description="Replay SCENARIO_DIR in libsumo with no AV and print max / p95 centre "
                                      "error, lane agreement and presence agreement; exit 1 when a bound "
                                      "(HighD 0.05 m, NGSIM 0.10 m, lane >= 99.9 %, presence 100 %) is missed.")
@@ -44,15 +49,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     chk.add_argument("--json", action="store_true", help="print the figures as JSON")
     chk.add_argument("--write-meta", action="store_true", help="store the figures in the folder's meta.json")
     chk.set_defaults(func=cmd_check_replay)
-
-
-def _ngsim_registrar() -> Any:
-    """The NGSIM engineer's ``register_ngsim(conv_sub, synth_sub)`` if their module provides one."""
-    try:
-        from sil_sumo.commands import convert_ngsim  # type: ignore[attr-defined]  # noqa: PLC0415
-    except ImportError:
-        return None
-    return getattr(convert_ngsim, "register_ngsim", None)
 
 
 # ------------------------------------------------------------------------------------------ HighD
@@ -90,14 +86,10 @@ def _data_dir(arg: str | None) -> Path:
 
 
 def _default_out(name: str) -> Path:
-    from sil_sumo.sources import nets_root  # noqa: PLC0415
-
     return nets_root() / name
 
 
 def _validate(files: Any) -> dict[str, Any]:
-    from sil_sumo.sim.replay import check_replay  # noqa: PLC0415
-
     return check_replay(files.root)
 
 
@@ -116,23 +108,17 @@ def _run_convert(convert: Any, out: Path, check: bool, **kwargs: Any) -> int:
 
 
 def _print_figures(fig: dict[str, Any]) -> int:
-    from sil_sumo.sim.replay import format_figures  # noqa: PLC0415
-
     print(format_figures(fig))
     return 0 if fig["passed"] else 1
 
 
 def cmd_convert_highd(args: argparse.Namespace) -> int:
-    from converters import highd  # noqa: PLC0415
-
     out = args.out or _default_out(f"highd_{args.recording:02d}")
     return _run_convert(highd.convert, out, not args.no_check, data_dir=_data_dir(args.data_dir),
                         recording=args.recording, lane_tolerance_m=args.lane_tolerance_m)
 
 
 def cmd_synth_highd(args: argparse.Namespace) -> int:
-    from converters import synth_highd  # noqa: PLC0415
-
     paths = synth_highd.write_recording(args.out, recording=args.recording, seed=args.seed,
                                         duration_s=args.duration_s, congestion=args.congestion)
     print(f"SYNTHETIC HighD recording {args.recording:02d} (seed {args.seed}, {args.duration_s:.0f} s, "
@@ -141,12 +127,72 @@ def cmd_synth_highd(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------------------------------------------ NGSIM
+
+def _register_ngsim(conv_sub: argparse._SubParsersAction, synth_sub: argparse._SubParsersAction) -> None:
+    c = conv_sub.add_parser("ngsim", help="NGSIM US-101 period (raw 18-column text file or combined CSV)",
+                            description="Convert one NGSIM US-101 period into a SUMO scenario folder; "
+                                        "broken tracks are dropped and counted in meta.json.")
+    c.add_argument("--source", default=None,
+                   help="raw trajectories-<period>.txt, the combined CSV, or a folder holding them "
+                        "(default: $SIL_SUMO_DATA)")
+    c.add_argument("--period", default=None, metavar="PERIOD",
+                   help=f"US-101 period: {', '.join(ngsim.PERIODS)} (default: the file's first period)")
+    c.add_argument("--out", type=Path, default=None, help="scenario folder (default sumo_nets/ngsim_us101)")
+    c.add_argument("--no-check", action="store_true", help="skip the replay check (figures left empty)")
+    c.add_argument("--lane-tolerance-m", type=float, default=None,
+                   help="bound of the lane-centre check: a lane's placed centre vs the mean Local_X "
+                        "of the rows SUMO maps onto it, m (default 0.3 m)")
+    c.set_defaults(func=cmd_convert_ngsim)
+
+    s = synth_sub.add_parser("ngsim",
+                             help="synthetic NGSIM US-101 (5 lanes + auxiliary + ramps, 640 m, 10 Hz)",
+                             description="Run SUMO on the US-101 geometry and write a recording in NGSIM's "
+                                         "exact format (+ FILE.synthetic.json marking it synthetic).")
+    s.add_argument("--out", type=Path, required=True,
+                   help="file to write (a folder with --all-periods in raw format)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--duration-s", type=float, default=60.0, help="recorded duration per period, s (<= 900)")
+    s.add_argument("--format", choices=("raw", "combined"), default="raw",
+                   help="raw 18-column text file or 25-column combined CSV")
+    s.add_argument("--period", choices=list(ngsim.PERIODS), default="0750am-0805am")
+    s.add_argument("--congestion", choices=("none", "light", "jam"), default="none",
+                   help="none: each period's own congestion build-up (default); light / jam: a slower "
+                        "downstream queue")
+    s.add_argument("--all-periods", action="store_true",
+                   help="write all three periods (vehicle ids restart in each, as in the real data)")
+    s.set_defaults(func=cmd_synth_ngsim)
+
+
+def cmd_convert_ngsim(args: argparse.Namespace) -> int:
+    value = args.source or os.environ.get("SIL_SUMO_DATA", "")
+    if not value:
+        raise SilSumoError("no NGSIM source: pass --source FILE (or a folder) or set SIL_SUMO_DATA")
+    out = args.out or _default_out("ngsim_us101")
+    if args.lane_tolerance_m is not None and not args.lane_tolerance_m > 0:
+        raise SilSumoError(f"--lane-tolerance-m must be > 0, got {args.lane_tolerance_m}")
+    return _run_convert(ngsim.convert, out, not args.no_check, source=Path(value).expanduser(),
+                        period=args.period, lane_tolerance_m=args.lane_tolerance_m)
+
+
+def cmd_synth_ngsim(args: argparse.Namespace) -> int:
+    if not 1.0 <= args.duration_s <= 900.0:
+        raise SilSumoError("--duration-s must be in [1, 900] (a US-101 period is 15 min), "
+                           f"got {args.duration_s}")
+    if args.all_periods:
+        paths = synth_ngsim.write_us101_periods(args.out, seed=args.seed, duration_s=args.duration_s,
+                                                fmt=args.format, congestion=args.congestion)
+    else:
+        paths = [synth_ngsim.write_us101(args.out, seed=args.seed, duration_s=args.duration_s,
+                                         fmt=args.format, period=args.period, congestion=args.congestion)]
+    print(f"SYNTHETIC NGSIM US-101 recording ({args.format}, seed {args.seed}, {args.duration_s:.0f} s "
+          f"per period) written: {', '.join(str(p) for p in paths)}")
+    return 0
+
+
 # ------------------------------------------------------------------------------------ check-replay
 
 def cmd_check_replay(args: argparse.Namespace) -> int:
-    from sil_sumo.core.schema import ScenarioFiles  # noqa: PLC0415
-    from sil_sumo.sim.replay import check_replay  # noqa: PLC0415
-
     files = ScenarioFiles(args.scenario_dir)
     if not files.exists():
         raise SilSumoError(f"{args.scenario_dir}: not a converted scenario folder (needs {files.net.name}, "

@@ -6,15 +6,18 @@ import shlex
 import sys
 from pathlib import Path
 
-from sil_sumo.core.errors import SilSumoError
+from tqdm import tqdm
 
-MODE_CHOICES = ("replay", "reactive", "hybrid")
+from sil_sumo.commands import help_of
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.names import PAPER_POLICIES, PROTOCOLS, TRAFFIC_MODES
+from sil_sumo.experiments.paper import Manifest, PaperConfig, run_experiment
+from sil_sumo.experiments.report import compact_store, render_report
+
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from sil_sumo.experiments.paper import PAPER_MODES, PAPER_POLICIES  # noqa: PLC0415
-
-    e = sub.add_parser("experiment", help="reproduce the paper's experiment (Table tabresults)")
+    e = sub.add_parser("experiment", help=help_of("experiment"))
     esub = e.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT")
     p = esub.add_parser("paper", help="all policies on HighD L2R/R2L, SIL on NGSIM, per traffic mode",
                         description="Train missing neural baselines (HighD L2R), run every policy on the HighD "
@@ -27,8 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=int, default=5, help="number of seeds: 0 .. N-1 (paper: several)")
     p.add_argument("--policies", nargs="+", default=list(PAPER_POLICIES),
                    help=f"policies (default the paper's: {' '.join(PAPER_POLICIES)}; also keep, idm)")
-    p.add_argument("--modes", nargs="+", choices=MODE_CHOICES, default=list(PAPER_MODES), help="traffic modes")
-    p.add_argument("--protocol", nargs="+", choices=("strict", "paper"), default=["strict"], dest="protocols",
+    p.add_argument("--modes", nargs="+", choices=TRAFFIC_MODES, default=list(TRAFFIC_MODES), help="traffic modes")
+    p.add_argument("--protocol", nargs="+", choices=PROTOCOLS, default=["strict"], dest="protocols",
                    help="evaluation protocol(s), each a section of the table: strict (ours) and/or paper (the "
                         "authors' loop); e.g. --protocol strict paper (docs/protocols.md)")
     p.add_argument("--highd", default="highd_25", help="HighD scenario (name or .toml path)")
@@ -46,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_paper)
 
-    r = sub.add_parser("report", help="re-render an experiment's table and figures from its stored rows",
+    r = sub.add_parser("report", help=help_of("report"),
                        description="Read DIR/episodes.jsonl (and DIR/experiment.json, DIR/steps/) and write "
                                    "table.md, table.csv, figures/ and report.md; runs no simulation.")
     r.add_argument("dir", type=Path, help="experiment results folder")
@@ -57,9 +60,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
-    from sil_sumo.experiments.paper import PaperConfig, run_experiment  # noqa: PLC0415
-    from sil_sumo.experiments.report import render_report  # noqa: PLC0415
-
     if args.seeds < 1:
         raise SilSumoError("--seeds must be >= 1")
     if args.samples < 0:
@@ -86,8 +86,6 @@ def cmd_paper(args: argparse.Namespace) -> int:
             print(f"episode {res.key()} failed: {res.error}", file=sys.stderr)
 
     if not args.quiet:
-        from tqdm import tqdm  # noqa: PLC0415
-
         class _LazyBar:
             def __init__(self) -> None:
                 self.bar = tqdm(unit="ep", desc="paper experiment", file=sys.stderr)
@@ -114,10 +112,6 @@ def cmd_paper(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from sil_sumo.experiments.report import compact_store, render_report  # noqa: PLC0415
-
-    from sil_sumo.experiments.paper import Manifest  # noqa: PLC0415
-
     if args.compact:
         compact_store(args.dir)
     manifest = Manifest.read(args.dir)

@@ -10,6 +10,7 @@ import json
 import re
 from pathlib import Path
 
+from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.predicates import SECTORS
 
@@ -17,7 +18,7 @@ _NAME = re.compile(r"^(?P<direction>l2r|r2l)_(?P<mode>\w+?)_(?P<policy>\w+)_s(?P
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("explain", help="print a stored decision and its scene (needs run --explain)",
+    p = sub.add_parser("explain", help=help_of("explain"),
                        description="Print the AV's decision at time T of episode K of a run made with "
                                    "--explain: the chosen action, the rules that fired and what they "
                                    "removed, the longitudinal phase, and the vehicles in each sector.")

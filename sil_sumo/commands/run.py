@@ -7,17 +7,35 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from sil_sumo.core.errors import SilSumoError
+from tqdm import tqdm
 
-DIRECTION_CHOICES = ("l2r", "r2l", "both")
-MODE_CHOICES = ("replay", "reactive", "hybrid")
-PROTOCOL_CHOICES = ("strict", "paper")
+from sil_sumo.commands import help_of
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.names import NEURAL_POLICIES, PROTOCOLS, TRAFFIC_MODES
+from sil_sumo.core.scenario import Scenario, load_scenario
+from sil_sumo.core.schema import DIRECTIONS, ScenarioFiles
+from sil_sumo.experiments.batch import (
+    CAUSE_EPISODE,
+    ResultStore,
+    canonical_scenario,
+    execute,
+    plan,
+    row_inputs,
+    run_inputs,
+    spec_inputs,
+)
+from sil_sumo.experiments.bench import format_breakdown, run_bench
+from sil_sumo.metrics import EpisodeResult, aggregate, format_table
+from sil_sumo.policies import make_policy, policy_names
+from sil_sumo.policies.neural import default_checkpoint
+from sil_sumo.sim.episode import run_episode, start_window_note
+from sil_sumo.sources import data_dir_from, ensure_converted, read_meta
+
+DIRECTION_CHOICES = (*DIRECTIONS, "both")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from sil_sumo.policies import policy_names  # noqa: PLC0415
-
-    p = sub.add_parser("run", help="run episodes of one policy on a scenario and print the paper's metrics",
+    p = sub.add_parser("run", help=help_of("run"),
                        description="Run headless episodes of one AV among recorded traffic (libsumo) and "
                                    "print SR_c, SR_d, T, V and N_LC per direction and seed. Rows are "
                                    "appended to OUT/episodes.jsonl as episodes finish; rerunning the same "
@@ -28,8 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds (paper: >= 5, e.g. 0 1 2 3 4)")
     p.add_argument("--direction", choices=DIRECTION_CHOICES, default="both",
                    help="driving direction; 'both' = the scenario's directions")
-    p.add_argument("--mode", choices=MODE_CHOICES, default="replay", help="traffic mode")
-    p.add_argument("--protocol", choices=PROTOCOL_CHOICES, default="strict",
+    p.add_argument("--mode", choices=TRAFFIC_MODES, default="replay", help="traffic mode")
+    p.add_argument("--protocol", choices=PROTOCOLS, default="strict",
                    help="evaluation protocol: strict (ours: random start time, free-gap entry, every collision "
                         "counts) or paper (the authors' loop: frame 1, blind laps, no check in the first "
                         "200 px); see docs/protocols.md")
@@ -49,7 +67,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run on a scenario whose replay check failed (recorded in the rows' inputs)")
     p.set_defaults(func=cmd_run)
 
-    b = sub.add_parser("bench", help="benchmark: ms per step of bare replay vs the full AV loop",
+    b = sub.add_parser("bench", help=help_of("bench"),
                        description="Measures, in one run, ms per simulation step of (a) bare replay with "
                                    "no AV and (b) the full loop (perception, policy, controls), "
                                    "episodes per minute per process, and µs per step of each stage "
@@ -59,16 +77,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--policy", nargs="+", default=["keep", "sil", "dnnil"], choices=policy_names(),
                    help="policies (a neural one only on scenarios with a checkpoint: it is never trained here)")
     b.add_argument("--episodes", type=int, default=4, help="episodes to time (each also as bare replay)")
-    b.add_argument("--mode", choices=MODE_CHOICES, default="replay")
+    b.add_argument("--mode", choices=TRAFFIC_MODES, default="replay")
     b.add_argument("--data-dir", default=None)
     b.add_argument("--json", action="store_true", help="print the figures as JSON")
     b.set_defaults(func=cmd_bench)
 
 
-def _prepare(args: argparse.Namespace) -> tuple[Any, Any]:
-    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
-
+def _prepare(args: argparse.Namespace) -> tuple[Scenario, ScenarioFiles]:
     scenario = load_scenario(args.scenario)
     data_dir = data_dir_from(args.data_dir)
     files = ensure_converted(scenario, data_dir)
@@ -79,14 +94,13 @@ def _prepare(args: argparse.Namespace) -> tuple[Any, Any]:
 SEED_RANGE: tuple[int, int] = (0, 2**31 - 1)
 
 
-def _read_meta(files: Any) -> dict[str, Any]:
+def _read_meta(files: ScenarioFiles) -> dict[str, Any]:
     """The scenario folder's meta.json (a corrupt one is one line, exit 2: ``sources.read_meta``)."""
-    from sil_sumo.sources import read_meta  # noqa: PLC0415
-
     return read_meta(files)
 
 
-def _check_scenario_use(args: argparse.Namespace, scenario: Any, files: Any, meta: dict[str, Any]) -> None:
+def _check_scenario_use(args: argparse.Namespace, scenario: Scenario, files: ScenarioFiles,
+                        meta: dict[str, Any]) -> None:
     """Refuse a scenario whose replay check failed (unless accepted) or whose start window lies
     beyond its recording; warn about one never checked."""
     fig = meta.get("replay_fidelity")
@@ -109,10 +123,6 @@ def _check_scenario_use(args: argparse.Namespace, scenario: Any, files: Any, met
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from sil_sumo.experiments.batch import (CAUSE_EPISODE, ResultStore, canonical_scenario,  # noqa: PLC0415
-                                            execute, plan, run_inputs, spec_inputs)
-    from sil_sumo.metrics import aggregate, format_table  # noqa: PLC0415
-
     if args.episodes < 1:
         raise SilSumoError("--episodes must be >= 1")
     if args.workers < 1:
@@ -130,11 +140,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     options: dict[str, Any] = {}
     if args.rules:
         options["rules"] = str(Path(args.rules).resolve())
-    if args.data_dir and args.policy in ("dnnil", "bcmdn", "gail"):
+    if args.data_dir and args.policy in NEURAL_POLICIES:
         options["data_dir"] = str(Path(args.data_dir).resolve())  # the checkpoint of that data
-    # Fail early (in this process) on a policy that cannot be built, e.g. a bad rule file.
-    from sil_sumo.policies import make_policy  # noqa: PLC0415
+    if args.policy in NEURAL_POLICIES:
+        from sil_sumo.training.trainer import ensure_checkpoint  # lazy: torch, only for a neural policy
 
+        ensure_checkpoint(args.policy, scenario, options.get("data_dir"), quiet=args.quiet)
+    # Fail early (in this process) on a policy that cannot be built, e.g. a bad rule file.
     policy = make_policy(args.policy, scenario, **options)
     inputs = run_inputs(scenario, meta, args.policy, options, getattr(policy, "checkpoint", None))
     specs = plan(canonical_scenario(args.scenario, scenario), args.policy, directions, args.mode,
@@ -144,8 +156,6 @@ def cmd_run(args: argparse.Namespace) -> int:
                  record_dir=str(out.resolve()) if (args.fcd or args.explain) else "",
                  fcd=args.fcd, explain=args.explain, protocol=args.protocol,
                  inputs=tuple(sorted(inputs.items())))
-    from sil_sumo.sim.episode import start_window_note  # noqa: PLC0415
-
     note = start_window_note(scenario, float(meta.get("duration_s", float("inf"))), args.protocol)
     if note:
         print(f"note: {note}", file=sys.stderr)
@@ -161,18 +171,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"{scenario.name}: {label}; {len(specs)} episodes ({len(specs) - len(todo)} already done) "
           f"-> {store.path}", file=sys.stderr)
     if args.gui:
-        from sil_sumo.sim.episode import run_episode  # noqa: PLC0415
-
         for spec in todo:
             store.append(run_episode(spec, gui=True), spec_inputs(spec))
     else:
         bar = None
         if not args.quiet and todo:
-            from tqdm import tqdm  # noqa: PLC0415
-
             bar = tqdm(total=len(todo), unit="ep", desc=f"{scenario.name} {args.policy} {args.mode}", file=sys.stderr)
 
-        def progress(res: Any) -> None:
+        def progress(res: EpisodeResult) -> None:
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix_str(f"last: {res.end_reason or res.status}")
@@ -187,8 +193,6 @@ def cmd_run(args: argparse.Namespace) -> int:
                 bar.close()
     # The table: this policy, mode and protocol, made from this command's inputs (rows of other
     # inputs can only be other episodes: ResultStore.check_inputs refuses a mix).
-    from sil_sumo.experiments.batch import row_inputs  # noqa: PLC0415
-
     want = {k: v for k, v in spec_inputs(specs[0]).items() if k != "scenario_sha256"}
     rows = [r for r in store.all_rows()
             if (r["policy"], r["mode"], r.get("protocol", "strict")) == (args.policy, args.mode, args.protocol)
@@ -211,24 +215,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _has_checkpoint(scenario: Any, kind: str, data_dir: str | None) -> bool:
-    from sil_sumo.sources import data_dir_from, scenario_dir  # noqa: PLC0415
-    from sil_sumo.training.checkpoint import checkpoint_path  # noqa: PLC0415
-
-    return checkpoint_path(scenario_dir(scenario, data_dir_from(data_dir)).name, kind).is_file()
-
-
 def cmd_bench(args: argparse.Namespace) -> int:
-    from sil_sumo.experiments.bench import format_breakdown, run_bench  # noqa: PLC0415
-    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
-
     figures = []
     for name in args.scenario:
         scenario = load_scenario(name)
         files = ensure_converted(scenario, data_dir_from(args.data_dir))
         for policy in args.policy:
-            if policy in ("dnnil", "bcmdn", "gail") and not _has_checkpoint(scenario, policy, args.data_dir):
+            if policy in NEURAL_POLICIES and not default_checkpoint(policy, scenario, args.data_dir).is_file():
                 print(f"bench: no {policy} checkpoint for {scenario.name}: left out (train it with "
                       f"python -m sil_sumo train --policy {policy} --scenario {scenario.name})", file=sys.stderr)
                 continue

@@ -10,11 +10,16 @@ import argparse
 import json
 from pathlib import Path
 
+from converters.scenario import read_tracks
+from sil_sumo import traffic_stats
+from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.scenario import SCENARIOS_DIR, load_scenario
+from sil_sumo.sources import data_dir_from, ensure_converted
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("stats", help="traffic statistics of a converted scenario (flow, speeds, lane changes, headways)",
+    p = sub.add_parser("stats", help=help_of("stats"),
                        description="Print the traffic statistics of a converted scenario, computed from its "
                                    "track table: flow per direction at the middle of the observed road, "
                                    "per-lane speed (mean, p5, p95), the share of vehicle-frames under 60 km/h, "
@@ -35,9 +40,6 @@ def _resolve(target: str, data_dir_arg: str | None) -> Path:
             if not (path / name).is_file():
                 raise SilSumoError(f"{path}: not a converted scenario folder (no {name})")
         return path
-    from sil_sumo.core.scenario import SCENARIOS_DIR, load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
-
     if path.suffix != ".toml" and not (SCENARIOS_DIR / f"{target}.toml").is_file() \
             and not target.startswith("highd_"):
         raise SilSumoError(f"{target}: neither a converted scenario folder nor a known scenario "
@@ -47,9 +49,6 @@ def _resolve(target: str, data_dir_arg: str | None) -> Path:
 
 
 def cmd_stats(args: argparse.Namespace) -> int:
-    from converters.scenario import read_tracks  # noqa: PLC0415
-    from sil_sumo import traffic_stats  # noqa: PLC0415
-
     root = _resolve(args.target, args.data_dir)
     meta = json.loads((root / "meta.json").read_text())
     cols = ["vehicle_id", "frame", "time_s", "x_m", "speed_mps", "vclass", "direction", "lane_index",

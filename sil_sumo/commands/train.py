@@ -5,19 +5,21 @@ import argparse
 import json
 from pathlib import Path
 
+from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.names import NEURAL_POLICIES
+from sil_sumo.training.trainer import train_baseline
 
-BASELINES = ("dnnil", "bcmdn", "gail")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("train", help="train a neural imitation baseline (dnnil, bcmdn, gail) from the recordings",
+    p = sub.add_parser("train", help=help_of("train"),
                        description="Extract state-action pairs of every recorded L2R vehicle (cached as "
                                    "parquet under models/data/), train the baseline and write its checkpoint "
                                    "(state_dict + config + data hash) to models/SCENARIO/POLICY.pt, which "
                                    "'run --policy POLICY' loads. GAIL trains its PPO policy by rollouts in "
                                    "sil_sumo/HighwayReplay-v0 (libsumo).")
-    p.add_argument("--policy", required=True, choices=BASELINES, help="baseline to train")
+    p.add_argument("--policy", required=True, choices=NEURAL_POLICIES, help="baseline to train")
     p.add_argument("--scenario", required=True, help="scenario name (scenarios/NAME.toml, or highd_NN) or a .toml path")
     p.add_argument("--epochs", type=int, default=None, help="dnnil/bcmdn: epochs (default 40)")
     p.add_argument("--iterations", type=int, default=None, help="gail: PPO iterations (default 150)")
@@ -35,8 +37,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from sil_sumo.training.trainer import train_baseline  # noqa: PLC0415
-
     for name in ("epochs", "iterations", "steps_per_iteration"):
         v = getattr(args, name)
         if v is not None and v < 1:

@@ -10,6 +10,8 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any
 
+from sil_sumo.core.perception import Perception
+
 #: Lane actions: lane keeping, left lane change, right lane change (paper §3).
 LK, LLC, RLC = "LK", "LLC", "RLC"
 LANE_ACTIONS: tuple[str, ...] = (LK, LLC, RLC)
@@ -65,5 +67,5 @@ class Policy(ABC):
         """Start a new episode; every random source of the policy is seeded from ``seed``."""
 
     @abstractmethod
-    def decide(self, perception: Any, ego: EgoState) -> Decision:
+    def decide(self, perception: Perception, ego: EgoState) -> Decision:
         """Choose the lane action and the longitudinal acceleration for this step."""

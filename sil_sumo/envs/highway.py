@@ -27,10 +27,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale
 from sil_sumo.core.decision import LANE_ACTIONS, Decision, EgoState, Policy
+from sil_sumo.core.names import TRAFFIC_MODES
+from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale, Perception
+from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.policies.reference import paper_phase, phase_decision
+from sil_sumo.sim.episode import Episode, World
 
 TERMINAL_ENDS = frozenset({"collision", "off_road", "track_length"})
 FAILURE_ENDS = frozenset({"collision", "off_road"})
@@ -61,7 +63,7 @@ class _External(Policy):
 
     name = "gym"
 
-    def decide(self, perception: Any, ego: EgoState) -> Decision:  # pragma: no cover - never asked
+    def decide(self, perception: Perception, ego: EgoState) -> Decision:  # pragma: no cover - never asked
         raise RuntimeError("HighwayReplay-v0: decisions come from env.step(action)")
 
 
@@ -78,12 +80,10 @@ class HighwayReplayEnv(gym.Env):
         c = self.config
         if c.direction not in ("l2r", "r2l"):
             raise ValueError(f"direction must be 'l2r' or 'r2l', not {c.direction!r}")
-        if c.mode not in ("replay", "reactive", "hybrid"):
+        if c.mode not in TRAFFIC_MODES:
             raise ValueError(f"mode must be replay, reactive or hybrid, not {c.mode!r}")
         if c.frames_per_action < 1:
             raise ValueError("frames_per_action must be >= 1")
-        from sil_sumo.sim.episode import World  # noqa: PLC0415
-
         self.world = World.get(c.scenario, c.data_dir)
         sc = self.world.scenario
         self.scale = FeatureScale()
@@ -111,8 +111,6 @@ class HighwayReplayEnv(gym.Env):
             self._seed, self._episode_index = int(seed), 0
         else:
             self._episode_index += 1
-        from sil_sumo.sim.episode import Episode  # noqa: PLC0415
-
         c = self.config
         # A start may find its recorded window ending early (data_end at once): draw the next one.
         for _ in range(20):

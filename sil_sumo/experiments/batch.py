@@ -15,11 +15,16 @@ memory) costs only its own episode, which becomes a failed row; workers die with
 """
 from __future__ import annotations
 
+import ctypes
+import fcntl
+import gzip
 import hashlib
 import json
 import os
+import signal
 import socket
 import sys
+import threading
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -28,9 +33,18 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
+import pandas as pd
+import pyarrow
+
+from converters.errors import DatasetError
+from converters.scenario import sha256_of
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.scenario import SCENARIOS_DIR, Scenario
 from sil_sumo.core.spec import EpisodeSpec, spec_inputs
 from sil_sumo.metrics import EpisodeResult, episode_key
+from sil_sumo.policies.sil import DEFAULT_RULES
+from sil_sumo.sim.episode import run_episode
+from sil_sumo.sim.session import close_outputs
 
 EPISODES_FILE = "episodes.jsonl"
 
@@ -64,8 +78,6 @@ def file_hash(path: str | Path) -> str:
         return "missing"
     size = p.stat().st_size
     if size <= FULL_HASH_MAX_BYTES:
-        from converters.scenario import sha256_of  # noqa: PLC0415
-
         return sha256_of(p)
     h = hashlib.sha256()
     with open(p, "rb") as f:
@@ -76,11 +88,9 @@ def file_hash(path: str | Path) -> str:
     return "partial:" + h.hexdigest()
 
 
-def canonical_scenario(arg: str, scenario: Any) -> str:
+def canonical_scenario(arg: str, scenario: Scenario) -> str:
     """One name per scenario: a shipped scenario (``highd_25``, ``scenarios/highd_25.toml``, its
     absolute path) or ``highd_NN`` is its name; any other .toml file its absolute path."""
-    from sil_sumo.core.scenario import SCENARIOS_DIR  # noqa: PLC0415
-
     src = Path(scenario.source).resolve() if scenario.source is not None else None
     if src == (SCENARIOS_DIR / f"{scenario.name}.toml").resolve():
         return scenario.name
@@ -89,7 +99,7 @@ def canonical_scenario(arg: str, scenario: Any) -> str:
     return str(src)
 
 
-def run_inputs(scenario: Any, meta: dict[str, Any], policy: str,
+def run_inputs(scenario: Scenario, meta: dict[str, Any], policy: str,
                options: dict[str, Any], checkpoint: str | Path | None = None) -> dict[str, Any]:
     """What the rows of a batch are made from, besides their key: the scenario file's hash
     (every parameter that changes behaviour lives in it), the data source ('synthetic' with
@@ -115,8 +125,6 @@ def run_inputs(scenario: Any, meta: dict[str, Any], policy: str,
     inputs["replay_check"] = "not run" if not fig else ("passed" if fig.get("passed") else "FAILED")
     opts = dict(options)
     if policy == "sil":
-        from sil_sumo.policies.sil import DEFAULT_RULES  # noqa: PLC0415
-
         inputs["rules_sha256"] = file_hash(opts.pop("rules", None) or DEFAULT_RULES)
     if checkpoint is not None:
         inputs["checkpoint_sha256"] = file_hash(checkpoint)
@@ -156,7 +164,6 @@ class ResultStore:
         archive = self.path.with_name(EPISODES_FILE + ".gz")
         if self.path.exists() or not archive.is_file():
             return
-        import gzip  # noqa: PLC0415
 
         tmp = self.path.with_name(EPISODES_FILE + ".unpack.tmp")
         tmp.write_bytes(gzip.decompress(archive.read_bytes()))
@@ -191,8 +198,6 @@ class ResultStore:
         """Become the store's only writer: an exclusive ``flock`` on ``DIR/.lock`` (which then
         names this pid, host and command). Another holder -> ``SilSumoError`` naming it. The
         kernel drops the lock when its holder dies, so a killed run never blocks the next."""
-        import fcntl  # noqa: PLC0415
-
         if self._lock_fd is not None:
             return
         path = self.dir / LOCK_FILE
@@ -300,8 +305,6 @@ class ResultStore:
 
     def write_parquet(self) -> Path:
         """Snapshot of every row as ``episodes.parquet`` (written atomically)."""
-        import pandas as pd  # noqa: PLC0415
-
         out = self.dir / "episodes.parquet"
         tmp = out.with_suffix(".parquet.tmp")
         df = pd.DataFrame([{k: v for k, v in r.items() if k not in ("extra", "inputs")}
@@ -312,8 +315,6 @@ class ResultStore:
 
 
 def _run_episode(spec: EpisodeSpec) -> EpisodeResult:
-    from sil_sumo.sim.episode import run_episode  # noqa: PLC0415
-
     return run_episode(spec)
 
 
@@ -324,12 +325,8 @@ RUNNER: Callable[[EpisodeSpec], EpisodeResult] = _run_episode
 def failure_cause(exc: BaseException) -> str:
     """``CAUSE_INPUT`` for failures outside the policy (files, cache, I/O, bad input, memory),
     else ``CAUSE_EPISODE``."""
-    from converters.errors import DatasetError  # noqa: PLC0415
-
     outside: tuple[type[BaseException], ...] = (OSError, MemoryError, ImportError, SilSumoError, DatasetError)
     try:
-        import pyarrow  # noqa: PLC0415
-
         outside += (pyarrow.ArrowException,)
     except ImportError:  # pragma: no cover
         pass
@@ -355,25 +352,17 @@ def run_spec(spec: EpisodeSpec, runner: Callable[[EpisodeSpec], EpisodeResult] |
                              traceback.format_exc(limit=6))
     finally:
         if getattr(spec, "fcd", False):
-            from sil_sumo.sim.session import close_outputs  # noqa: PLC0415
-
             close_outputs()   # SUMO completes the episode's FCD file only when it closes
 
 
 def _die_with_parent(parent_pid: int) -> None:
     """End this worker when its parent dies (SIGKILL/SIGTERM of the parent): Linux
     PR_SET_PDEATHSIG, else a thread polling the parent's pid every second."""
-    import signal  # noqa: PLC0415
-
     try:
-        import ctypes  # noqa: PLC0415
-
         libc = ctypes.CDLL(None, use_errno=True)
         if libc.prctl(1, signal.SIGKILL, 0, 0, 0) != 0:   # 1 = PR_SET_PDEATHSIG
             raise OSError(ctypes.get_errno(), "prctl")
     except (OSError, AttributeError):
-        import threading  # noqa: PLC0415
-
         def watch() -> None:
             while os.getppid() == parent_pid:
                 time.sleep(1.0)
@@ -386,7 +375,6 @@ def _die_with_parent(parent_pid: int) -> None:
 
 def _worker_init(parent_pid: int | None = None) -> None:
     # Worker processes ignore Ctrl-C; the parent stops them and keeps what finished.
-    import signal  # noqa: PLC0415
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if parent_pid is not None:
@@ -516,7 +504,7 @@ def _run_alone(spec: EpisodeSpec) -> EpisodeResult:
 def _execute_ray(todo: list[EpisodeSpec], record: Callable[[EpisodeSpec, EpisodeResult], None],
                  workers: int, address: str | None) -> None:
     try:
-        import ray  # noqa: PLC0415
+        import ray  # lazy: ray: the optional distributed backend
     except ImportError:
         raise SilSumoError("the ray backend needs Ray: pip install -e '.[ray]'") from None
     if not ray.is_initialized():

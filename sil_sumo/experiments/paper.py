@@ -16,14 +16,18 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+import pandas as pd
+
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.names import NEURAL_POLICIES, PAPER_POLICIES, TRAFFIC_MODES
+from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.experiments.batch import ResultStore, execute
+from sil_sumo.experiments.batch import ResultStore, execute, run_inputs
+from sil_sumo.policies import REGISTRY, make_policy
+from sil_sumo.sim.episode import PROTOCOLS, start_window_note
+from sil_sumo.sources import data_dir_from, ensure_converted, read_meta
 
 #: The paper's policies (Table 'tabresults'), traffic modes and scenarios.
-PAPER_POLICIES: tuple[str, ...] = ("sil", "dnnil", "bcmdn", "gail")
-NEURAL_POLICIES: tuple[str, ...] = ("dnnil", "bcmdn", "gail")
-PAPER_MODES: tuple[str, ...] = ("replay", "reactive", "hybrid")
 MANIFEST_FILE = "experiment.json"
 STEPS_DIR = "steps"
 RECORDS_DIR = "records"
@@ -36,7 +40,7 @@ class PaperConfig:
     episodes: int = 100                                  #: episodes per (seed, cell), paper: 100
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)             #: paper: different seeds (>= 5 here)
     policies: tuple[str, ...] = PAPER_POLICIES           #: run on HighD, both directions
-    modes: tuple[str, ...] = PAPER_MODES
+    modes: tuple[str, ...] = TRAFFIC_MODES
     highd: str = "highd_25"                              #: HighD scenario (name or .toml path)
     ngsim: str = "ngsim_us101"                           #: NGSIM scenario; '' = none
     ngsim_policies: tuple[str, ...] = ("sil",)           #: the paper runs only SIL on NGSIM
@@ -54,8 +58,6 @@ class PaperConfig:
 
     def cells(self) -> list[tuple[str, str, str]]:
         """(scenario, direction, policy) of every column of the table, in table order."""
-        from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-
         dirs = list(load_scenario(self.highd).episode.directions)
         out = [(self.highd, d, p) for d in dirs for p in self.policies]
         if self.ngsim:
@@ -99,10 +101,6 @@ def cell_inputs(cfg: PaperConfig, checkpoints: Mapping[str, str]) -> dict[tuple[
     """What each (scenario, policy) cell's rows are made from (``batch.run_inputs``: data source
     and hash, rules or checkpoint hash, scenario file hash), so that a rerun of the experiment
     with other data, rules or checkpoints into the same store is refused, never mixed."""
-    from sil_sumo.experiments.batch import run_inputs  # noqa: PLC0415
-    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted, read_meta  # noqa: PLC0415
-
     out: dict[tuple[str, str], dict[str, Any]] = {}
     for scenario, _direction, policy in cfg.cells():
         if (scenario, policy) in out:
@@ -116,9 +114,6 @@ def cell_inputs(cfg: PaperConfig, checkpoints: Mapping[str, str]) -> dict[tuple[
 
 def scenario_sources(cfg: PaperConfig) -> dict[str, dict[str, Any]]:
     """Convert each scenario if needed (in this process, before workers start); its data source."""
-    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
-
     out: dict[str, dict[str, Any]] = {}
     for name in [cfg.highd] + ([cfg.ngsim] if cfg.ngsim else []):
         sc = load_scenario(name)
@@ -139,9 +134,6 @@ def check_policies(cfg: PaperConfig, say: Callable[[str], None] = print,
 
     A neural baseline without a checkpoint is trained first on the HighD scenario's L2R traffic
     (as in the paper), unless ``cfg.train`` is False; any failure makes it unavailable, said why."""
-    from sil_sumo.policies import REGISTRY, make_policy  # noqa: PLC0415
-    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-
     scenario = load_scenario(cfg.highd)
     ok: list[str] = []
     missing: dict[str, str] = {}
@@ -152,9 +144,12 @@ def check_policies(cfg: PaperConfig, say: Callable[[str], None] = print,
             continue
         try:
             if name in NEURAL_POLICIES:
-                from sil_sumo.policies.neural import load_neural_policy  # noqa: PLC0415
+                from sil_sumo.policies.neural import load_neural_policy  # lazy: torch
+                from sil_sumo.training.trainer import ensure_checkpoint  # lazy: torch
 
-                pol = load_neural_policy(name, scenario, data_dir=cfg.data_dir or None, train_if_missing=cfg.train)
+                if cfg.train:
+                    ensure_checkpoint(name, scenario, cfg.data_dir or None)
+                pol = load_neural_policy(name, scenario, data_dir=cfg.data_dir or None)
                 checkpoints[name] = pol.checkpoint
             else:
                 make_policy(name, scenario)
@@ -198,8 +193,6 @@ class Manifest:
 def condense_records(out: Path) -> list[Path]:
     """Turn per-step explanation files (``OUT/records/SCEN/explanations/*.jsonl``) into small
     ``OUT/steps/SCEN__NAME.parquet`` tables (t, x, y, lane, speed, action, phase, fired/removed rules)."""
-    import pandas as pd  # noqa: PLC0415
-
     made: list[Path] = []
     root = Path(out) / RECORDS_DIR
     if not root.is_dir():
@@ -253,9 +246,6 @@ def run_experiment(cfg: PaperConfig, out: str | Path, workers: int = 1, backend:
     store = ResultStore(out)
     store.lock(command or None)
     sources = scenario_sources(cfg)
-    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sim.episode import PROTOCOLS, start_window_note  # noqa: PLC0415
-
     bad = [p for p in cfg.protocols if p not in PROTOCOLS]
     if bad or not cfg.protocols:
         raise SilSumoError(f"--protocol {' '.join(bad)}: unknown (known: {', '.join(PROTOCOLS)})")
@@ -301,6 +291,6 @@ def config_from_dict(d: dict[str, Any]) -> PaperConfig:
     return PaperConfig(**kw)
 
 
-__all__ = ["PaperConfig", "Manifest", "PAPER_POLICIES", "PAPER_MODES", "NEURAL_POLICIES",
+__all__ = ["PaperConfig", "Manifest", "PAPER_POLICIES",
            "experiment_plan", "check_policies", "scenario_sources", "condense_records",
            "run_experiment", "config_from_dict", "scenario_label"]

@@ -19,8 +19,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from converters.scenario import read_tracks
+from sil_sumo.core.scenario import load_scenario
+from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.experiments.paper import STEPS_DIR, Manifest  # noqa: E402
 from sil_sumo.metrics import PAPER_RESULTS, section_key  # noqa: E402
+from sil_sumo.sources import data_dir_from, ensure_converted
 
 FIG_DIR = "figures"
 #: (aggregate key, axis label, paper key or None, factor applied to the paper's figure).
@@ -136,17 +140,11 @@ def profiles(steps: dict[str, pd.DataFrame], mode: str, path: Path) -> Path | No
 
 def _tracks_for(scenario: str, manifest: Manifest | None) -> pd.DataFrame | None:
     """The recorded traffic of ``scenario`` (its converted tracks.parquet), converting it if needed."""
-    from converters.scenario import read_tracks  # noqa: PLC0415
-    from sil_sumo.core.schema import ScenarioFiles  # noqa: PLC0415
-
     cols = ["vehicle_id", "time_s", "x_m", "direction", "lane_index"]
     src = manifest.sources.get(scenario) if manifest else None
     if src and ScenarioFiles(Path(src["folder"])).tracks.is_file():
         return read_tracks(ScenarioFiles(Path(src["folder"])).tracks, columns=cols)
     try:
-        from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-        from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
-
         data_dir = manifest.config.get("data_dir") if manifest else ""
         files = ensure_converted(load_scenario(scenario), data_dir_from(data_dir or None), quiet=True)
         return read_tracks(files.tracks, columns=cols)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
 from dataclasses import dataclass
@@ -19,7 +20,9 @@ from typing import Any, Sequence
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.experiments.batch import EPISODES_FILE, ResultStore
-from sil_sumo.experiments.paper import Manifest, PAPER_POLICIES, config_from_dict
+from sil_sumo.core.names import PAPER_POLICIES
+from sil_sumo.experiments.paper import Manifest, config_from_dict
+from sil_sumo.experiments.plots import make_figures
 from sil_sumo.metrics import PAPER_RESULTS, aggregate, section_key
 
 #: (aggregate key, table label, number format, compared with the paper's figure).
@@ -247,8 +250,6 @@ def render_report(out: str | Path, figures: bool = True) -> dict[str, Any]:
     figs: list[tuple[str, Path]] = []
     fig_notes: list[str] = []
     if figures:
-        from sil_sumo.experiments.plots import make_figures  # noqa: PLC0415
-
         figs, fig_notes = make_figures(out, rows, manifest, table_data(rows, manifest))
     elif (out / "figures").is_dir():
         # Table only: keep linking the figures rendered before (they may predate these rows).
@@ -260,8 +261,6 @@ def render_report(out: str | Path, figures: bool = True) -> dict[str, Any]:
 def compact_store(out: str | Path, keep_steps: int = 1) -> int:
     """Shorten each stored collision trace to its last ``keep_steps`` decisions (rewritten
     atomically, same rows and order); returns how many rows were shortened."""
-    import json  # noqa: PLC0415
-
     path = Path(out) / EPISODES_FILE
     rows = load_rows(out)
     n = 0

@@ -47,14 +47,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sil_sumo.core.decision import LK, LLC, RLC, Decision, EgoState
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.params import LaneEndParams
 from sil_sumo.core.perception import Perception, perceive
+from sil_sumo.core.predicates import SECTORS
 from sil_sumo.plugin.params import LANE_CHANGE_MODE, SPEED_MODE, ControllerParams
 from sil_sumo.plugin.sensing import Sensor, Surroundings
-from sil_sumo.core.decision import LK, LLC, RLC, Decision, EgoState
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase, SILPolicy
-from sil_sumo.core.predicates import SECTORS
 from sil_sumo.sim.controllers import LongitudinalController
 
 __all__ = ["SILController", "ControlStep", "VehicleNotFoundError", "DRIVING", "ARRIVED",
@@ -98,7 +98,7 @@ def _traci_errors(conn: Any) -> tuple[type[BaseException], ...]:
     if isinstance(err, type):
         errs.append(err)
     try:
-        from traci.exceptions import TraCIException  # noqa: PLC0415
+        from traci.exceptions import TraCIException  # lazy: traci: only sumo-gui / --traci runs use it
 
         errs.append(TraCIException)
     except ImportError:  # pragma: no cover - traci ships with SUMO

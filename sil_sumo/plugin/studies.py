@@ -14,6 +14,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import sumo
+from sumolib import checkBinary
+
 from sil_sumo.core.errors import SilSumoError
 
 __all__ = ["Study", "grid_study", "merge_study"]
@@ -66,8 +69,6 @@ def grid_study(folder: str | Path, seed: int = 1, step_length_s: float = 0.2,
                trips_period_s: float = 1.5, ego_depart_s: float = 30.0,
                end_s: float = 900.0) -> Study:
     """A 4 x 4 netgenerate grid (250 m blocks, 2 lanes each way, 50 km/h, traffic lights)."""
-    from sumolib import checkBinary  # noqa: PLC0415
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     net = folder / "grid.net.xml"
@@ -75,7 +76,6 @@ def grid_study(folder: str | Path, seed: int = 1, step_length_s: float = 0.2,
           "--default.lanenumber", "2", "--default.speed", "13.89",
           "--default-junction-type", "traffic_light", "--no-turnarounds", "true",
           "--seed", str(seed), "-o", str(net)])
-    import sumo  # noqa: PLC0415
 
     random_trips = Path(sumo.SUMO_HOME) / "tools" / "randomTrips.py"
     trips = folder / "traffic.trips.xml"
@@ -120,8 +120,6 @@ def merge_study(folder: str | Path, seed: int = 1, step_length_s: float = 0.1,
     """A curved 3-lane highway (120 km/h) with an on-ramp, a 250 m acceleration lane that ends
     (4 -> 3 lanes) and an off-ramp 2 km later. ``ego_route``: the ego's edges, from "ramp" or
     "up" to "on" (stays on the highway) or "exit" (takes the off-ramp); ``ego_depart_lane`` a SUMO departLane value."""
-    from sumolib import checkBinary  # noqa: PLC0415
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     fmt = lambda pts: " ".join(f"{x:.2f},{y:.2f}" for x, y in pts)  # noqa: E731

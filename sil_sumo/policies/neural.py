@@ -10,18 +10,21 @@ copied into numpy at load time (``numpy_nets``: µs per step instead of torch's 
 """
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sil_sumo.core.errors import SilSumoError
-from sil_sumo.core.params import LongitudinalParams, PerceptionParams
-from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale
 from sil_sumo.core.decision import LANE_ACTIONS, Decision, EgoState, Policy
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.names import NEURAL_POLICIES
+from sil_sumo.core.params import LongitudinalParams, PerceptionParams
+from sil_sumo.core.paths import models_root
+from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale, Perception
+from sil_sumo.core.scenario import Scenario
 from sil_sumo.policies.numpy_nets import export
 from sil_sumo.policies.reference import paper_phase, phase_decision
+from sil_sumo.sources import data_dir_from, scenario_dir
 
 
 class NeuralPolicy(Policy):
@@ -30,7 +33,7 @@ class NeuralPolicy(Policy):
     def __init__(self, kind: str, model: Any, perception_params: PerceptionParams,
                  longitudinal: LongitudinalParams, scale: FeatureScale = FeatureScale(),
                  stochastic: bool = False, checkpoint: str = "") -> None:
-        import torch  # noqa: PLC0415
+        import torch  # lazy: torch (~1.8 s to import): only neural policies and training use it
 
         # One state per step: torch's intra-op threads only spin against the simulation here
         # (measured: ~1 ms per linear layer with the default threads on 2 loaded cores, ~10 us
@@ -55,36 +58,36 @@ class NeuralPolicy(Policy):
             return self._numpy.act(features)
         return self.model.act(features, self.stochastic, self._gen)
 
-    def decide(self, perception: Any, ego: EgoState) -> Decision:
+    def decide(self, perception: Perception, ego: EgoState) -> Decision:
         a, out = self.action(perception.features(self.scale))
         return phase_decision(LANE_ACTIONS[a], paper_phase(perception, self.pp), perception, ego,
                               self.lon, info={"output": [round(float(v), 4) for v in out]})
 
 
-def load_neural_policy(kind: str, scenario: Any, checkpoint: str | None = None, data_dir: str | None = None,
-                       stochastic: bool = False, train_if_missing: bool = True) -> NeuralPolicy:
-    """The ``kind`` policy for ``scenario`` from its checkpoint (models/<scenario folder>/<kind>.pt).
+def checkpoint_path(scenario_folder: str, kind: str) -> Path:
+    """Default checkpoint of ``kind`` for a converted scenario folder name (e.g. 'highd_25-synthetic')."""
+    if kind not in NEURAL_POLICIES:
+        raise SilSumoError(f"unknown neural policy {kind!r} (known: {', '.join(NEURAL_POLICIES)})")
+    return models_root() / scenario_folder / f"{kind}.pt"
 
-    Without one (and no explicit ``checkpoint``) it is trained first, with a message on stderr."""
-    from sil_sumo.sources import data_dir_from, scenario_dir  # noqa: PLC0415
-    from sil_sumo.training.checkpoint import checkpoint_path, load_checkpoint  # noqa: PLC0415
 
-    if checkpoint:
-        path = Path(checkpoint)
-    else:
-        path = checkpoint_path(scenario_dir(scenario, data_dir_from(data_dir)).name, kind)
-        if not path.is_file():
-            if not train_if_missing:
-                raise SilSumoError(f"no {kind} checkpoint at {path}: run "
-                                   f"python -m sil_sumo train --policy {kind} --scenario {scenario.name}")
-            print(f"no {kind} checkpoint for scenario {scenario.name} at {path}: training one now "
-                  f"(same as: python -m sil_sumo train --policy {kind} --scenario {scenario.name}; "
-                  f"{'~10-15 min of libsumo rollouts' if kind == 'gail' else '~1-2 min'} on one core)",
-                  file=sys.stderr)
-            from sil_sumo.training.trainer import train_baseline  # noqa: PLC0415
+def default_checkpoint(kind: str, scenario: Scenario, data_dir: str | None = None) -> Path:
+    """Where ``kind``'s checkpoint for ``scenario`` lives: models/<converted folder>/<kind>.pt."""
+    return checkpoint_path(scenario_dir(scenario, data_dir_from(data_dir)).name, kind)
 
-            source = str(scenario.source) if scenario.source is not None else scenario.name
-            train_baseline(kind, source, data_dir, out=path)
+
+def load_neural_policy(kind: str, scenario: Scenario, checkpoint: str | None = None, data_dir: str | None = None,
+                       stochastic: bool = False) -> NeuralPolicy:
+    """The ``kind`` policy for ``scenario`` from its checkpoint (default ``default_checkpoint``).
+
+    Never trains: without a checkpoint it says which command makes one (``train``; ``run`` and
+    ``experiment`` train a missing one first, and say so)."""
+    path = Path(checkpoint) if checkpoint else default_checkpoint(kind, scenario, data_dir)
+    if not checkpoint and not path.is_file():
+        raise SilSumoError(f"no {kind} checkpoint at {path}: run "
+                           f"python -m sil_sumo train --policy {kind} --scenario {scenario.name}")
+    from sil_sumo.policies.checkpoint import load_checkpoint  # lazy: torch, only when a checkpoint is read
+
     model, meta = load_checkpoint(path)
     if meta["kind"] != kind:
         raise SilSumoError(f"{path}: a {meta['kind']} checkpoint, not {kind}")
@@ -95,4 +98,4 @@ def load_neural_policy(kind: str, scenario: Any, checkpoint: str | None = None, 
                         stochastic=bool(stochastic), checkpoint=str(path))
 
 
-__all__ = ["NeuralPolicy", "load_neural_policy"]
+__all__ = ["NeuralPolicy", "checkpoint_path", "default_checkpoint", "load_neural_policy"]

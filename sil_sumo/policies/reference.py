@@ -10,14 +10,15 @@ from __future__ import annotations
 
 from typing import Any
 
+from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, LK, MATCH, Decision, EgoState, Policy
 from sil_sumo.core.params import LongitudinalParams, PerceptionParams
-from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, MATCH, LK, Decision, EgoState, Policy
-from sil_sumo.sim.controllers import phase_acceleration
+from sil_sumo.core.perception import Perception
+from sil_sumo.policies.longitudinal import phase_acceleration
 
 FRONT = 0  #: index of the front sector in sil_sumo.core.predicates.SECTORS
 
 
-def paper_phase(perception: Any, perception_params: PerceptionParams) -> str:
+def paper_phase(perception: Perception, perception_params: PerceptionParams) -> str:
     """The longitudinal phase whose condition in the paper's Eq. 'accelerations' holds."""
     if not perception.present[FRONT]:
         return CATCH_UP
@@ -28,7 +29,7 @@ def paper_phase(perception: Any, perception_params: PerceptionParams) -> str:
     return MATCH
 
 
-def phase_decision(lane_action: str, phase: str, perception: Any, ego: EgoState,
+def phase_decision(lane_action: str, phase: str, perception: Perception, ego: EgoState,
                    lon: LongitudinalParams, **kw: Any) -> Decision:
     """A decision with a_x computed from ``phase`` by the paper's equation."""
     a_x = phase_acceleration(phase, ego.speed_mps, float(perception.speed_mps[FRONT]),
@@ -45,7 +46,7 @@ class KeepPolicy(Policy):
         self.pp = perception_params
         self.lon = longitudinal
 
-    def decide(self, perception: Any, ego: EgoState) -> Decision:
+    def decide(self, perception: Perception, ego: EgoState) -> Decision:
         return phase_decision(LK, paper_phase(perception, self.pp), perception, ego, self.lon)
 
 
@@ -55,5 +56,5 @@ class IdmPolicy(Policy):
     name = "idm"
     sumo_driven = True
 
-    def decide(self, perception: Any, ego: EgoState) -> Decision:  # pragma: no cover - never asked
+    def decide(self, perception: Perception, ego: EgoState) -> Decision:  # pragma: no cover - never asked
         raise RuntimeError("the idm policy is driven by SUMO itself")

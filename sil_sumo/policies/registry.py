@@ -1,44 +1,57 @@
-"""Factories for the policies in ``sil_sumo.policies.REGISTRY`` (imported lazily)."""
+"""The policy registry: every name in ``core.names.POLICY_NAMES`` and the factory that builds it.
+
+``make_policy(name, scenario, **options)`` only builds: it never trains and never converts. A
+neural policy needs its checkpoint (``python -m sil_sumo train``; ``run`` and ``experiment``
+train a missing one first, and say so).
+"""
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
-from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.decision import Policy
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.names import NEURAL_POLICIES, POLICY_NAMES
+from sil_sumo.core.scenario import Scenario
+from sil_sumo.policies.neural import load_neural_policy
+from sil_sumo.policies.reference import IdmPolicy, KeepPolicy
+from sil_sumo.policies.sil import SILPolicy
 
 
-def make_keep(scenario: Any, **_: Any) -> Policy:
-    from sil_sumo.policies.reference import KeepPolicy
+def _keep(scenario: Scenario, **_: Any) -> Policy:
     return KeepPolicy(scenario.perception, scenario.longitudinal)
 
 
-def make_idm(scenario: Any, **_: Any) -> Policy:
-    from sil_sumo.policies.reference import IdmPolicy
+def _idm(scenario: Scenario, **_: Any) -> Policy:
     return IdmPolicy()
 
 
-def make_sil(scenario: Any, **options: Any) -> Policy:
-    try:
-        from sil_sumo.policies.sil import SILPolicy  # noqa: PLC0415
-    except ImportError as exc:
-        raise SilSumoError(f"the SIL policy is not available in this build: {exc}") from None
+def _sil(scenario: Scenario, **options: Any) -> Policy:
     return SILPolicy.from_scenario(scenario, **options)
 
 
-def _make_neural(kind: str, scenario: Any, **options: Any) -> Policy:
-    # Options: checkpoint (path), data_dir, stochastic; trains first when no checkpoint exists.
-    from sil_sumo.policies.neural import load_neural_policy  # noqa: PLC0415
-    return load_neural_policy(kind, scenario, checkpoint=options.get("checkpoint"),
-                              data_dir=options.get("data_dir"), stochastic=bool(options.get("stochastic", False)))
+def _neural(kind: str) -> Callable[..., Policy]:
+    def make(scenario: Scenario, **options: Any) -> Policy:
+        # Options: checkpoint (path), data_dir, stochastic.
+        return load_neural_policy(kind, scenario, checkpoint=options.get("checkpoint"),
+                                  data_dir=options.get("data_dir"),
+                                  stochastic=bool(options.get("stochastic", False)))
+    return make
 
 
-def make_dnnil(scenario: Any, **options: Any) -> Policy:
-    return _make_neural("dnnil", scenario, **options)
+#: name -> factory(scenario, **options) -> Policy, for every name in ``POLICY_NAMES``.
+REGISTRY: dict[str, Callable[..., Policy]] = {
+    "keep": _keep, "idm": _idm, "sil": _sil, **{kind: _neural(kind) for kind in NEURAL_POLICIES}}
 
 
-def make_bcmdn(scenario: Any, **options: Any) -> Policy:
-    return _make_neural("bcmdn", scenario, **options)
+def policy_names() -> list[str]:
+    return list(POLICY_NAMES)
 
 
-def make_gail(scenario: Any, **options: Any) -> Policy:
-    return _make_neural("gail", scenario, **options)
+def make_policy(name: str, scenario: Scenario, **options: Any) -> Policy:
+    """Build the policy ``name`` for ``scenario`` (options are policy-specific, e.g. rules=...)."""
+    if name not in REGISTRY:
+        raise SilSumoError(f"unknown policy {name!r} (known: {', '.join(REGISTRY)})")
+    return REGISTRY[name](scenario, **options)
+
+
+__all__ = ["REGISTRY", "make_policy", "policy_names"]

@@ -44,12 +44,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, LK, LLC, MATCH, RLC, Decision, EgoState, Policy
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.params import LaneEndParams, LongitudinalParams, PerceptionParams
-from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, MATCH, LK, LLC, RLC, Decision, EgoState, Policy
-from sil_sumo.logic.prolog import Literal
 from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, SAFETY_HEADS, SECTORS
-from sil_sumo.sim.controllers import phase_acceleration
+from sil_sumo.logic.prolog import Literal
+from sil_sumo.policies.longitudinal import phase_acceleration
 
 #: The shipped rule base, produced by ``python -m sil_sumo learn --all``.
 DEFAULT_RULES = Path(__file__).resolve().parents[2] / "rules" / "sil_rules.pl"

@@ -1,6 +1,6 @@
-"""Low-level controllers of the AV (paper §3.3): the three acceleration phases, thrust PID, lateral PID.
+"""Low-level controllers of the AV (paper §3.3): thrust PID and lateral PID (decision -> motion).
 
-Longitudinal: the policy's phase gives a_x by the paper's equation; the desired speed
+Longitudinal: the policy's a_x (the paper's phase equation, ``policies.longitudinal``); the desired speed
 v_d = v + a_x * dt is tracked by a PI(D) controller with the paper's gains (3, 1, 0), with a_x as
 feed-forward (see ``LongitudinalController``). The output acceleration is bounded by max
 accel/decel and a jerk limit.
@@ -14,37 +14,6 @@ from __future__ import annotations
 import math
 
 from sil_sumo.core.params import LateralParams, LongitudinalParams
-from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, MATCH
-
-#: Smallest distance used in the follow-up/brake denominators, m (the equations diverge at 0).
-MIN_DISTANCE_M = 0.5
-
-
-def phase_acceleration(phase: str, speed_mps: float, front_speed_mps: float,
-                       front_gap_m: float, p: LongitudinalParams) -> float:
-    """a_x of the paper's Eq. 'accelerations' for one phase, m/s^2 (unbounded).
-
-    catch-up: (V_d - v) / dt; follow-up: (v_TV^2 - v^2) / (2 (D - C)); brake: -v^2 / (2 D);
-    match (no phase rule fired): follow-up when D > C, else min(0, (v_TV^2 - v^2) / (2 D)), i.e.
-    reach the leader's speed within the gap left and never accelerate while closer than C;
-    catch-up when nobody is ahead. D is the bumper gap to the front vehicle.
-    """
-    if phase == CATCH_UP:
-        return (p.desired_speed_mps - speed_mps) / p.dt_s
-    if phase == FOLLOW_UP:
-        if not math.isfinite(front_speed_mps):
-            return 0.0  # no vehicle ahead to follow
-        return (front_speed_mps ** 2 - speed_mps ** 2) / (2.0 * max(front_gap_m - p.critical_distance_m, MIN_DISTANCE_M))
-    if phase == BRAKE:
-        return -(speed_mps ** 2) / (2.0 * max(front_gap_m, MIN_DISTANCE_M))
-    if phase == MATCH:
-        if not math.isfinite(front_speed_mps):
-            return (p.desired_speed_mps - speed_mps) / p.dt_s   # nobody ahead: catch up
-        if front_gap_m > p.critical_distance_m:
-            return (front_speed_mps ** 2 - speed_mps ** 2) / (2.0 * (front_gap_m - p.critical_distance_m))
-        return min(0.0, (front_speed_mps ** 2 - speed_mps ** 2) / (2.0 * max(front_gap_m, MIN_DISTANCE_M)))
-    raise ValueError(f"unknown phase {phase!r}")
-
 
 class LongitudinalController:
     """Thrust controller: a_x as feed-forward plus a PI(D) on the speed reference; returns m/s^2.

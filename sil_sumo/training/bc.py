@@ -16,7 +16,7 @@ import torch
 from torch.nn import functional as F
 
 from sil_sumo.core.decision import LANE_ACTIONS
-from sil_sumo.training.models import BCMDN, DNNIL, N_ACTIONS
+from sil_sumo.policies.networks import BCMDN, DNNIL, N_ACTIONS
 
 
 @dataclass(frozen=True)

@@ -22,12 +22,16 @@ from typing import Any, Callable
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+from tqdm import tqdm
 
-from sil_sumo.core.schema import ScenarioFiles
-from sil_sumo.core.params import PerceptionParams
-from sil_sumo.core.perception import (FEATURE_NAMES, FEATURE_NAMES_WITH_SPEEDS, Ego, FeatureScale,
-                                 Neighbours, perceive)
+from converters.scenario import read_step_length, read_tracks
 from sil_sumo.core.decision import LANE_ACTIONS, LK, LLC, RLC
+from sil_sumo.core.params import PerceptionParams
+from sil_sumo.core.paths import models_root
+from sil_sumo.core.perception import FEATURE_NAMES, FEATURE_NAMES_WITH_SPEEDS, Ego, FeatureScale, Neighbours, perceive
+from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.sim.road import Carriageway, read_carriageways
 
 #: Integer code of each lane action in datasets and model outputs (LANE_ACTIONS order).
@@ -47,11 +51,6 @@ class ExtractionParams:
     directions: tuple[str, ...] = ("l2r",)
     #: Use every k-th frame (1 = every frame).
     frame_stride: int = 1
-
-
-def models_root() -> Path:
-    """Where checkpoints and extracted datasets go: ``$SIL_SUMO_MODELS`` or the repository's models/."""
-    return Path(os.environ.get("SIL_SUMO_MODELS") or Path(__file__).resolve().parents[2] / "models")
 
 
 def file_sha256(path: Path) -> str:
@@ -235,11 +234,6 @@ def load_or_extract(files: ScenarioFiles, perception: PerceptionParams,
 
     Stored as parquet with the source hash and parameters in its metadata (written to a
     temporary file, then renamed)."""
-    import pyarrow as pa  # noqa: PLC0415
-    import pyarrow.parquet as pq  # noqa: PLC0415
-
-    from converters.scenario import read_step_length, read_tracks  # noqa: PLC0415
-
     src = file_sha256(files.tracks)
     h = dataset_hash(src, params, perception, scale)
     out_dir = Path(out_dir) if out_dir is not None else models_root() / "data"
@@ -252,8 +246,6 @@ def load_or_extract(files: ScenarioFiles, perception: PerceptionParams,
     roads = read_carriageways(files.net)
     bar = None
     if not quiet:
-        from tqdm import tqdm  # noqa: PLC0415
-
         n_frames = int(tracks["frame"].nunique())
         bar = tqdm(total=n_frames * len(params.directions), unit="frame", desc="extract pairs")
     try:
@@ -275,4 +267,4 @@ def load_or_extract(files: ScenarioFiles, perception: PerceptionParams,
 
 
 __all__ = ["ACTION_INDEX", "ExtractionParams", "PairDataset", "extract_pairs", "label_actions",
-           "load_or_extract", "models_root", "road_lanes", "file_sha256", "dataset_hash"]
+           "load_or_extract", "road_lanes", "file_sha256", "dataset_hash"]

@@ -21,8 +21,9 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from sil_sumo.policies.networks import ActorCritic
 from sil_sumo.training.bc import BCConfig, class_weights, fit, seed_everything
-from sil_sumo.training.models import ActorCritic, Discriminator
+from sil_sumo.training.discriminator import Discriminator
 
 
 @dataclass(frozen=True)

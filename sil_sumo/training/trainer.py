@@ -1,7 +1,8 @@
 """Train a baseline for a scenario end to end: extract pairs, train, evaluate, write the checkpoint.
 
-``train_baseline('dnnil', 'highd_25')`` is what ``python -m sil_sumo train`` and the neural
-policies (when no checkpoint exists) call. Trained on L2R vehicles only, as in the paper.
+``train_baseline('dnnil', 'highd_25')`` is what ``python -m sil_sumo train`` calls, and
+``ensure_checkpoint`` what ``run`` and ``experiment`` call for a neural policy without a
+checkpoint (visibly: they say that they train first). Trained on L2R vehicles only, as in the paper.
 """
 from __future__ import annotations
 
@@ -12,12 +13,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale
+from sil_sumo.core.scenario import Scenario, load_scenario
+from sil_sumo.envs.highway import HighwayReplayEnv
+from sil_sumo.policies.checkpoint import KINDS, save_checkpoint
+from sil_sumo.policies.neural import checkpoint_path, default_checkpoint
+from sil_sumo.sources import data_dir_from, ensure_converted
 from sil_sumo.training.bc import BCConfig, classification_report, config_dict, split_by_vehicle, train_bc
-from sil_sumo.training.checkpoint import KINDS, checkpoint_path, save_checkpoint
 from sil_sumo.training.dataset import ExtractionParams, load_or_extract
+from sil_sumo.training.gail import GAILConfig, train_gail
 
 #: The paper trains every baseline on left-to-right traffic only.
 TRAIN_DIRECTIONS = ("l2r",)
@@ -31,7 +38,6 @@ def _say(quiet: bool, msg: str) -> None:
 def _bar(quiet: bool, total: int, desc: str, unit: str) -> Any:
     if quiet:
         return None
-    from tqdm import tqdm  # noqa: PLC0415
 
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr)
 
@@ -42,9 +48,6 @@ def train_baseline(kind: str, scenario: str, data_dir: str | None = None, *, see
                    horizon_s: float | None = None, class_weight_power: float | None = None,
                    quiet: bool = False) -> tuple[Path, dict[str, Any]]:
     """Train ``kind`` ('dnnil', 'bcmdn', 'gail') on ``scenario``; (checkpoint path, summary)."""
-    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
-
     if kind not in KINDS:
         raise SilSumoError(f"unknown baseline {kind!r} (known: {', '.join(KINDS)})")
     sc = load_scenario(scenario)
@@ -91,9 +94,6 @@ def train_baseline(kind: str, scenario: str, data_dir: str | None = None, *, see
         config = config_dict(cfg)
         extra: dict[str, Any] = {"class_weights": res.class_weights}
     else:
-        from sil_sumo.envs.highway import HighwayReplayEnv  # noqa: PLC0415
-        from sil_sumo.training.gail import GAILConfig, train_gail  # noqa: PLC0415
-
         gcfg = GAILConfig(seed=seed)
         if iterations is not None:
             gcfg = replace(gcfg, iterations=int(iterations))
@@ -119,7 +119,7 @@ def train_baseline(kind: str, scenario: str, data_dir: str | None = None, *, see
             if bar is not None:
                 bar.close()
         model, history = gres.policy, gres.history
-        import torch  # noqa: PLC0415
+        import torch  # lazy: torch (~1.8 s to import): only neural policies and training use it
 
         with torch.no_grad():
             logits = model.actor(torch.as_tensor(states[va]))
@@ -144,4 +144,19 @@ def train_baseline(kind: str, scenario: str, data_dir: str | None = None, *, see
     return path, summary
 
 
-__all__ = ["train_baseline", "TRAIN_DIRECTIONS"]
+
+
+def ensure_checkpoint(kind: str, scenario: Scenario, data_dir: str | None = None, quiet: bool = False) -> Path:
+    """``kind``'s default checkpoint for ``scenario``; trained first, saying so, when missing."""
+    path = default_checkpoint(kind, scenario, data_dir)
+    if not path.is_file():
+        print(f"no {kind} checkpoint for scenario {scenario.name} at {path}: training one first "
+              f"(same as: python -m sil_sumo train --policy {kind} --scenario {scenario.name}; "
+              f"{'~10-15 min of libsumo rollouts' if kind == 'gail' else '~1-2 min'} on one core)",
+              file=sys.stderr)
+        source = str(scenario.source) if scenario.source is not None else scenario.name
+        train_baseline(kind, source, data_dir, out=path, quiet=quiet)
+    return path
+
+
+__all__ = ["ensure_checkpoint", "train_baseline", "TRAIN_DIRECTIONS"]

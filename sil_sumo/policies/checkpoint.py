@@ -1,4 +1,4 @@
-"""Checkpoints of the neural baselines: ``models/<scenario folder>/<kind>.pt``.
+"""Checkpoint files of the neural baselines (torch); where they live: ``policies.neural.checkpoint_path``.
 
 A checkpoint is a torch file holding ``kind`` ('dnnil', 'bcmdn', 'gail'), the model's
 ``state_dict``, the constructor arguments, the training config, the dataset hash it was trained
@@ -13,16 +13,12 @@ from typing import Any
 import torch
 
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.training.dataset import models_root
-from sil_sumo.training.models import BCMDN, DNNIL, ActorCritic
+from sil_sumo.core.names import NEURAL_POLICIES
+from sil_sumo.policies.networks import BCMDN, DNNIL, ActorCritic
 
-KINDS: tuple[str, ...] = ("dnnil", "bcmdn", "gail")
+#: Checkpoint kinds: the neural policies.
+KINDS: tuple[str, ...] = NEURAL_POLICIES
 FORMAT_VERSION = 1
-
-
-def checkpoint_path(scenario_folder: str, kind: str) -> Path:
-    """Default checkpoint of ``kind`` for a converted scenario folder name (e.g. 'highd_25-synthetic')."""
-    return models_root() / scenario_folder / f"{kind}.pt"
 
 
 def save_checkpoint(path: Path, kind: str, model: torch.nn.Module, model_args: dict[str, Any],
@@ -75,4 +71,4 @@ def load_checkpoint(path: Path) -> tuple[torch.nn.Module, dict[str, Any]]:
     return model, {k: v for k, v in payload.items() if k != "state_dict"}
 
 
-__all__ = ["KINDS", "checkpoint_path", "save_checkpoint", "load_checkpoint", "build"]
+__all__ = ["KINDS", "save_checkpoint", "load_checkpoint", "build"]

@@ -1,4 +1,4 @@
-"""The baselines' networks (torch, CPU): DNNIL classifier, BC-MDN, GAIL actor-critic and discriminator.
+"""The neural policies' networks (torch, CPU): DNNIL classifier, BC-MDN and GAIL's actor-critic.
 
 All map the DNNIL state (``sil_sumo.core.perception.FEATURE_NAMES``, 17 values) to the three lane
 actions in ``LANE_ACTIONS`` order (LK, LLC, RLC); ``act`` gives the action code of one state.
@@ -127,19 +127,4 @@ class ActorCritic(nn.Module):
         return a, p.numpy()
 
 
-class Discriminator(nn.Module):
-    """GAIL's d_w(s, a): probability that (s, a) is the expert's; input = state + one-hot action."""
-
-    def __init__(self, n_in: int, hidden: tuple[int, ...] = (128, 128)) -> None:
-        super().__init__()
-        self.net = mlp(n_in + N_ACTIONS, hidden, 1)
-
-    def logits(self, s: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.cat([s, F.one_hot(a, N_ACTIONS).float()], -1)).squeeze(-1)
-
-    def reward(self, s: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
-        """r_D = -log(1 - d_w(s, a)) = softplus(logit), computed stably."""
-        return F.softplus(self.logits(s, a))
-
-
-__all__ = ["DNNIL", "BCMDN", "ActorCritic", "Discriminator", "MDNOutput", "mlp", "N_ACTIONS"]
+__all__ = ["DNNIL", "BCMDN", "ActorCritic", "MDNOutput", "mlp", "N_ACTIONS"]

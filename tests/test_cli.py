@@ -1,0 +1,50 @@
+"""The CLI's command table: ``--help`` from the table alone, and each command imports only its module."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import subprocess
+import sys
+
+import pytest
+
+from sil_sumo.cli import build_parser
+from sil_sumo.commands import COMMANDS
+
+
+def test_every_module_registers_its_commands_with_the_tables_help() -> None:
+    for module in sorted({c.module for c in COMMANDS.values()}):
+        sub = argparse.ArgumentParser().add_subparsers()
+        importlib.import_module(module).register(sub)
+        helps = {a.dest: a.help for a in sub._choices_actions}
+        assert helps, module
+        for name, text in helps.items():
+            assert name in COMMANDS and COMMANDS[name].module == module, f"{module} registers {name}"
+            assert text == COMMANDS[name].help, name
+        assert {n for n, c in COMMANDS.items() if c.module == module} == set(helps), module
+
+
+def _modules_after(command: str | None = None) -> set[str]:
+    """The modules loaded after building the parser for ``command`` in a fresh interpreter."""
+    code = ("import sys, json; from sil_sumo.cli import build_parser; "
+            f"build_parser({command!r}); print(json.dumps(sorted(sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return set(json.loads(out.stdout))
+
+
+@pytest.mark.e2e
+def test_help_imports_no_command_module_and_learn_no_simulation() -> None:
+    loaded = _modules_after()
+    assert not {m for m in loaded if m.startswith("sil_sumo.commands.")}
+    assert not loaded & {"numpy", "pandas", "libsumo", "torch", "scipy"}
+    learn = _modules_after("learn")
+    assert "sil_sumo.commands.learn" in learn
+    assert not learn & {"pandas", "libsumo", "torch", "scipy", "sil_sumo.commands.run"}
+
+
+def test_help_lists_every_command(capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["--help"])
+    out = capsys.readouterr().out
+    assert all(name in out for name in COMMANDS)
