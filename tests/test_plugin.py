@@ -14,7 +14,10 @@ import pytest
 from sil_sumo.plugin import ARRIVED, DRIVING, SILController, VehicleNotFoundError
 from sil_sumo.plugin.attach import drive
 from sil_sumo.plugin.studies import grid_study, merge_study
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.params import PerceptionParams
 from sil_sumo.core.predicates import SECTORS
+from sil_sumo.plugin.params import ControllerParams
 from sil_sumo.sim.session import import_libsumo
 
 pytestmark = pytest.mark.e2e
@@ -228,6 +231,10 @@ def test_unknown_vehicle_and_leaving(studies: dict[str, Any]) -> None:
             SILController(conn, "no_such_car")
         while "ego" not in conn.vehicle.getIDList():
             conn.simulationStep()
+        # Parameters are checked by the same function as a scenario file's.
+        bad = ControllerParams(perception=PerceptionParams(radar_range_m=300.0))
+        with pytest.raises(SilSumoError, match="PerceptionParams.radar_range_m: must not exceed"):
+            SILController(conn, "ego", params=bad)
         ctl = SILController(conn, "ego")
         conn.vehicle.remove("ego")                 # a user's script removes it
         conn.simulationStep()

@@ -45,6 +45,8 @@ BASE = '[scenario]\nname = "x"\ndataset = "highd"\n'
     ('[perception]\nradar_range_m = true\n', "radar_range_m"),
     ('[bogus]\nx = 1\n', "bogus"),
     ('[longitudinal]\nkp = "3"\n', "kp"),
+    ('[longitudinal]\nmax_decel_mps2 = 0\n', "max_decel_mps2"),
+    ('[lateral]\nmax_lateral_speed_mps = -1\n', "max_lateral_speed_mps"),
 ])
 def test_bad_values_name_file_and_key(tmp_path, extra, needle):
     p = _write(tmp_path, BASE + extra)

@@ -260,3 +260,28 @@ def describe() -> str:
         for f in fields(obj):
             lines.append(f"  {f.name} = {getattr(obj, f.name)!r}")
     return "\n".join(lines)
+
+
+def problems(params: PerceptionParams | LongitudinalParams | LateralParams) -> list[tuple[str, str]]:
+    """(field, what is wrong) for every value of ``params`` outside its valid range; empty when valid.
+
+    The one check of these parameters: the scenario loader reports the first problem with its
+    file and section, and ``SILController`` with its own message."""
+    out: list[tuple[str, str]] = []
+    if isinstance(params, PerceptionParams):
+        for key in ("velocity_threshold_mps", "safe_distance_m", "radar_range_m", "empty_distance_m"):
+            if not getattr(params, key) > 0:
+                out.append((key, "must be > 0"))
+        if params.side_buffer_m < 0:
+            out.append(("side_buffer_m", "must be >= 0"))
+        if params.radar_range_m > params.empty_distance_m:
+            out.append(("radar_range_m", "must not exceed empty_distance_m"))
+    elif isinstance(params, LongitudinalParams):
+        for key in ("dt_s", "max_accel_mps2", "max_decel_mps2", "max_jerk_mps3"):
+            if not getattr(params, key) > 0:
+                out.append((key, "dt_s and the bounds must be > 0"))
+    elif isinstance(params, LateralParams):
+        for key in ("max_lateral_speed_mps", "max_lateral_accel_mps2"):
+            if not getattr(params, key) > 0:
+                out.append((key, "bounds must be > 0"))
+    return out

@@ -17,7 +17,7 @@ from typing import Any, get_type_hints
 
 from sil_sumo.core.schema import DIRECTIONS
 from sil_sumo.core.errors import ScenarioError
-from sil_sumo.core.params import AVParams, LateralParams, LongitudinalParams, PerceptionParams
+from sil_sumo.core.params import AVParams, LateralParams, LongitudinalParams, PerceptionParams, problems
 
 #: Folder of the shipped scenario definitions.
 SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
@@ -192,20 +192,9 @@ def _validate(s: Scenario, file: Path) -> None:
             raise bad(f"[episode] {key}", "must be >= 0")
     if not 0.0 < s.traffic.vehicle_fraction <= 1.0:
         raise bad("[traffic] vehicle_fraction", "must be in (0, 1]")
-    p = s.perception
-    for key in ("velocity_threshold_mps", "safe_distance_m", "radar_range_m", "empty_distance_m"):
-        if getattr(p, key) <= 0:
-            raise bad(f"[perception] {key}", "must be > 0")
-    if p.side_buffer_m < 0:
-        raise bad("[perception] side_buffer_m", "must be >= 0")
-    if p.radar_range_m > p.empty_distance_m:
-        raise bad("[perception] radar_range_m", "must not exceed empty_distance_m")
-    lon = s.longitudinal
-    if lon.dt_s <= 0 or lon.max_accel_mps2 <= 0 or lon.max_decel_mps2 <= 0 or lon.max_jerk_mps3 <= 0:
-        raise bad("[longitudinal]", "dt_s and the bounds must be > 0")
-    lat = s.lateral
-    if lat.max_lateral_speed_mps <= 0 or lat.max_lateral_accel_mps2 <= 0:
-        raise bad("[lateral]", "bounds must be > 0")
+    for section, group in (("perception", s.perception), ("longitudinal", s.longitudinal), ("lateral", s.lateral)):
+        for key, msg in problems(group):
+            raise bad(f"[{section}] {key}", msg)
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

@@ -49,7 +49,7 @@ from typing import Any
 
 from sil_sumo.core.decision import LK, LLC, RLC, Decision, EgoState
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.core.params import LaneEndParams
+from sil_sumo.core.params import LaneEndParams, problems
 from sil_sumo.core.perception import Perception, perceive
 from sil_sumo.core.predicates import SECTORS
 from sil_sumo.plugin.params import LANE_CHANGE_MODE, SPEED_MODE, ControllerParams
@@ -190,6 +190,9 @@ class SILController:
         elif not isinstance(params, ControllerParams):
             params = ControllerParams(perception=params.perception, longitudinal=params.longitudinal,
                                       **({"plugin": params.plugin} if hasattr(params, "plugin") else {}))
+        for group in (params.perception, params.longitudinal):
+            for key, msg in problems(group):
+                raise SilSumoError(f"SILController params: {type(group).__name__}.{key}: {msg}")
         self.params: ControllerParams = params
         rulebase = rules if isinstance(rules, RuleBase) else RuleBase.load(rules or DEFAULT_RULES)
         # One lane-end profile: SIL's lane-end fallback uses the plug-in's decel and margin, so
