@@ -9,10 +9,9 @@ and pandas are needed.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
-import pandas as pd
 
 #: m/s -> km/h.
 KMH_PER_MPS = 3.6
@@ -39,49 +38,83 @@ def _mean(v: np.ndarray) -> float | None:
     return round(float(np.mean(v)), 3) if len(v) else None
 
 
-def section_crossings(tracks: pd.DataFrame, x_section_m: float) -> pd.DataFrame:
-    """Vehicles crossing ``x = x_section_m`` in their driving direction: one row per crossing with
-    vehicle_id, direction, dataset_lane (of the row after the crossing) and time_s (linearly
-    interpolated between the two frames around the crossing)."""
-    t = tracks.sort_values(["vehicle_id", "frame"], kind="stable")
-    sgn = np.where(t["direction"].to_numpy() == "l2r", 1.0, -1.0)
-    s = t["x_m"].to_numpy(float) * sgn
+#: The track-table columns the statistics read.
+COLUMNS: tuple[str, ...] = ("vehicle_id", "frame", "time_s", "x_m", "speed_mps", "vclass", "direction",
+                            "lane_index", "dataset_lane")
+
+Columns = Mapping[str, np.ndarray]
+
+
+def columns_of(tracks: Any) -> dict[str, np.ndarray]:
+    """The ``COLUMNS`` of a track table (a DataFrame, a pyarrow Table or a mapping of arrays) as
+    numpy arrays, sorted by vehicle then frame (stable)."""
+    if hasattr(tracks, "column_names"):   # pyarrow Table: no pandas needed
+        cols = {c: tracks.column(c).to_numpy(zero_copy_only=False) for c in COLUMNS}
+    else:
+        cols = {c: np.asarray(tracks[c]) for c in COLUMNS}
+    order = np.lexsort((cols["frame"], cols["vehicle_id"].astype(str)))
+    return {c: v[order] for c, v in cols.items()}
+
+
+def _groups(key: np.ndarray) -> list[tuple[Any, np.ndarray]]:
+    """(value, row indices) per distinct value of ``key``, values sorted."""
+    values, inverse = np.unique(key, return_inverse=True)
+    order = np.argsort(inverse, kind="stable")
+    bounds = np.cumsum(np.bincount(inverse, minlength=len(values)))[:-1]
+    return list(zip(values.tolist(), np.split(order, bounds)))
+
+
+def section_crossings(t: Columns, x_section_m: float) -> dict[str, np.ndarray]:
+    """Vehicles crossing ``x = x_section_m`` in their driving direction (``t`` as ``columns_of``
+    gives it): per crossing the vehicle_id, direction, dataset_lane (of the row after the
+    crossing) and time_s (linearly interpolated between the two frames around the crossing)."""
+    sgn = np.where(t["direction"] == "l2r", 1.0, -1.0)
+    s = t["x_m"].astype(float) * sgn
     s0 = x_section_m * sgn
-    vid = t["vehicle_id"].to_numpy()
+    vid = t["vehicle_id"]
     same = np.r_[False, vid[1:] == vid[:-1]]
     prev_s = np.r_[np.nan, s[:-1]]
     hit = same & (prev_s < s0) & (s >= s0)
     idx = np.flatnonzero(hit)
-    time = t["time_s"].to_numpy(float)
+    time = t["time_s"].astype(float)
     ds = s[idx] - prev_s[idx]
     frac = np.where(ds > 0, (s0[idx] - prev_s[idx]) / np.where(ds > 0, ds, 1.0), 1.0)
     tc = time[idx - 1] + frac * (time[idx] - time[idx - 1])
-    return pd.DataFrame({"vehicle_id": vid[idx], "direction": t["direction"].to_numpy()[idx],
-                         "dataset_lane": t["dataset_lane"].to_numpy()[idx], "time_s": tc})
+    return {"vehicle_id": vid[idx], "direction": t["direction"][idx],
+            "dataset_lane": t["dataset_lane"][idx], "time_s": tc}
 
 
-def compute(tracks: pd.DataFrame, step_length_s: float, params: StatsParams | None = None) -> dict[str, Any]:
-    """All statistics of one track table (``step_length_s``: the recording's frame period, s)."""
+def _mode(values: np.ndarray) -> int:
+    """The most frequent value (the smallest of ties)."""
+    vals, counts = np.unique(values, return_counts=True)
+    return int(vals[np.argmax(counts)])
+
+
+def compute(tracks: Any, step_length_s: float, params: StatsParams | None = None) -> dict[str, Any]:
+    """All statistics of one track table (``step_length_s``: the recording's frame period, s).
+
+    ``tracks``: a DataFrame, a pyarrow Table or a mapping of column arrays (``COLUMNS``)."""
     p = params or StatsParams()
-    if len(tracks) == 0:
+    t = columns_of(tracks)
+    if len(t["frame"]) == 0:
         raise ValueError("empty track table")
-    t = tracks.sort_values(["vehicle_id", "frame"], kind="stable").reset_index(drop=True)
-    n_frames = int(t["frame"].max() - t["frame"].min()) + 1
+    frame = t["frame"].astype(np.int64)
+    n_frames = int(frame.max() - frame.min()) + 1
     duration_s = n_frames * step_length_s
-    speed_kmh = t["speed_mps"].to_numpy(float) * KMH_PER_MPS
-    veh = t.drop_duplicates("vehicle_id")
-    n_veh = int(len(veh))
+    speed_kmh = t["speed_mps"].astype(float) * KMH_PER_MPS
+    vid = t["vehicle_id"]
+    first = np.r_[True, vid[1:] != vid[:-1]]
+    n_veh = int(first.sum())
     # lane changes: changes of the dataset's lane id along each track
-    vid = t["vehicle_id"].to_numpy()
-    lane = t["dataset_lane"].to_numpy()
-    same = np.r_[False, vid[1:] == vid[:-1]]
-    changes = same & np.r_[False, lane[1:] != lane[:-1]]
-    per_frame = t.groupby("frame").size()
+    lane = t["dataset_lane"]
+    changes = ~first & np.r_[False, lane[1:] != lane[:-1]]
+    per_frame = np.bincount(frame - frame.min())
+    truck = t["vclass"] == "truck"
     out: dict[str, Any] = {
         "duration_s": round(duration_s, 3),
         "vehicles": n_veh,
-        "vehicle_frames": int(len(t)),
-        "truck_share": round(float((veh["vclass"] == "truck").mean()), 4),
+        "vehicle_frames": int(len(frame)),
+        "truck_share": round(float(truck[first].mean()), 4),
         "lane_changes": int(changes.sum()),
         "lane_changes_per_vehicle": round(float(changes.sum()) / n_veh, 4),
         "speed_mean_kmh": _mean(speed_kmh),
@@ -92,30 +125,28 @@ def compute(tracks: pd.DataFrame, step_length_s: float, params: StatsParams | No
                                "max": int(per_frame.max())},
         "directions": {},
     }
-    for d, sub in t.groupby("direction", sort=True):
-        x = sub["x_m"].to_numpy(float)
+    for d, rows in _groups(t["direction"]):
+        sub = {c: v[rows] for c, v in t.items()}
+        x = sub["x_m"].astype(float)
         lo, hi = float(x.min()), float(x.max())
         x_sec = lo + p.section_fraction * (hi - lo) if d == "l2r" else hi - p.section_fraction * (hi - lo)
         cr = section_crossings(sub, x_sec)
-        heads: list[np.ndarray] = []
-        for _, c in cr.groupby("dataset_lane"):
-            ts = np.sort(c["time_s"].to_numpy())
-            heads.append(np.diff(ts))
+        heads = [np.diff(np.sort(cr["time_s"][r])) for _, r in _groups(cr["dataset_lane"])]
         h = np.concatenate(heads) if heads else np.zeros(0)
         lanes = {}
-        for ln, g in sub.groupby("dataset_lane", sort=True):
-            v = g["speed_mps"].to_numpy(float) * KMH_PER_MPS
+        for ln, r in _groups(sub["dataset_lane"]):
+            v = sub["speed_mps"][r].astype(float) * KMH_PER_MPS
             lanes[str(int(ln))] = {
-                "lane_index": int(g["lane_index"].mode().iloc[0]),
-                "vehicle_frames": int(len(g)),
+                "lane_index": _mode(sub["lane_index"][r]),
+                "vehicle_frames": int(len(r)),
                 "speed_mean_kmh": _mean(v), "speed_p5_kmh": _pct(v, 5), "speed_p95_kmh": _pct(v, 95),
-                "truck_share_of_frames": round(float((g["vclass"] == "truck").mean()), 4)}
-        sv = sub["speed_mps"].to_numpy(float) * KMH_PER_MPS
+                "truck_share_of_frames": round(float((sub["vclass"][r] == "truck").mean()), 4)}
+        sv = sub["speed_mps"].astype(float) * KMH_PER_MPS
         out["directions"][str(d)] = {
-            "vehicles": int(sub["vehicle_id"].nunique()),
+            "vehicles": int(len(np.unique(sub["vehicle_id"]))),
             "section_x_m": round(x_sec, 2),
-            "crossings": int(len(cr)),
-            "flow_vph": round(len(cr) / duration_s * 3600.0, 1),
+            "crossings": int(len(cr["time_s"])),
+            "flow_vph": round(len(cr["time_s"]) / duration_s * 3600.0, 1),
             "speed_mean_kmh": _mean(sv),
             "slow_share": round(float((sv < p.slow_speed_kmh).mean()), 4),
             "headway_s": {"n": int(len(h)), "mean": _mean(h), "p5": _pct(h, 5), "p50": _pct(h, 50), "p95": _pct(h, 95),

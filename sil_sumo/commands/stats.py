@@ -10,7 +10,8 @@ import argparse
 import json
 from pathlib import Path
 
-from converters.scenario import read_tracks
+import pyarrow.parquet as pq
+
 from sil_sumo import traffic_stats
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
@@ -51,9 +52,7 @@ def _resolve(target: str, data_dir_arg: str | None) -> Path:
 def cmd_stats(args: argparse.Namespace) -> int:
     root = _resolve(args.target, args.data_dir)
     meta = json.loads((root / "meta.json").read_text())
-    cols = ["vehicle_id", "frame", "time_s", "x_m", "speed_mps", "vclass", "direction", "lane_index",
-            "dataset_lane"]
-    tracks = read_tracks(root / "tracks.parquet", columns=cols)
+    tracks = pq.read_table(root / "tracks.parquet", columns=list(traffic_stats.COLUMNS))
     step = float(meta.get("step_length_s") or 0.0)
     if step <= 0:
         raise SilSumoError(f"{root / 'meta.json'}: no positive step_length_s")
