@@ -30,7 +30,7 @@ def measure(policies: list[str], highd: str, ngsim: str, episodes: int, mode: st
     """Per cell (scenario, policy): mean wall s per episode over ``episodes`` per direction."""
     from sil_sumo.experiments.batch import EpisodeSpec, run_spec
     from sil_sumo.core.scenario import load_scenario
-    from sil_sumo.sources import ensure_converted
+    from sil_sumo.cache import ensure_converted
 
     cells: dict[str, dict] = {}
     for scen, pols in ((highd, policies), (ngsim, ["sil"] if ngsim and "sil" in policies else [])):

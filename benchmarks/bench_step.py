@@ -68,7 +68,7 @@ def main() -> None:
     args = ap.parse_args()
     from sil_sumo.experiments.bench import format_breakdown, run_bench
     from sil_sumo.core.scenario import load_scenario
-    from sil_sumo.sources import ensure_converted
+    from sil_sumo.cache import ensure_converted
 
     figures = []
     for name in args.scenario:

@@ -1,7 +1,7 @@
 """HighD reader and converter: ``NN_tracks.csv``, ``NN_tracksMeta.csv``, ``NN_recordingMeta.csv`` ->
 the normalised track table (``sil_sumo.core.schema``) -> a SUMO scenario folder.
 
-HighD facts used (DESIGN.md §3, checked against the dataset's tools): (x, y) is the top-left
+HighD facts used (docs/architecture.md, checked against the dataset's tools): (x, y) is the top-left
 corner of the bounding box with y growing downward; ``width`` is the extent along x (the length)
 and ``height`` the extent along y (the width); frames count from 1 at ``frameRate`` Hz;
 drivingDirection 1 = upper carriageway driving -x, 2 = lower carriageway driving +x. Lane ids

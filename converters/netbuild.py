@@ -2,7 +2,7 @@
 
 Every converter describes its road as :class:`NodeSpec` / :class:`EdgeSpec` / :class:`ConnectionSpec`
 and calls :func:`build_network`; nothing writes ``.net.xml`` by hand. The netconvert options are
-the ones measured in DESIGN.md §4 (no turnarounds, no offset normalisation so the network keeps
+the ones measured in docs/architecture.md (no turnarounds, no offset normalisation so the network keeps
 the dataset's own coordinates, 1 mm precision so lane offsets are exact).
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Iterable, Sequence
 import numpy as np
 from lxml import etree
 
-#: netconvert options every network is built with (DESIGN.md §4).
+#: netconvert options every network is built with (docs/architecture.md).
 NETCONVERT_OPTIONS: tuple[str, ...] = (
     "--no-turnarounds", "true",
     "--offset.disable-normalization", "true",

@@ -81,7 +81,7 @@ PERIOD_LEAD_S = 10 * 60
 
 @dataclass(frozen=True)
 class SmoothingParams:
-    """How noisy NGSIM positions become replayable tracks (DESIGN.md §3)."""
+    """How noisy NGSIM positions become replayable tracks (docs/architecture.md)."""
 
     #: Savitzky-Golay window over the front-centre positions, frames (1.5 s at 10 Hz).
     window_frames: int = 15

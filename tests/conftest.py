@@ -38,7 +38,7 @@ def small_highd(nets_dir) -> Path:
     path = nets_dir / "highd_test.toml"
     path.write_text(text)
     from sil_sumo.core.scenario import load_scenario
-    from sil_sumo.sources import ensure_converted
+    from sil_sumo.cache import ensure_converted
 
     ensure_converted(load_scenario(path), None, quiet=True)
     return path

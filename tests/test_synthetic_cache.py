@@ -10,7 +10,7 @@ import pytest
 
 from converters import synth_highd, synth_ngsim
 from sil_sumo.core.schema import ScenarioFiles
-from sil_sumo import sources
+from sil_sumo import cache
 from sil_sumo.core.errors import ScenarioError
 from sil_sumo.core.scenario import load_scenario
 
@@ -21,20 +21,20 @@ def _with_congestion(name: str, level: str):
 
 
 def test_key_names_generator_version_and_congestion() -> None:
-    h = sources.synthetic_source_key(load_scenario("highd_25"))
+    h = cache.synthetic_source_key(load_scenario("highd_25"))
     assert h == {"generator": "converters.synth_highd", "version": synth_highd.GENERATOR_VERSION,
                  "seed": 25, "duration_s": 1020.0, "congestion": "none",
                  "params_sha256": synth_highd.params_digest(synth_highd.SynthHighDParams())}
-    n = sources.synthetic_source_key(load_scenario("ngsim_us101"))
+    n = cache.synthetic_source_key(load_scenario("ngsim_us101"))
     assert n["version"] == synth_ngsim.GENERATOR_VERSION and n["congestion"] == "none"
-    jam = sources.synthetic_source_key(_with_congestion("highd_25", "jam"))
-    stems = {sources._synthetic_stem(k) for k in (h, jam)}
+    jam = cache.synthetic_source_key(_with_congestion("highd_25", "jam"))
+    stems = {cache._synthetic_stem(k) for k in (h, jam)}
     assert len(stems) == 2 and all(synth_highd.GENERATOR_VERSION in s for s in stems)
 
 
 #: A marker as the current generator writes it for highd_25 (the tests change one field).
 def _current() -> dict:
-    key = sources.synthetic_source_key(load_scenario("highd_25"))
+    key = cache.synthetic_source_key(load_scenario("highd_25"))
     return {k: key[k] for k in ("version", "seed", "duration_s", "congestion", "params_sha256")}
 
 
@@ -46,16 +46,16 @@ def _current() -> dict:
     ({"params_sha256": "0" * 64}, "params_sha256"),              # a parameter changed
 ])
 def test_stale_conversion_is_detected(tmp_path: Path, change: dict, why: str) -> None:
-    key = sources.synthetic_source_key(load_scenario("highd_25"))
+    key = cache.synthetic_source_key(load_scenario("highd_25"))
     files = ScenarioFiles(tmp_path / "highd_25-synthetic")
     files.root.mkdir()
     old = {k: v for k, v in {**_current(), **change}.items() if v is not None}
     files.meta.write_text(json.dumps({"source": {"synthetic_generator": old}}))
-    assert why in sources._stale_synthetic(files, key)
+    assert why in cache._stale_synthetic(files, key)
     files.meta.write_text(json.dumps({"source": {"synthetic_generator": _current()}}))
-    assert sources._stale_synthetic(files, key) == ""
+    assert cache._stale_synthetic(files, key) == ""
     files.meta.write_text(json.dumps({"synthetic_generator": _current()}))     # NGSIM's place in meta.json
-    assert sources._stale_synthetic(files, key) == ""
+    assert cache._stale_synthetic(files, key) == ""
 
 
 def test_unknown_congestion_in_scenario_is_an_error(tmp_path: Path) -> None:
@@ -72,12 +72,12 @@ def test_ensure_converted_regenerates_a_stale_conversion(tmp_path: Path, monkeyp
     sc = load_scenario("highd_25")
     sc = dataclasses.replace(sc, info=dataclasses.replace(sc.info, name="highd_stale"),
                              data=dataclasses.replace(sc.data, synthetic_duration_s=20.0))
-    files = sources.ensure_converted(sc, None, quiet=True)
+    files = cache.ensure_converted(sc, None, quiet=True)
     meta = json.loads(files.meta.read_text())
     assert meta["source"]["synthetic_generator"]["congestion"] == "none"
     meta["source"]["synthetic_generator"]["version"] = "1.0.0"          # as if made by the old generator
     files.meta.write_text(json.dumps(meta))
-    again = sources.ensure_converted(sc, None, quiet=True)
+    again = cache.ensure_converted(sc, None, quiet=True)
     assert json.loads(again.meta.read_text())["source"]["synthetic_generator"]["version"] == \
         synth_highd.GENERATOR_VERSION
     digest = synth_highd.params_digest(synth_highd.SynthHighDParams())[:8]

@@ -30,7 +30,7 @@ def models_dir(tmp_path_factory):
 @pytest.fixture(scope="module")
 def small(small_highd, models_dir):
     from sil_sumo.core.scenario import load_scenario
-    from sil_sumo.sources import ensure_converted
+    from sil_sumo.cache import ensure_converted
 
     sc = load_scenario(small_highd)
     files = ensure_converted(sc, None, quiet=True)

@@ -90,7 +90,7 @@ def _data_dir(arg: str | None) -> Path:
 
 
 def _default_out(name: str) -> Path:
-    from sil_sumo.sources import nets_root  # noqa: PLC0415
+    from sil_sumo.cache import nets_root  # noqa: PLC0415
 
     return nets_root() / name
 

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.paths import results_root
 
 MODE_CHOICES = ("replay", "reactive", "hybrid")
 
@@ -37,7 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--address", "--ray-address", dest="address", default=None,
                    help="Ray cluster address for --backend ray (default: start a local Ray instance)")
-    p.add_argument("--out", type=Path, default=Path("results/paper"), help="results folder")
+    p.add_argument("--out", type=Path, default=results_root() / "paper",
+                   help="results folder (default results/paper; $SIL_SUMO_RESULTS replaces results/)")
     p.add_argument("--data-dir", default=None, help="real dataset folder (else $SIL_SUMO_DATA, else synthetic)")
     p.add_argument("--samples", type=int, default=2,
                    help="episodes per cell (first seed) that store per-step records for the figures")

@@ -172,7 +172,7 @@ def _scenario_folder(arg: str) -> Path:
     if (path / "tracks.parquet").is_file():
         return path
     from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
+    from sil_sumo.cache import data_dir_from, ensure_converted  # noqa: PLC0415
 
     scenario = load_scenario(arg)
     return ensure_converted(scenario, data_dir_from(None)).root

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.paths import results_root
 
 DIRECTION_CHOICES = ("l2r", "r2l", "both")
 MODE_CHOICES = ("replay", "reactive", "hybrid")
@@ -36,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=1, help="worker processes (one simulation each)")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--ray-address", default=None, help="Ray cluster address for --backend ray")
-    p.add_argument("--out", type=Path, default=None, help="results folder (default results/runs/SCENARIO_POLICY_MODE)")
+    p.add_argument("--out", type=Path, default=None, help="results folder (default results/runs/SCENARIO_POLICY_MODE; $SIL_SUMO_RESULTS replaces results/)")
     p.add_argument("--data-dir", default=None, help="real dataset folder (else $SIL_SUMO_DATA, else synthetic)")
     p.add_argument("--gui", action="store_true", help="watch in sumo-gui (through traci; runs in this process)")
     p.add_argument("--fcd", action="store_true", help="write SUMO FCD output per episode into OUT/")
@@ -67,7 +68,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _prepare(args: argparse.Namespace) -> tuple[Any, Any]:
     from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
+    from sil_sumo.cache import data_dir_from, ensure_converted  # noqa: PLC0415
 
     scenario = load_scenario(args.scenario)
     data_dir = data_dir_from(args.data_dir)
@@ -80,8 +81,8 @@ SEED_RANGE: tuple[int, int] = (0, 2**31 - 1)
 
 
 def _read_meta(files: Any) -> dict[str, Any]:
-    """The scenario folder's meta.json (a corrupt one is one line, exit 2: ``sources.read_meta``)."""
-    from sil_sumo.sources import read_meta  # noqa: PLC0415
+    """The scenario folder's meta.json (a corrupt one is one line, exit 2: ``cache.read_meta``)."""
+    from sil_sumo.cache import read_meta  # noqa: PLC0415
 
     return read_meta(files)
 
@@ -126,7 +127,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_scenario_use(args, scenario, files, meta)
     directions = list(scenario.episode.directions) if args.direction == "both" else [args.direction]
     suffix = "" if args.protocol == "strict" else f"_{args.protocol}"
-    out = args.out or Path("results") / "runs" / f"{scenario.name}_{args.policy}_{args.mode}{suffix}"
+    out = args.out or results_root() / "runs" / f"{scenario.name}_{args.policy}_{args.mode}{suffix}"
     options: dict[str, Any] = {}
     if args.rules:
         options["rules"] = str(Path(args.rules).resolve())
@@ -212,7 +213,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _has_checkpoint(scenario: Any, kind: str, data_dir: str | None) -> bool:
-    from sil_sumo.sources import data_dir_from, scenario_dir  # noqa: PLC0415
+    from sil_sumo.cache import data_dir_from, scenario_dir  # noqa: PLC0415
     from sil_sumo.training.checkpoint import checkpoint_path  # noqa: PLC0415
 
     return checkpoint_path(scenario_dir(scenario, data_dir_from(data_dir)).name, kind).is_file()
@@ -221,7 +222,7 @@ def _has_checkpoint(scenario: Any, kind: str, data_dir: str | None) -> bool:
 def cmd_bench(args: argparse.Namespace) -> int:
     from sil_sumo.experiments.bench import format_breakdown, run_bench  # noqa: PLC0415
     from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
+    from sil_sumo.cache import data_dir_from, ensure_converted  # noqa: PLC0415
 
     figures = []
     for name in args.scenario:

@@ -36,7 +36,7 @@ def _resolve(target: str, data_dir_arg: str | None) -> Path:
                 raise SilSumoError(f"{path}: not a converted scenario folder (no {name})")
         return path
     from sil_sumo.core.scenario import SCENARIOS_DIR, load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
+    from sil_sumo.cache import data_dir_from, ensure_converted  # noqa: PLC0415
 
     if path.suffix != ".toml" and not (SCENARIOS_DIR / f"{target}.toml").is_file() \
             and not target.startswith("highd_"):

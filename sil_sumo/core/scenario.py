@@ -18,9 +18,10 @@ from typing import Any, get_type_hints
 from sil_sumo.core.schema import DIRECTIONS
 from sil_sumo.core.errors import ScenarioError
 from sil_sumo.core.params import AVParams, LateralParams, LongitudinalParams, PerceptionParams
+from sil_sumo.core.paths import scenarios_dir
 
-#: Folder of the shipped scenario definitions.
-SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
+#: Folder of the shipped scenario definitions (package data, see sil_sumo.core.paths).
+SCENARIOS_DIR = scenarios_dir()
 
 DATASETS = ("highd", "ngsim")
 #: Congestion levels of the synthetic stand-in recordings ([data] synthetic_congestion).

@@ -101,7 +101,7 @@ def cell_inputs(cfg: PaperConfig, checkpoints: Mapping[str, str]) -> dict[tuple[
     with other data, rules or checkpoints into the same store is refused, never mixed."""
     from sil_sumo.experiments.batch import run_inputs  # noqa: PLC0415
     from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted, read_meta  # noqa: PLC0415
+    from sil_sumo.cache import data_dir_from, ensure_converted, read_meta  # noqa: PLC0415
 
     out: dict[tuple[str, str], dict[str, Any]] = {}
     for scenario, _direction, policy in cfg.cells():
@@ -117,7 +117,7 @@ def cell_inputs(cfg: PaperConfig, checkpoints: Mapping[str, str]) -> dict[tuple[
 def scenario_sources(cfg: PaperConfig) -> dict[str, dict[str, Any]]:
     """Convert each scenario if needed (in this process, before workers start); its data source."""
     from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
+    from sil_sumo.cache import data_dir_from, ensure_converted  # noqa: PLC0415
 
     out: dict[str, dict[str, Any]] = {}
     for name in [cfg.highd] + ([cfg.ngsim] if cfg.ngsim else []):

@@ -145,7 +145,7 @@ def _tracks_for(scenario: str, manifest: Manifest | None) -> pd.DataFrame | None
         return read_tracks(ScenarioFiles(Path(src["folder"])).tracks, columns=cols)
     try:
         from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-        from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
+        from sil_sumo.cache import data_dir_from, ensure_converted  # noqa: PLC0415
 
         data_dir = manifest.config.get("data_dir") if manifest else ""
         files = ensure_converted(load_scenario(scenario), data_dir_from(data_dir or None), quiet=True)

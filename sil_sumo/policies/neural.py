@@ -66,7 +66,7 @@ def load_neural_policy(kind: str, scenario: Any, checkpoint: str | None = None, 
     """The ``kind`` policy for ``scenario`` from its checkpoint (models/<scenario folder>/<kind>.pt).
 
     Without one (and no explicit ``checkpoint``) it is trained first, with a message on stderr."""
-    from sil_sumo.sources import data_dir_from, scenario_dir  # noqa: PLC0415
+    from sil_sumo.cache import data_dir_from, scenario_dir  # noqa: PLC0415
     from sil_sumo.training.checkpoint import checkpoint_path, load_checkpoint  # noqa: PLC0415
 
     if checkpoint:

@@ -45,14 +45,15 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.paths import default_rules
 from sil_sumo.core.params import LaneEndParams, LongitudinalParams, PerceptionParams
 from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, MATCH, LK, LLC, RLC, Decision, EgoState, Policy
 from sil_sumo.logic.prolog import Literal
 from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, SAFETY_HEADS, SECTORS
 from sil_sumo.sim.controllers import phase_acceleration
 
-#: The shipped rule base, produced by ``python -m sil_sumo learn --all``.
-DEFAULT_RULES = Path(__file__).resolve().parents[2] / "rules" / "sil_rules.pl"
+#: The shipped rule base, produced by ``python -m sil_sumo learn --all`` (package data).
+DEFAULT_RULES = default_rules()
 
 #: Labels of the heads: the paper's h1–h10 (§3.2 text order), then ours h11–h18.
 LABEL: dict[str, str] = {h: f"h{i + 1}" for i, h in enumerate(ALL_HEADS)}

@@ -1,6 +1,6 @@
 """Collisions of record: exact oriented-box overlap of the AV with every vehicle, and who is at fault.
 
-SUMO without the sublane model checks collisions per lane only (DESIGN.md §4), so the metric of
+SUMO without the sublane model checks collisions per lane only (docs/architecture.md), so the metric of
 record is our own overlap test, ``overlaps``: separating-axis theorem on oriented rectangles,
 vectorised over all vehicles after a cheap pre-filter (the other's bounding circle projected on
 the AV's axes). Each AV collision is then explained by ``classify`` (rules in its docstring) as a

@@ -49,7 +49,7 @@ from sil_sumo.sim.controllers import LateralController, LongitudinalController, 
 from sil_sumo.sim.road import Carriageway, read_carriageways
 from sil_sumo.sim.session import Session
 from sil_sumo.sim.traffic import Nearby, Traffic, make_traffic, thinned
-from sil_sumo.sources import data_dir_from, ensure_converted
+from sil_sumo.cache import data_dir_from, ensure_converted
 
 AV_ID = "av"
 AV_TYPE = "av"

@@ -8,7 +8,7 @@ vehicle recorded at frame ``k + 1`` is at its recorded front-bumper position, an
 Vehicles come from the scenario's ``.rou.xml`` (``depart`` one step before their first frame);
 ``moveToXY`` on a loaded, not-yet-departed vehicle inserts it at once (measured, SUMO 1.28), and a
 vehicle SUMO does not know (e.g. skipped with ``--begin``) is added from its route-file entry.
-Replayed vehicles get speedMode 0, laneChangeMode 0 and ``setSpeed`` every step (DESIGN.md §4).
+Replayed vehicles get speedMode 0, laneChangeMode 0 and ``setSpeed`` every step (docs/architecture.md).
 ``release(id)`` hands a vehicle to SUMO's models (the hybrid mode's handover). Vehicles not in
 the recording (the AV, ``av``) are never touched; vehicles someone else removed are skipped.
 """

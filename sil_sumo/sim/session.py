@@ -1,6 +1,6 @@
 """Starting SUMO: libsumo in-process by default, sumo-gui through traci with ``gui=True``.
 
-The options are the ones measured in DESIGN.md §4: collisions are only warned about (SUMO's
+The options are the ones measured in docs/architecture.md: collisions are only warned about (SUMO's
 own teleport action misses moveToXY vehicles) with a zero min-gap factor, no teleports, and a
 fixed seed. libsumo runs one simulation per process: a second ``start`` replaces the first, so
 batches use one process per worker.
@@ -20,7 +20,7 @@ import weakref
 from pathlib import Path
 from typing import Any, Sequence
 
-#: SUMO options every session uses (see DESIGN.md §4 for why each is needed).
+#: SUMO options every session uses (see docs/architecture.md for why each is needed).
 BASE_OPTIONS: tuple[str, ...] = (
     "--collision.action", "warn",
     "--collision.mingap-factor", "0",

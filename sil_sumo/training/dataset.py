@@ -23,6 +23,7 @@ from typing import Any, Callable
 import numpy as np
 import pandas as pd
 
+from sil_sumo.core import paths
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.core.params import PerceptionParams
 from sil_sumo.core.perception import (FEATURE_NAMES, FEATURE_NAMES_WITH_SPEEDS, Ego, FeatureScale,
@@ -50,8 +51,8 @@ class ExtractionParams:
 
 
 def models_root() -> Path:
-    """Where checkpoints and extracted datasets go: ``$SIL_SUMO_MODELS`` or the repository's models/."""
-    return Path(os.environ.get("SIL_SUMO_MODELS") or Path(__file__).resolve().parents[2] / "models")
+    """Where checkpoints and extracted datasets go (``$SIL_SUMO_MODELS``, ...: sil_sumo.core.paths)."""
+    return paths.models_root()
 
 
 def file_sha256(path: Path) -> str:

@@ -43,7 +43,7 @@ def train_baseline(kind: str, scenario: str, data_dir: str | None = None, *, see
                    quiet: bool = False) -> tuple[Path, dict[str, Any]]:
     """Train ``kind`` ('dnnil', 'bcmdn', 'gail') on ``scenario``; (checkpoint path, summary)."""
     from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sources import data_dir_from, ensure_converted  # noqa: PLC0415
+    from sil_sumo.cache import data_dir_from, ensure_converted  # noqa: PLC0415
 
     if kind not in KINDS:
         raise SilSumoError(f"unknown baseline {kind!r} (known: {', '.join(KINDS)})")

@@ -1,10 +1,12 @@
-"""Where a scenario's traffic comes from: the user's real dataset, or a synthetic stand-in.
+"""The converted-scenario cache: locating a scenario's SUMO files and filling them on first use.
 
-Real data: ``--data-dir DIR`` or the ``SIL_SUMO_DATA`` environment variable (the HighD ``data``
-folder holding ``NN_tracks.csv`` ...; for NGSIM the folder holding the US-101 files, or a file).
-Without either, a seeded synthetic recording in the dataset's exact file format is generated and
-used instead, and everything says so ("synthetic"). A scenario whose SUMO files are missing is
-converted on first use into ``sumo_nets/<name>/`` (real) or ``sumo_nets/<name>-synthetic/``.
+The traffic comes from the user's real dataset or a synthetic stand-in. Real data: ``--data-dir
+DIR`` or the ``SIL_SUMO_DATA`` environment variable (the HighD ``data`` folder holding
+``NN_tracks.csv`` ...; for NGSIM the folder holding the US-101 files, or a file). Without either, a
+seeded synthetic recording in the dataset's exact file format is generated and used instead, and
+everything says so ("synthetic"). A scenario whose SUMO files are missing is converted on first use
+into ``<nets>/<name>/`` (real) or ``<nets>/<name>-synthetic/``, where ``<nets>`` is
+``sil_sumo.core.paths.nets_root()`` (``$SIL_SUMO_NETS``, ...; see docs/install.md).
 """
 from __future__ import annotations
 
@@ -13,19 +15,17 @@ import logging
 import os
 from pathlib import Path
 
+from sil_sumo.core import paths
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import Scenario
 
 log = logging.getLogger("sil_sumo")
 
-#: Default root of the generated networks/demand (a cache; override with SIL_SUMO_NETS).
-DEFAULT_SUMO_NETS = Path(__file__).resolve().parents[1] / "sumo_nets"
-
 
 def nets_root() -> Path:
-    """Where converted scenarios are cached: ``$SIL_SUMO_NETS`` or the repository's sumo_nets/."""
-    return Path(os.environ.get("SIL_SUMO_NETS") or DEFAULT_SUMO_NETS)
+    """Where converted scenarios are cached (``$SIL_SUMO_NETS``, ...: sil_sumo.core.paths)."""
+    return paths.nets_root()
 
 DATA_ENV = "SIL_SUMO_DATA"
 
