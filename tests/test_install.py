@@ -6,10 +6,12 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import site
 import subprocess
 import sys
 import venv
 import zipfile
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -24,6 +26,34 @@ BUILD_INPUTS = ("pyproject.toml", "README.md", "sil_sumo", "converters", "scenar
 COMMAND = ("-m", "sil_sumo", "run", "--scenario", "highd_25", "--policy", "sil", "--episodes", "1")
 
 
+def _offline_build() -> list[str]:
+    """pip options that build with this environment's setuptools, without downloads, when it can
+    (>= 70.1, or >= 64 with ``wheel``); else none: pip fetches the build backend from PyPI."""
+    def ver(name: str) -> tuple[int, ...]:
+        try:
+            return tuple(int(x) for x in metadata.version(name).split(".")[:2] if x.isdigit())
+        except metadata.PackageNotFoundError:
+            return ()
+    setuptools = ver("setuptools")
+    ok = setuptools >= (70, 1) or (setuptools >= (64,) and ver("wheel") != ())
+    return ["--no-build-isolation", "--no-index"] if ok else []
+
+
+def _make_venv(env_dir: Path) -> Path:
+    """A fresh venv that sees this environment's packages (libsumo, torch, pip ...) but holds none
+    of its own; returns its python. --system-site-packages shows the base interpreter's packages;
+    when the tests run inside a venv, a .pth adds that venv's site folders too."""
+    venv.create(env_dir, system_site_packages=True, with_pip=False)
+    python = env_dir / "bin" / "python"
+    if sys.prefix != sys.base_prefix:
+        purelib = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+                                 check=True, capture_output=True, text=True).stdout.strip()
+        dirs = [d for d in site.getsitepackages() if Path(d).is_dir()]
+        (Path(purelib) / "_outer_env.pth").write_text(
+            f"import site, sys; [site.addsitedir(d) for d in {dirs!r} if d not in sys.path]\n")
+    return python
+
+
 def _build_wheel(tmp_path: Path) -> Path:
     """The wheel of a copy of the checkout (no downloads: no build isolation, no index)."""
     src = tmp_path / "src"
@@ -35,8 +65,8 @@ def _build_wheel(tmp_path: Path) -> Path:
         else:
             shutil.copy2(ROOT / name, src / name)
     dist = tmp_path / "dist"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
-                    "-q", "-w", str(dist), str(src)], check=True, capture_output=True, text=True)
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", *_offline_build(), "-q", "-w", str(dist),
+                    str(src)], check=True, capture_output=True, text=True)
     (wheel,) = dist.glob("sil_sumo-*.whl")
     return wheel
 
@@ -56,8 +86,7 @@ def test_wheel_in_a_fresh_venv_runs_the_main_command_from_another_folder(tmp_pat
     assert {"sil_sumo/_data/scenarios/highd_25.toml", "sil_sumo/_data/rules/sil_rules.pl"} <= names
     # The venv sees the system's packages (libsumo, torch, ...) and pip; only the wheel is new.
     env_dir = tmp_path / "venv"
-    venv.create(env_dir, system_site_packages=True, with_pip=False)
-    python = env_dir / "bin" / "python"
+    python = _make_venv(env_dir)
     subprocess.run([str(python), "-m", "pip", "install", "--no-deps", "--no-index", "-q", str(wheel)],
                    check=True, capture_output=True, text=True)
     work = tmp_path / "elsewhere"
