@@ -60,7 +60,7 @@ def default_rules() -> Path:
 def checkout_root() -> Path | None:
     """The repository root when the package is imported from a source checkout, else None."""
     root = Path(__file__).resolve().parents[2]
-    if (root / "pyproject.toml").is_file() and (root / "scenarios").is_dir() and (root / NETS_NAME).is_dir():
+    if (root / "pyproject.toml").is_file() and (root / "scenarios").is_dir() and (root / "rules").is_dir():
         return root
     return None
 
