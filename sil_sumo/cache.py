@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import sys
 from pathlib import Path
 
 from sil_sumo.core import paths
@@ -46,7 +47,7 @@ def scenario_dir(scenario: Scenario, data_dir: Path | None) -> Path:
 
 
 def _validate(files: ScenarioFiles) -> dict:
-    from sil_sumo.sim.replay import check_replay  # noqa: PLC0415
+    from sil_sumo.sim.replay import check_replay  # lazy: pandas, libsumo (0.5 s)
 
     return check_replay(files.root)
 
@@ -57,11 +58,11 @@ def synthetic_source_key(scenario: Scenario) -> dict:
     scenario's meta.json, so a recording or conversion made by another generator is never reused."""
     congestion = scenario.data.synthetic_congestion
     if scenario.info.dataset == "highd":
-        from converters import synth_highd as gen  # noqa: PLC0415
+        from converters import synth_highd as gen  # lazy: pandas, libsumo (0.5 s)
 
         digest = gen.params_digest(gen.params_for(congestion))
     elif scenario.info.dataset == "ngsim":
-        from converters import synth_ngsim as gen  # noqa: PLC0415
+        from converters import synth_ngsim as gen  # lazy: pandas, libsumo (0.5 s)
 
         digest = gen.params_digest(gen.period_params(scenario.info.period, congestion))
     else:
@@ -124,10 +125,10 @@ def ensure_converted(scenario: Scenario, data_dir: Path | None, quiet: bool = Fa
         _say(quiet, f"{out} was converted from another synthetic recording ({why}): reconverting")
     nets_root().mkdir(parents=True, exist_ok=True)
     if scenario.info.dataset == "highd":
-        from converters import highd  # noqa: PLC0415
+        from converters import highd  # lazy: pandas, libsumo (0.5 s)
 
         if data_dir is None:
-            from converters import synth_highd  # noqa: PLC0415
+            from converters import synth_highd  # lazy: pandas, libsumo (0.5 s)
 
             src = nets_root() / "_synthetic" / f"highd_{scenario.info.recording:02d}_{_synthetic_stem(key)}"
             if not (src / f"{scenario.info.recording:02d}_tracks.csv").exists():
@@ -144,10 +145,10 @@ def ensure_converted(scenario: Scenario, data_dir: Path | None, quiet: bool = Fa
         _say(quiet, f"converting HighD recording {scenario.info.recording:02d} from {data} into {out}")
         return highd.convert(data, scenario.info.recording, out, validate=_validate)
     if scenario.info.dataset == "ngsim":
-        from converters import ngsim  # noqa: PLC0415
+        from converters import ngsim  # lazy: pandas, libsumo (0.5 s)
 
         if data_dir is None:
-            from converters import synth_ngsim  # noqa: PLC0415
+            from converters import synth_ngsim  # lazy: pandas, libsumo (0.5 s)
 
             src = nets_root() / "_synthetic" / f"us101_{_synthetic_stem(key)}.txt"
             if not src.exists():
@@ -169,6 +170,4 @@ def ensure_converted(scenario: Scenario, data_dir: Path | None, quiet: bool = Fa
 def _say(quiet: bool, msg: str) -> None:
     log.info(msg)
     if not quiet:
-        import sys  # noqa: PLC0415
-
         print(msg, file=sys.stderr)
