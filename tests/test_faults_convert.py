@@ -3,7 +3,6 @@ converter did not write; bad cells and bad scenario files give one line and exit
 from __future__ import annotations
 
 import os
-import shutil
 from pathlib import Path
 
 import pandas as pd

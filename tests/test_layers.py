@@ -18,16 +18,18 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS: tuple[tuple[int, tuple[str, ...]], ...] = (
     (0, ("sil_sumo.core",)),
     (1, ("converters", "sil_sumo.logic", "sil_sumo.metrics")),
-    (2, ("sil_sumo.sim", "sil_sumo.sources", "sil_sumo.cache", "sil_sumo.traffic_stats")),
+    (2, ("sil_sumo.sim", "sil_sumo.cache", "sil_sumo.cache", "sil_sumo.traffic_stats")),
     (3, ("sil_sumo.policies",)),
     (4, ("sil_sumo.episode",)),
     (5, ("sil_sumo.envs", "sil_sumo.training", "sil_sumo.plugin")),
     (6, ("sil_sumo.experiments",)),
     (7, ("sil_sumo.commands", "sil_sumo.cli", "sil_sumo.__main__", "sil_sumo")),
 )
-#: Dependencies imported inside functions, each for the reason its comment gives: they cost
-#: 0.2-2 s to import and most commands never use them.
-LAZY: frozenset[str] = frozenset({"torch", "ray", "matplotlib", "scipy", "traci"})
+#: Dependencies that may be imported inside functions, each for the reason its comment gives:
+#: they cost 0.2-2 s to import (measured with ``python -X importtime``: torch 1.8 s, scipy.signal
+#: 2.1 s, matplotlib.pyplot 0.5 s, pandas 0.25-0.45 s, libsumo 0.3 s, traci 0.17 s) and the
+#: fast commands (``--help``, ``learn``, ``stats``, ``explain``) must not pay for them.
+LAZY: frozenset[str] = frozenset({"torch", "ray", "matplotlib", "scipy", "traci", "pandas", "libsumo"})
 
 
 def _modules() -> dict[str, Path]:

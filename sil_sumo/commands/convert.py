@@ -25,7 +25,7 @@ from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.sim.replay import check_replay, format_figures
-from sil_sumo.sources import nets_root
+from sil_sumo.cache import nets_root
 
 
 def register(sub: argparse._SubParsersAction) -> None:

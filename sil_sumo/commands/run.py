@@ -11,6 +11,7 @@ from tqdm import tqdm
 
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.paths import results_root
 from sil_sumo.core.names import NEURAL_POLICIES, PROTOCOLS, TRAFFIC_MODES
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.schema import DIRECTIONS, ScenarioFiles
@@ -29,7 +30,7 @@ from sil_sumo.metrics import EpisodeResult, aggregate, format_table
 from sil_sumo.policies import make_policy, policy_names
 from sil_sumo.policies.neural import default_checkpoint
 from sil_sumo.sim.episode import run_episode, start_window_note
-from sil_sumo.sources import data_dir_from, ensure_converted, read_meta
+from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
 
 DIRECTION_CHOICES = (*DIRECTIONS, "both")
 
@@ -54,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=1, help="worker processes (one simulation each)")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--ray-address", default=None, help="Ray cluster address for --backend ray")
-    p.add_argument("--out", type=Path, default=None, help="results folder (default results/runs/SCENARIO_POLICY_MODE)")
+    p.add_argument("--out", type=Path, default=None, help="results folder (default results/runs/SCENARIO_POLICY_MODE; $SIL_SUMO_RESULTS replaces results/)")
     p.add_argument("--data-dir", default=None, help="real dataset folder (else $SIL_SUMO_DATA, else synthetic)")
     p.add_argument("--gui", action="store_true", help="watch in sumo-gui (through traci; runs in this process)")
     p.add_argument("--fcd", action="store_true", help="write SUMO FCD output per episode into OUT/")
@@ -95,7 +96,7 @@ SEED_RANGE: tuple[int, int] = (0, 2**31 - 1)
 
 
 def _read_meta(files: ScenarioFiles) -> dict[str, Any]:
-    """The scenario folder's meta.json (a corrupt one is one line, exit 2: ``sources.read_meta``)."""
+    """The scenario folder's meta.json (a corrupt one is one line, exit 2: ``cache.read_meta``)."""
     return read_meta(files)
 
 
@@ -136,7 +137,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_scenario_use(args, scenario, files, meta)
     directions = list(scenario.episode.directions) if args.direction == "both" else [args.direction]
     suffix = "" if args.protocol == "strict" else f"_{args.protocol}"
-    out = args.out or Path("results") / "runs" / f"{scenario.name}_{args.policy}_{args.mode}{suffix}"
+    out = args.out or results_root() / "runs" / f"{scenario.name}_{args.policy}_{args.mode}{suffix}"
     options: dict[str, Any] = {}
     if args.rules:
         options["rules"] = str(Path(args.rules).resolve())

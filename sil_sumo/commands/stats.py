@@ -16,7 +16,7 @@ from sil_sumo import traffic_stats
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import SCENARIOS_DIR, load_scenario
-from sil_sumo.sources import data_dir_from, ensure_converted
+from sil_sumo.cache import data_dir_from, ensure_converted
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -25,7 +25,7 @@ from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.experiments.batch import ResultStore, execute, run_inputs
 from sil_sumo.policies import REGISTRY, make_policy
 from sil_sumo.sim.episode import PROTOCOLS, start_window_note
-from sil_sumo.sources import data_dir_from, ensure_converted, read_meta
+from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
 
 #: The paper's policies (Table 'tabresults'), traffic modes and scenarios.
 MANIFEST_FILE = "experiment.json"

@@ -24,7 +24,7 @@ from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale, Perception
 from sil_sumo.core.scenario import Scenario
 from sil_sumo.policies.numpy_nets import export
 from sil_sumo.policies.reference import paper_phase, phase_decision
-from sil_sumo.sources import data_dir_from, scenario_dir
+from sil_sumo.cache import data_dir_from, scenario_dir
 
 
 class NeuralPolicy(Policy):
