@@ -172,3 +172,22 @@ def _say(quiet: bool, msg: str) -> None:
         import sys  # noqa: PLC0415
 
         print(msg, file=sys.stderr)
+
+
+def find_converted(scenario: Scenario, data_dir: Path | None) -> ScenarioFiles:
+    """The scenario's converted SUMO files, never converting: a clear error, saying which command
+    makes them, when they are missing or (synthetic data) made from another recording."""
+    out = scenario_dir(scenario, data_dir)
+    files = ScenarioFiles(out)
+    how = (f"convert it first: `python -m sil_sumo convert {scenario.info.dataset} --data-dir {data_dir}`"
+           if data_dir is not None else
+           f"the commands that run episodes (run, bench, experiment, train) convert it first, e.g. "
+           f"`python -m sil_sumo run --scenario {scenario.source or scenario.name} --episodes 1`")
+    if not files.exists():
+        raise SilSumoError(f"{scenario.name}: no converted scenario in {out}; {how}")
+    if data_dir is None:
+        why = _stale_synthetic(files, synthetic_source_key(scenario))
+        if why:
+            raise SilSumoError(f"{scenario.name}: {out} was converted from another synthetic recording "
+                               f"({why}); {how}")
+    return files

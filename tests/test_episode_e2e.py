@@ -7,7 +7,7 @@ import pytest
 
 from sil_sumo.experiments.batch import EpisodeSpec, ResultStore, execute, plan
 from sil_sumo.core.decision import BRAKE, CATCH_UP, LK, Decision, Policy
-from sil_sumo.sim.episode import Episode, World, run_episode
+from sil_sumo.episode.episode import Episode, World, run_episode
 
 pytestmark = pytest.mark.e2e
 

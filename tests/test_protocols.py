@@ -15,7 +15,8 @@ from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.core.params import LongitudinalParams, PaperProtocolParams, RegimeParams
 from sil_sumo.core.decision import CATCH_UP, LK, Decision, Policy
 from sil_sumo.sim import collision
-from sil_sumo.sim.episode import Episode, World, start_regime
+from sil_sumo.episode.entry import start_regime
+from sil_sumo.episode.episode import Episode, World
 from sil_sumo.sim.replay import ReplaySchedule
 from sil_sumo.sim.traffic import TrafficData
 
@@ -157,7 +158,7 @@ def test_start_regime_rule(small_highd):
 
 def test_a_recording_too_short_for_the_start_window_says_so_in_one_line(small_highd):
     from sil_sumo.core.scenario import load_scenario
-    from sil_sumo.sim.episode import start_window_note
+    from sil_sumo.episode.protocol import start_window_note
 
     sc = load_scenario(small_highd)                      # earliest start 20 s, time limit 40 s
     assert start_window_note(sc, 150.0) == ""

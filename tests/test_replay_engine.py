@@ -12,7 +12,7 @@ from converters import highd
 from converters.scenario import read_step_length, read_tracks
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.sim.replay import (DEFAULT_LANE_CHANGE_MODE, DEFAULT_SPEED_MODE, ReplaySchedule,
-                                 ReplayTraffic, check_replay)
+                                 ReplayEngine, check_replay)
 from sil_sumo.sim.session import Session
 from test_highd_data import write_small
 
@@ -51,7 +51,7 @@ def test_alignment_and_track_end(scenario: ScenarioFiles) -> None:
     session, sched = _session(scenario)
     try:
         conn = session.conn
-        traffic = ReplayTraffic(conn, sched)
+        traffic = ReplayEngine(conn, sched)
         for step in range(sched.last_step + 1):
             traffic.advance(step)
             conn.simulationStep()
@@ -75,7 +75,7 @@ def test_release_foreign_and_removed(scenario: ScenarioFiles) -> None:
     session, sched = _session(scenario)
     try:
         conn = session.conn
-        traffic = ReplayTraffic(conn, sched)
+        traffic = ReplayEngine(conn, sched)
         for step in range(30):
             traffic.advance(step)
             conn.simulationStep()
@@ -139,7 +139,7 @@ def test_start_mid_recording_with_begin(scenario: ScenarioFiles) -> None:
     session = Session(scenario.sumocfg, step, seed=0, extra=("--begin", f"{k0 * step:.2f}"))
     try:
         conn = session.conn
-        traffic = ReplayTraffic(conn, sched)
+        traffic = ReplayEngine(conn, sched)
         for vid in sched.ids_at(k0 + 1):
             if sched.first_frame[sched.vehicle_ids.index(vid)] <= k0:
                 traffic._enter(vid)
@@ -188,7 +188,7 @@ def test_skipped_steps_still_remove_ended_tracks(scenario: ScenarioFiles) -> Non
     session, sched = _session(scenario)
     try:
         conn = session.conn
-        traffic = ReplayTraffic(conn, sched)
+        traffic = ReplayEngine(conn, sched)
         for step in range(0, 60):
             traffic.advance(step)
             conn.simulationStep()
@@ -211,7 +211,7 @@ def test_mid_recording_start_without_explicit_enter(scenario: ScenarioFiles) -> 
     session = Session(scenario.sumocfg, step, seed=0, extra=("--begin", f"{k0 * step:.2f}"))
     try:
         conn = session.conn
-        traffic = ReplayTraffic(conn, sched)
+        traffic = ReplayEngine(conn, sched)
         for k in range(k0, k0 + 5):
             traffic.advance(k)
             conn.simulationStep()

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.sim.episode import run_episode
+from sil_sumo.episode.episode import run_episode
 
 pytestmark = pytest.mark.e2e
 

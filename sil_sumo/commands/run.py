@@ -144,7 +144,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                  record_dir=str(out.resolve()) if (args.fcd or args.explain) else "",
                  fcd=args.fcd, explain=args.explain, protocol=args.protocol,
                  inputs=tuple(sorted(inputs.items())))
-    from sil_sumo.sim.episode import start_window_note  # noqa: PLC0415
+    from sil_sumo.episode.protocol import start_window_note  # noqa: PLC0415
 
     note = start_window_note(scenario, float(meta.get("duration_s", float("inf"))), args.protocol)
     if note:
@@ -161,7 +161,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"{scenario.name}: {label}; {len(specs)} episodes ({len(specs) - len(todo)} already done) "
           f"-> {store.path}", file=sys.stderr)
     if args.gui:
-        from sil_sumo.sim.episode import run_episode  # noqa: PLC0415
+        from sil_sumo.episode.episode import run_episode  # noqa: PLC0415
 
         for spec in todo:
             store.append(run_episode(spec, gui=True), spec_inputs(spec))

@@ -1,6 +1,6 @@
 """``sil_sumo/HighwayReplay-v0``: the AV among recorded traffic in libsumo as a Gymnasium env.
 
-Built on the simulation's step-wise API (``sil_sumo.sim.episode.Episode``: start/act/observe),
+Built on the simulation's step-wise API (``sil_sumo.episode.episode.Episode``: start/act/observe),
 so an agent here drives exactly as a policy does under ``python -m sil_sumo run``.
 
 * Observation: the DNNIL state, ``Perception.features()`` (``FEATURE_NAMES``, 17 float32 in
@@ -82,7 +82,7 @@ class HighwayReplayEnv(gym.Env):
             raise ValueError(f"mode must be replay, reactive or hybrid, not {c.mode!r}")
         if c.frames_per_action < 1:
             raise ValueError("frames_per_action must be >= 1")
-        from sil_sumo.sim.episode import World  # noqa: PLC0415
+        from sil_sumo.episode.episode import World  # noqa: PLC0415
 
         self.world = World.get(c.scenario, c.data_dir)
         sc = self.world.scenario
@@ -111,7 +111,7 @@ class HighwayReplayEnv(gym.Env):
             self._seed, self._episode_index = int(seed), 0
         else:
             self._episode_index += 1
-        from sil_sumo.sim.episode import Episode  # noqa: PLC0415
+        from sil_sumo.episode.episode import Episode  # noqa: PLC0415
 
         c = self.config
         # A start may find its recorded window ending early (data_end at once): draw the next one.

@@ -312,7 +312,7 @@ class ResultStore:
 
 
 def _run_episode(spec: EpisodeSpec) -> EpisodeResult:
-    from sil_sumo.sim.episode import run_episode  # noqa: PLC0415
+    from sil_sumo.episode.episode import run_episode  # noqa: PLC0415
 
     return run_episode(spec)
 

@@ -1,6 +1,6 @@
 """The step-time benchmark behind ``python -m sil_sumo bench`` (issue: full loop <= 1.3x bare replay).
 
-(a) bare replay: the recorded traffic alone, ``ReplayTraffic.advance`` + ``simulationStep``;
+(a) bare replay: the recorded traffic alone, ``ReplayEngine.advance`` + ``simulationStep``;
 (b) the full loop: the same traffic with the AV, perception, policy and controls (``Episode``).
 Each episode is followed by bare replay of the same recording window for the same number of
 steps, in the same process, so the ratio compares like with like; the figures are ms per
@@ -16,15 +16,15 @@ from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.policies import make_policy
 from sil_sumo.core.scenario import Scenario
-from sil_sumo.sim.episode import Episode, World
+from sil_sumo.episode.episode import Episode, World
 
 
 def bare_replay_ms_per_step(world: World, t0_s: float, steps: int) -> float:
     """ms per step of replaying the recorded traffic with no AV."""
-    from sil_sumo.sim.traffic import Traffic  # noqa: PLC0415
+    from sil_sumo.sim.traffic import ReplayTraffic  # noqa: PLC0415
 
     conn = world.start(seed=0, begin_s=t0_s, extra=[])
-    traffic = Traffic(world.traffic_data, conn, world.dropped)   # the same thinned set as the episodes
+    traffic = ReplayTraffic(world.traffic_data, conn, world.dropped)   # the same thinned set as the episodes
     k = traffic.begin(conn, t0_s)
     last = world.traffic_data.schedule.last_step
     n = min(steps, last - k - 1)
@@ -72,7 +72,7 @@ def stage_breakdown(world: World, spec: EpisodeSpec, policy: Any) -> tuple[dict[
     the box overlap test, the metrics/trace records); 'other' is the rest of the loop. The
     wrappers cost ~0.3 µs per call, which is why this is a separate pass from the timed one."""
     from sil_sumo.sim import collision as collision_mod  # noqa: PLC0415
-    from sil_sumo.sim import episode as episode_mod  # noqa: PLC0415
+    from sil_sumo.episode import episode as episode_mod  # noqa: PLC0415
 
     acc = dict.fromkeys(STAGES, 0.0)
     ep = Episode(world, spec, policy)
@@ -82,8 +82,8 @@ def stage_breakdown(world: World, spec: EpisodeSpec, policy: Any) -> tuple[dict[
              (traffic, "nearby", "neighbour_gather"), (episode_mod, "perceive", "perception"),
              (policy, "decide", "decision"), (ep.lon, "step", "controls"), (ep.lat, "step", "controls"),
              (ep, "_push", "controls"), (collision_mod, "overlaps", "collision_check"),
-             (ep, "_metrics_step", "recording"), (ep, "_keep_trace", "recording"),
-             (ep, "_track_front", "recording")]
+             (episode_mod, "measure", "recording"), (ep.recorder, "keep", "recording"),
+             (ep.monitor, "track_front", "recording")]
     t0 = time.perf_counter()
     with _all(wraps, acc):
         while obs is not None:

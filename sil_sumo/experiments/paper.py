@@ -254,7 +254,8 @@ def run_experiment(cfg: PaperConfig, out: str | Path, workers: int = 1, backend:
     store.lock(command or None)
     sources = scenario_sources(cfg)
     from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.sim.episode import PROTOCOLS, start_window_note  # noqa: PLC0415
+    from sil_sumo.core.names import PROTOCOLS  # noqa: PLC0415
+    from sil_sumo.episode.protocol import start_window_note  # noqa: PLC0415
 
     bad = [p for p in cfg.protocols if p not in PROTOCOLS]
     if bad or not cfg.protocols:

@@ -1,7 +1,7 @@
 """Replay of recorded traffic in SUMO: every recorded vehicle exactly at its recorded place.
 
 Frame convention (``sil_sumo.core.schema``): frame ``f`` is the state after ``f`` simulation steps,
-at simulation time ``f * step_length_s``. ``ReplayTraffic.advance(k)`` is called right before the
+at simulation time ``f * step_length_s``. ``ReplayEngine.advance(k)`` is called right before the
 ``simulationStep()`` that takes the simulation from step ``k`` to ``k + 1``; after that step every
 vehicle recorded at frame ``k + 1`` is at its recorded front-bumper position, angle, lane and speed.
 
@@ -135,7 +135,7 @@ def _read_routes(path: Path) -> dict[str, tuple[str, str, dict[str, str]]]:
     return out
 
 
-class ReplayTraffic:
+class ReplayEngine:
     """Moves the recorded vehicles each step; ``release`` hands one over to SUMO's models."""
 
     def __init__(self, conn: Any, schedule: ReplaySchedule) -> None:
@@ -322,7 +322,7 @@ def check_replay(scenario_dir: Path, position_bound_m: float | None = None,
     session = Session(files.sumocfg, step_length, seed=0)
     conn = session.conn
     try:
-        traffic = ReplayTraffic(conn, sched)
+        traffic = ReplayEngine(conn, sched)
         v = conn.vehicle
         lengths: dict[str, float] = {}
         rad = math.pi / 180.0

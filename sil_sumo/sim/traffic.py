@@ -1,12 +1,12 @@
 """The three traffic modes around the AV: ``replay``, ``reactive`` and ``hybrid``.
 
-- ``replay`` (the paper's, non-reactive): every recorded vehicle follows its track exactly
-  (``sil_sumo.sim.replay.ReplayTraffic``); nobody reacts to the AV.
-- ``reactive``: every vehicle enters at its recorded state (position, lane, speed) and is then
+- ``replay`` (the paper's, non-reactive, ``ReplayTraffic``): every recorded vehicle follows its
+  track exactly (moved by ``sil_sumo.sim.replay.ReplayEngine``); nobody reacts to the AV.
+- ``reactive`` (``ReactiveTraffic``): every vehicle enters at its recorded state (position, lane, speed) and is then
   driven by SUMO's IDM car-following and LC2013 lane-change models. Its desired speed is its own
   mean recorded speed (the route file's per-vehicle ``speedFactor`` = mean speed / speed limit),
   its lane is the recorded departure lane; LC2013 then changes lanes as its own strategy says.
-- ``hybrid``: replay until a vehicle would interfere with the AV — the AV is its leader (same
+- ``hybrid`` (``HybridTraffic``): replay until a vehicle would interfere with the AV — the AV is its leader (same
   lane, or the lane the AV is changing into) at a gap below the vehicle's IDM desired gap
   s* = s0 + max(0, v T + v (v - v_AV) / (2 sqrt(a b))) — then SUMO's models drive it for the rest
   of its life (the pattern of NGSIM-env and SMARTS bubbles). Handovers are counted.
@@ -25,9 +25,8 @@ from typing import Any
 import numpy as np
 
 from sil_sumo.core.schema import ScenarioFiles
-from sil_sumo.sim.replay import ReplaySchedule, ReplayTraffic
-
-AV_ID = "av"
+from sil_sumo.core.names import AV_ID, TRAFFIC_MODES
+from sil_sumo.sim.replay import ReplayEngine, ReplaySchedule
 
 #: SUMO's IDM defaults (SUMO 1.28 vType defaults for passenger cars): used for s* in hybrid mode.
 IDM_MIN_GAP_M = 2.5
@@ -142,8 +141,9 @@ def pd_series(values: np.ndarray, index: Any) -> Any:
     return pd.Series(values, index=index)
 
 
-class Traffic:
-    """Base: replays recorded traffic; subclasses hand vehicles to SUMO's models."""
+class ReplayTraffic:
+    """The replay mode: every recorded vehicle on its track; the other modes derive from it and
+    hand vehicles to SUMO's models."""
 
     mode = "replay"
 
@@ -154,7 +154,7 @@ class Traffic:
     def __init__(self, data: TrafficData, conn: Any, dropped: frozenset[str] = frozenset()) -> None:
         self.data = data
         self.conn = conn
-        self.replay = ReplayTraffic(conn, data.schedule)
+        self.replay = ReplayEngine(conn, data.schedule)
         #: Recorded vehicles left off the road altogether (scenario [traffic] vehicle_fraction).
         self.dropped = dropped
         if dropped:
@@ -306,7 +306,7 @@ class Traffic:
         self._subscribed = True
 
 
-class ReactiveTraffic(Traffic):
+class ReactiveTraffic(ReplayTraffic):
     """Every vehicle enters at its recorded state; SUMO's IDM + LC2013 drive it from then on."""
 
     mode = "reactive"
@@ -333,7 +333,7 @@ class ReactiveTraffic(Traffic):
         return self._nearby_sumo(conn, x, y, radius_m, None, around_av)
 
 
-class HybridTraffic(Traffic):
+class HybridTraffic(ReplayTraffic):
     """Replay until a vehicle would interfere with the AV, then SUMO's models drive it.
 
     A replayed vehicle is handed over when (a) the AV is its leader — it is in the AV's lane or
@@ -409,7 +409,9 @@ def _concat(a: Nearby, b: Nearby) -> Nearby:
                   replayed=np.concatenate([a.replayed, b.replayed]))
 
 
-MODES: dict[str, type[Traffic]] = {"replay": Traffic, "reactive": ReactiveTraffic, "hybrid": HybridTraffic}
+#: The traffic class of each mode (``sil_sumo.core.names.TRAFFIC_MODES``).
+MODES: dict[str, type[ReplayTraffic]] = {"replay": ReplayTraffic, "reactive": ReactiveTraffic, "hybrid": HybridTraffic}
+assert tuple(MODES) == TRAFFIC_MODES
 
 
 def thinned(data: TrafficData, fraction: float, seed: int) -> frozenset[str]:
@@ -422,9 +424,9 @@ def thinned(data: TrafficData, fraction: float, seed: int) -> frozenset[str]:
     return frozenset(v for v, k in zip(ids, keep) if not k)
 
 
-def make_traffic(mode: str, data: TrafficData, conn: Any, dropped: frozenset[str] = frozenset()) -> Traffic:
+def make_traffic(mode: str, data: TrafficData, conn: Any, dropped: frozenset[str] = frozenset()) -> ReplayTraffic:
     if mode not in MODES:
         from sil_sumo.core.errors import SilSumoError  # noqa: PLC0415
 
-        raise SilSumoError(f"unknown traffic mode {mode!r} (known: {', '.join(MODES)})")
+        raise SilSumoError(f"unknown traffic mode {mode!r} (known: {', '.join(TRAFFIC_MODES)})")
     return MODES[mode](data, conn, dropped)

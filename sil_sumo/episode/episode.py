@@ -1,0 +1,420 @@
+"""One episode: the AV among recorded traffic in libsumo, from insertion to its end (paper §5).
+
+Each step k (simulation time t_k), in ``Episode.observe`` then ``Episode.act``:
+  1. the neighbours of the AV are gathered (``ReplayTraffic.nearby``) and the collision of record
+     is checked (``monitor``: oriented-box overlap, ``sil_sumo.sim.collision``);
+  2. perception turns them into the paper's predicate vector (``sil_sumo.core.perception``);
+  3. the policy decides a lane action and a longitudinal acceleration;
+  4. the manoeuvre executor (``manoeuvre``) holds a begun lane change until it completes (or the
+     policy aborts it), and the controllers (``sil_sumo.sim.controllers``) give acceleration and
+     lateral speed;
+  5. the AV's kinematic state is integrated over one step and pushed to SUMO (``moveToXY``), the
+     traffic is advanced to frame k+1, and SUMO steps.
+The episode ends on a collision, leaving the road, reaching the track length L, the time limit,
+or the end of the recording. The ~420 m HighD road is driven repeatedly (treadmill, ``entry``):
+when the AV nears the end of its carriageway it re-enters at the start, in its lane, at a free
+gap, while the recording's time runs on; its distance keeps accumulating. Explanations and
+collision traces are kept by ``recorder``.
+
+Two evaluation protocols (``spec.protocol``, docs/protocols.md, ``protocol``): ``strict`` (ours,
+above: a random start time, entry at a free gap, every collision counts) and ``paper``, the
+authors' own loop (``PaperProtocolParams``): every episode starts at the recording's frame 1,
+the AV enters 15 px from the road's upstream end with no gap check, in a random lane at that
+lane's speed, drives with V_d = the lane's maximum, C = 15 px, a 15 x 8 px box and neighbours
+within 70 px, re-enters blindly (same lane, same speed) after each ~411 m lap for 5 laps, and a
+collision counts only beyond 200 px from the upstream end of the lap.
+"""
+from __future__ import annotations
+
+import json
+import math
+import tempfile
+import time as _time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from sil_sumo.core.decision import Decision, EgoState
+from sil_sumo.core.names import AV_ID
+from sil_sumo.core.params import LongitudinalParams, PaperProtocolParams
+from sil_sumo.core.perception import Ego, Neighbours, Perception, perceive
+from sil_sumo.core.scenario import Scenario, load_scenario
+from sil_sumo.core.schema import ScenarioFiles
+from sil_sumo.core.spec import EpisodeSpec
+from sil_sumo.episode import entry as entry_mod
+from sil_sumo.episode.entry import Entry, add_av, reinsert_av, start_regime, start_time
+from sil_sumo.episode.manoeuvre import AVState, arrive, execute_manoeuvre, lane_continues, renumber
+from sil_sumo.episode.monitor import CollisionMonitor, measure
+from sil_sumo.episode.protocol import protocol_scenario
+from sil_sumo.episode.recorder import Recorder, fcd_args
+from sil_sumo.metrics import EpisodeResult
+from sil_sumo.policies import Policy, make_policy
+from sil_sumo.sim.controllers import LateralController, LongitudinalController, heading_deg
+from sil_sumo.sim.road import Carriageway, Segment, read_carriageways
+from sil_sumo.sim.session import Session
+from sil_sumo.sim.traffic import ReplayTraffic, make_traffic, thinned
+from sil_sumo.sources import data_dir_from, find_converted
+
+#: How far around the AV neighbours are gathered beyond the radar range, m (vehicle lengths).
+NEARBY_MARGIN_M = 30.0
+NO_NEIGHBOURS = Neighbours.empty()
+
+
+@dataclass
+class Observation:
+    """What a policy is given each step: the AV's perception and its own state."""
+
+    perception: Perception
+    ego: EgoState
+    segment: Segment
+    time_s: float
+
+
+#: speedFactor written into the recorded vTypes: SUMO refuses a vehicle.add whose departSpeed
+#: exceeds the lane limit x the vehicle's speedFactor ("too high for the departure edge"), and a
+#: vehicle enters at its recorded speed, which may be above the limit. Each vehicle's own factor
+#: is set right after it is added (the route file's) and again when SUMO's models take it over.
+ENTRY_TYPE_SPEED_FACTOR = 3.0
+
+
+def write_demand_free(routes: Path, out: Path) -> Path:
+    """An additional file with the vTypes and routes of ``routes`` (a .rou.xml), no vehicles;
+    the vTypes get ``speedFactor`` ENTRY_TYPE_SPEED_FACTOR (see there)."""
+    from lxml import etree  # noqa: PLC0415
+
+    root = etree.Element("additional")
+    for _, el in etree.iterparse(str(routes), tag=("vType", "route", "vTypeDistribution")):
+        if el.getparent() is not None and el.getparent().tag == "vehicle":
+            continue  # an embedded route belongs to its vehicle
+        copy = etree.fromstring(etree.tostring(el))
+        for vtype in ([copy] if copy.tag == "vType" else copy.iter("vType")):
+            vtype.set("speedFactor", repr(ENTRY_TYPE_SPEED_FACTOR))
+        root.append(copy)
+    etree.ElementTree(root).write(str(out), xml_declaration=True, encoding="UTF-8")
+    return out
+
+
+class World:
+    """What one worker process keeps across episodes: scenario, files, road, traffic data, SUMO."""
+
+    _cache: dict[tuple[str, str], "World"] = {}
+
+    def __init__(self, scenario: Scenario, files: ScenarioFiles) -> None:
+        self.scenario = scenario
+        self.files = files
+        self.meta: dict[str, Any] = json.loads(files.meta.read_text())
+        self.synthetic = bool(self.meta.get("synthetic", False))
+        self.carriageways: dict[str, Carriageway] = read_carriageways(files.net)
+        self.traffic_data = ReplayTraffic.load_data(files)
+        self.step_length_s = self.traffic_data.step_length_s
+        self.dropped = thinned(self.traffic_data, scenario.traffic.vehicle_fraction, scenario.traffic.thinning_seed)
+        self.session: Session | None = None
+        # SUMO gets the network and the route file's vTypes and routes, but not its vehicles:
+        # the traffic modes put every recorded vehicle in themselves, at its recorded state, from
+        # any start time (SUMO's own insertion of the route file cannot start mid-recording).
+        self._tmp = tempfile.TemporaryDirectory(prefix="sil_sumo_")
+        self.demand_free = write_demand_free(files.routes, Path(self._tmp.name) / "types_routes.add.xml")
+        self.inputs = ["-n", str(files.net), "--additional-files", str(self.demand_free)]
+
+    @classmethod
+    def get(cls, scenario_name: str, data_dir: str = "") -> "World":
+        """The world of a converted scenario (cached per process). Never converts: a scenario not
+        converted yet is a ``SilSumoError`` that says which command converts it."""
+        key = (scenario_name, data_dir)
+        if key not in cls._cache:
+            scenario = load_scenario(scenario_name)
+            files = find_converted(scenario, data_dir_from(data_dir or None))
+            cls._cache[key] = cls(scenario, files)
+        return cls._cache[key]
+
+    def start(self, seed: int, begin_s: float, extra: list[str], gui: bool = False) -> Any:
+        """SUMO at ``begin_s`` with ``extra`` options (a reload of this process's session); the
+        connection (libsumo, or traci for ``gui``)."""
+        args = ["--begin", f"{begin_s:.3f}", *extra]
+        if self.session is None or gui:
+            if self.session is not None:
+                self.session.close()
+            self.session = Session(None, self.step_length_s, seed=seed, gui=gui, extra=args,
+                                   inputs=self.inputs)
+        else:
+            self.session.reload(seed, extra=args)
+        return self.session.conn
+
+
+def _rng(spec: EpisodeSpec) -> np.random.Generator:
+    return np.random.default_rng([int(spec.seed), int(spec.episode), 0 if spec.direction == "l2r" else 1, 7])
+
+
+class Episode:
+    """The per-step loop of one episode (see the module docstring)."""
+
+    def __init__(self, world: World, spec: EpisodeSpec, policy: Policy, gui: bool = False,
+                 on_step: Callable[..., None] | None = None) -> None:
+        #: Optional ``on_step(episode, conn, traffic, av)`` called after each simulation step
+        #: (for tools and tests that inspect the running simulation).
+        self.on_step = on_step
+        self.world = world
+        self.spec = spec
+        self.policy = policy
+        self.protocol = spec.protocol
+        #: The authors' loop, or None under the strict protocol.
+        self.paper: PaperProtocolParams | None = PaperProtocolParams() if self.protocol == "paper" else None
+        sc = protocol_scenario(world.scenario, self.protocol)
+        self.dt = dt = world.step_length_s
+        self.sc = sc
+        self.lon_params = replace(sc.longitudinal, dt_s=dt)
+        self.lon = LongitudinalController(self.lon_params)
+        self.lat = LateralController(sc.lateral)
+        self.road = world.carriageways[spec.direction]
+        self.av_params = sc.av
+        self.entry = Entry(self.road, world.traffic_data, spec.direction, sc, self.paper)
+        self.window = self.entry.window
+        self.monitor = CollisionMonitor(sc.av, sc.perception.safe_distance_m, self.road.sign,
+                                        self.paper, self.window[0])
+        self.recorder = Recorder(spec, self.protocol, dt)
+        #: Paper protocol: the policy's longitudinal parameters with V_d = the lane's maximum,
+        #: per (lane, lanes of the segment).
+        self._lane_lon: dict[tuple[int, int], LongitudinalParams] = {}
+        self.gui = gui
+        self._jumped = False
+        self._seg: Segment | None = None
+
+    # --- the loop ------------------------------------------------------------------------
+    def run(self) -> EpisodeResult:
+        """Run the whole episode with ``self.policy``."""
+        obs = self.start()
+        policy = self.policy
+        while obs is not None:
+            decision = None if policy.sumo_driven else policy.decide(obs.perception, obs.ego)
+            self.act(decision)
+            obs = self.observe()
+        return self.finish()
+
+    def start(self) -> Observation | None:
+        """Start SUMO at the episode's recorded time, place the AV; the first observation."""
+        spec, sc, entry = self.spec, self.sc, self.entry
+        self._wall0 = _time.perf_counter()
+        rng = _rng(spec)
+        self.res = res = EpisodeResult(scenario=spec.scenario, direction=spec.direction, mode=spec.mode,
+                                       policy=spec.policy, seed=spec.seed, episode=spec.episode,
+                                       protocol=self.protocol, synthetic=self.world.synthetic,
+                                       track_length_m=sc.episode.track_length_m)
+        n0 = len(entry.entry_seg.lane_ids)
+        paper = self.paper
+        if paper is None:
+            t0 = start_time(rng, self.world.traffic_data.duration_s, sc.episode, self.dt)
+            lane0 = int(rng.integers(0, n0))
+            v0 = float(rng.uniform(*sc.episode.start_speed_mps))
+        else:
+            # The authors' start: frame 1 (SUMO begins one step before it), a random lane, its speed.
+            t0 = (paper.start_frame - 1) * self.dt
+            lane0 = int(rng.integers(0, n0))
+            v0 = paper.start_speed_mps(lane0, n0)
+        extra: list[str] = []
+        if paper is not None:
+            extra += ["--insertion-checks", "none"]   # the AV's blind (re-)entries are never delayed
+        extra += fcd_args(spec, self.protocol)
+        self.conn = conn = self.world.start(spec.seed, t0, extra, gui=self.gui)
+        self.traffic = traffic = make_traffic(spec.mode, self.world.traffic_data, conn, self.world.dropped)
+        # Put the traffic of the start frame into SUMO, then the AV at a free gap among it.
+        k = traffic.begin(conn, t0)
+        traffic.advance(conn, k)
+        conn.simulationStep()
+        self.k = k + 1
+        traffic.after_first_step(conn)
+        self.policy.reset(int(rng.integers(0, 2**31 - 1)))
+        x, lane, v0 = entry.first_place(conn, traffic, rng, lane0, v0, t0)
+        y = float(entry.entry_seg.lane_centre_y_m[lane])
+        self.av = av = AVState(x=x, y=y, speed=v0, v_lat=0.0, accel=0.0, lane=lane, origin_lane=lane,
+                               target_lane=lane, changing=False)
+        res.start_time_s, res.start_lane, res.start_speed_mps = t0, lane, v0
+        res.regime, res.start_space_mean_speed_mps, res.start_density_veh_km_lane = start_regime(
+            self.world.traffic_data, self.road, self.k, self.window, self.world.dropped)
+        add_av(conn, self.road, av, self.av_params, self.policy.sumo_driven)
+        if not self.policy.sumo_driven:
+            self._push(conn, av)
+        self.lon.reset(v0)
+        self.lat.reset()
+        self.distance = 0.0
+        self.t_start = conn.simulation.getTime()
+        self.prev_accel = 0.0
+        self.end = ""
+        self._reach = max(sc.perception.radar_range_m, sc.perception.gap_range_m) + NEARBY_MARGIN_M
+        return self.observe()
+
+    @property
+    def done(self) -> bool:
+        return bool(self.end)
+
+    def observe(self) -> Observation | None:
+        """Read the scene, check the collision of record and the end conditions; None = ended."""
+        conn, traffic, av, res, sc = self.conn, self.traffic, self.av, self.res, self.sc
+        t = conn.simulation.getTime()
+        if self.policy.sumo_driven:
+            self._read_back(conn, av)
+        sign = self.road.sign
+        seg = self.road.segment_at(av.x) if len(self.road.segments) > 1 else self.road.segments[0]
+        nearby = traffic.nearby(conn, av.x, av.y, self._reach, self.road)
+        av_len, av_wid = self.av_params.length_m, self.av_params.width_m
+        n_near = len(nearby.x)
+        if n_near:
+            ds = (nearby.x - av.x) * sign
+            dy = (nearby.y - av.y) * sign
+            # The collision of record: the AV's box against the boxes close enough to touch it.
+            i, heading = self.monitor.hit(av, nearby, ds, dy)
+            if i >= 0:
+                self.monitor.record(res, av, nearby, i, heading, t, self.recorder.formatted_trace())
+                self.end = "collision"
+                return None
+            lanes = seg.lanes_of(nearby.y)
+        if seg is not self._seg:
+            if self._seg is not None:
+                renumber(av, self._seg, seg)
+            self._seg = seg
+        lane_now = seg.lane_at(av.y)
+        if lane_now < 0:
+            self.end = "off_road"
+            return None
+        if self.policy.sumo_driven and lane_now != av.lane and not av.changing:
+            res.lane_changes += 1      # SUMO's own lane changes of a SUMO-driven AV
+        av.lane = lane_now
+        if self.paper is not None and hasattr(self.policy, "lon"):
+            key = (lane_now, seg.n_lanes)
+            lon = self._lane_lon.get(key)
+            if lon is None:   # V_d = the lane's maximum
+                lon = self._lane_lon[key] = replace(self.lon_params, desired_speed_mps=self.paper.desired_speed_mps(*key))
+            self.policy.lon = lon
+        n_lanes = seg.n_lanes
+        if n_near:
+            nb = Neighbours(ds_m=ds, dy_m=dy, rel_lane=np.where(lanes >= 0, lanes - lane_now, 99),
+                            speed_mps=nearby.speed, length_m=nearby.length, width_m=nearby.width,
+                            ids=nearby.ids)
+        else:
+            nb = NO_NEIGHBOURS
+        front_x = av.x + sign * av_len * 0.5
+        ego = Ego(speed_mps=av.speed, length_m=av_len, width_m=av_wid,
+                  left_valid=lane_continues(self.road, seg, lane_now + 1, av.x),
+                  right_valid=lane_continues(self.road, seg, lane_now - 1, av.x),
+                  lane_remaining_m=self.road.lane_remaining_m(seg, lane_now, front_x),
+                  left_remaining_m=self.road.lane_remaining_m(seg, lane_now + 1, front_x),
+                  right_remaining_m=self.road.lane_remaining_m(seg, lane_now - 1, front_x))
+        perc = perceive(ego, nb, sc.perception)
+        self.monitor.track_front(perc, nearby.ids, t)
+        measure(res, perc, av.speed)
+        traffic.observe(conn, av, self.road, nearby, av_len)
+        if self.distance >= sc.episode.track_length_m:
+            self.end = "track_length"
+        elif t - self.t_start >= sc.episode.time_limit_s:
+            self.end = "time_limit"
+        elif not traffic.has_frame(self.k + 1):
+            self.end = "data_end"
+        if self.end:
+            return None
+        centre_lat = self.road.lateral(float(seg.lane_centre_y_m[lane_now]))
+        state = EgoState(speed_mps=av.speed, lane_index=lane_now, n_lanes=n_lanes,
+                         changing_lanes=av.changing, origin_lane=av.origin_lane, target_lane=av.target_lane,
+                         lateral_offset_m=self.road.lateral(av.y) - centre_lat, time_s=t)
+        self._obs = Observation(perc, state, seg, t)
+        return self._obs
+
+    def act(self, decision: Decision | None) -> None:
+        """Execute ``decision`` (None for a SUMO-driven AV) over one step and advance SUMO."""
+        conn, av, res, dt, sc = self.conn, self.av, self.res, self.dt, self.sc
+        sign = self.road.sign
+        if decision is not None:
+            obs = self._obs
+            seg, t, lane_now, n_lanes = obs.segment, obs.time_s, obs.ego.lane_index, obs.ego.n_lanes
+            execute_manoeuvre(decision, av, lane_now, n_lanes, t, res, sc.lateral.lane_change_cooldown_s)
+            self.recorder.keep(t, decision, obs.perception, av)
+            a = self.lon.step(decision.accel_mps2, av.speed, dt)
+            target_y = float(seg.lane_centre_y_m[min(max(av.target_lane, 0), n_lanes - 1)])
+            v_lat = self.lat.step(self.road.lateral(target_y) - self.road.lateral(av.y), dt)
+            av.speed = max(av.speed + a * dt, 0.0)
+            av.accel = a
+            av.v_lat = v_lat
+            av.x += sign * av.speed * dt
+            av.y += sign * v_lat * dt
+            if av.changing and abs(self.road.lateral(av.y) - self.road.lateral(target_y)) < sc.lateral.arrive_tolerance_m:
+                arrive(av, t, res)
+            res.max_abs_jerk_mps3 = max(res.max_abs_jerk_mps3, abs(a - self.prev_accel) / dt)
+            self.prev_accel = a
+            self._treadmill(av)
+            self.distance += av.speed * dt
+            self._push(conn, av)
+        else:
+            self.distance += av.speed * dt
+            self._treadmill(av)
+            if self._jumped:     # SUMO drives the AV: re-insert it at the entry, SUMO goes on
+                self._jumped = False
+                reinsert_av(conn, self.road, av, self.av_params, True, self.traffic)
+        self.traffic.advance(conn, self.k)
+        conn.simulationStep()
+        self.k += 1
+        res.steps += 1
+        if self.on_step is not None:
+            self.on_step(self, conn, self.traffic, av)
+        if self.spec.mode != "replay" and not self.traffic.subscribed:
+            self.traffic.subscribe(conn, self._reach)
+
+    def finish(self) -> EpisodeResult:
+        """The episode's result row (and its explanation records, when asked)."""
+        res, L = self.res, self.sc.episode.track_length_m
+        res.end_reason = self.end or "stopped"
+        res.distance_m = min(self.distance, L) if self.end == "track_length" else self.distance
+        res.time_s = self.conn.simulation.getTime() - self.t_start
+        res.mean_speed_mps = res.distance_m / res.time_s if res.time_s > 0 else 0.0
+        res.handovers = self.traffic.handovers
+        res.wall_s = _time.perf_counter() - self._wall0
+        self.recorder.write()
+        return res
+
+    # --- helpers -------------------------------------------------------------------------
+    def _treadmill(self, av: AVState) -> None:
+        """Re-enter at the start when the AV nears the recorded window's end (``Entry.wrap``)."""
+        what = self.entry.wrap(av, self.conn, self.traffic)
+        if what == entry_mod.NO_WRAP:
+            return
+        if what == entry_mod.NO_REENTRY:
+            self.end = "no_reentry"
+            return
+        if what == entry_mod.PLACED_WRAP:
+            self._seg = self.road.segments[0]
+            self.lat.reset()
+        self._jumped = True
+        self.res.extra["wraps"] = self.res.extra.get("wraps", 0) + 1
+
+    def _push(self, conn: Any, av: AVState) -> None:
+        """Put the AV at its new state in SUMO (front bumper, heading, speed); after a jump it is
+        inserted again first (``reinsert_av``)."""
+        sign = self.road.sign
+        heading = heading_deg(sign, av.speed, av.v_lat)
+        h = math.radians(heading)
+        half = self.av_params.length_m / 2
+        fx, fy = av.x + half * math.sin(h), av.y + half * math.cos(h)
+        seg = self.road.segment_at(av.x)
+        if self._jumped:
+            self._jumped = False
+            reinsert_av(conn, self.road, av, self.av_params, False, self.traffic)
+        conn.vehicle.moveToXY(AV_ID, seg.edge_id, max(av.lane, 0), fx, fy, heading, 2)
+        conn.vehicle.setSpeed(AV_ID, av.speed)
+
+    def _read_back(self, conn: Any, av: AVState) -> None:
+        """The SUMO-driven AV's state from SUMO (kept as is until SUMO has inserted it)."""
+        fx, fy = conn.vehicle.getPosition(AV_ID)
+        if fx < -1e6:   # INVALID_DOUBLE_VALUE: added, not yet on the road
+            return
+        h = math.radians(conn.vehicle.getAngle(AV_ID))
+        half = self.av_params.length_m / 2
+        av.x, av.y = fx - half * math.sin(h), fy - half * math.cos(h)
+        av.speed = conn.vehicle.getSpeed(AV_ID)
+        av.v_lat = conn.vehicle.getLateralSpeed(AV_ID) if hasattr(conn.vehicle, "getLateralSpeed") else 0.0
+
+
+def run_episode(spec: EpisodeSpec, gui: bool = False) -> EpisodeResult:
+    """Run the episode ``spec`` in this process (its scenario must be converted already)."""
+    world = World.get(spec.scenario, spec.data_dir)
+    scenario = protocol_scenario(world.scenario, spec.protocol)
+    policy = make_policy(spec.policy, scenario, **dict(spec.policy_options))
+    return Episode(world, spec, policy, gui=gui).run()

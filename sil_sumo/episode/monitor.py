@@ -1,0 +1,115 @@
+"""The collision monitor: the collision of record, who caused it, and the safety margins.
+
+Each step the AV's box is tested against the boxes of the vehicles close enough to touch it
+(exact oriented-box overlap, ``sil_sumo.sim.collision``). The first overlap ends the episode and
+is classified (at fault or not, which kind); a leader that cut in from the side closer than C
+within ``CUT_IN_WINDOW_S`` is the other's fault. Under the paper protocol a collision counts only
+beyond ``collision_check_from_px`` of the lap. The minimum gap, time headway and time to
+collision to the front vehicle are kept for the row.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sil_sumo.core.params import AVParams, PaperProtocolParams
+from sil_sumo.core.perception import Perception
+from sil_sumo.episode.manoeuvre import AVState
+from sil_sumo.metrics import EpisodeResult
+from sil_sumo.sim import collision
+from sil_sumo.sim.controllers import heading_deg
+from sil_sumo.sim.traffic import Nearby
+
+#: A leader that cut in (from an adjacent sector) closer than C within this time, and is hit,
+#: is the other's fault: 'other_cut_in' (the classifier sees only the moment of contact), s.
+CUT_IN_WINDOW_S = 3.0
+#: Lateral distance below which a vehicle's box is tested against the AV's, m.
+COLLISION_DY_M = 4.0
+#: Below this AV speed no time headway is taken (gap / speed diverges at standstill), m/s.
+MIN_HEADWAY_SPEED_MPS = 1.0
+#: Sectors a vehicle cuts in from: frontRight, right, left, frontLeft (SECTORS order 1, 2, 6, 7).
+_SIDE_SECTORS = np.array([1, 2, 6, 7])
+
+
+class CollisionMonitor:
+    """Per episode: who leads the AV since when, the collision check and its record."""
+
+    def __init__(self, av_params: AVParams, safe_distance_m: float, sign: float,
+                 paper: PaperProtocolParams | None, window_start_x_m: float) -> None:
+        self.av_params = av_params
+        self.safe_distance_m = safe_distance_m
+        self.sign = sign
+        self.paper = paper
+        self.window_start_x_m = window_start_x_m
+        self._front_id: str | None = None
+        self._front_cut_in = False
+        self._front_since = -math.inf
+        self._side_ids: set[str] = set()
+
+    def checked(self, av: AVState) -> bool:
+        """Whether a box overlap counts here: always (strict); under the paper protocol only
+        beyond ``collision_check_from_px`` from the road's upstream end."""
+        if self.paper is None:
+            return True
+        return (av.x - self.window_start_x_m) * self.sign > self.paper.collision_check_from_m
+
+    def hit(self, av: AVState, nearby: Nearby, ds: np.ndarray, dy: np.ndarray) -> tuple[int, float]:
+        """Index in ``nearby`` of the first vehicle whose box overlaps the AV's (-1: none), and
+        the AV's heading, degrees. ``ds``, ``dy``: the vehicles' offsets from the AV along /
+        across its direction, m."""
+        av_len, av_wid = self.av_params.length_m, self.av_params.width_m
+        close = (np.abs(ds) < (av_len + nearby.length) * 0.5 + 0.5) & (np.abs(dy) < COLLISION_DY_M)
+        if not close.any() or not self.checked(av):
+            return -1, math.nan
+        heading = heading_deg(self.sign, av.speed, av.v_lat)
+        idx = np.flatnonzero(close)
+        hit = collision.overlaps((av.x, av.y, heading, av_len, av_wid), nearby.x[idx], nearby.y[idx],
+                                 nearby.heading[idx], nearby.length[idx], nearby.width[idx])
+        return (int(idx[np.flatnonzero(hit)[0]]) if hit.any() else -1), heading
+
+    def record(self, res: EpisodeResult, av: AVState, nearby: Nearby, i: int, heading: float,
+               t: float, trace: list) -> None:
+        """Classify the collision with ``nearby`` vehicle ``i`` into ``res`` (with ``trace``)."""
+        rec = collision.classify(
+            ego=(av.x, av.y, heading, self.av_params.length_m, self.av_params.width_m),
+            ego_speed_mps=av.speed, ego_lateral_speed_mps=av.v_lat, ego_changing_lanes=av.changing,
+            time_since_lane_change_s=t - av.lc_end_time,
+            other=(float(nearby.x[i]), float(nearby.y[i]), float(nearby.heading[i]),
+                   float(nearby.length[i]), float(nearby.width[i])),
+            other_speed_mps=float(nearby.speed[i]), other_lateral_speed_mps=float(self.sign * nearby.lateral_speed[i]),
+            other_replayed=bool(nearby.replayed[i]))
+        res.collided = True
+        res.at_fault = bool(rec.at_fault)
+        res.collision_class = rec.kind
+        res.collision_with = nearby.ids[i] if nearby.ids else ""
+        if (rec.kind == "into_leader" and res.collision_with == self._front_id and self._front_cut_in
+                and t - self._front_since <= CUT_IN_WINDOW_S):
+            # It changed lanes in front of the AV closer than C moments ago: its fault.
+            res.collision_class, res.at_fault = "other_cut_in", False
+        res.extra["collision"] = {"time_s": t, "with": res.collision_with, "class": res.collision_class,
+                                  "at_fault": res.at_fault, "geometry": rec.as_dict() if hasattr(rec, "as_dict") else {},
+                                  "trace": trace}
+
+    def track_front(self, perc: Perception, ids: tuple[str, ...] | list[str], t: float) -> None:
+        """Remember when the current leader became the leader, and whether it came from the side."""
+        i = int(perc.index[0])
+        fid = ids[i] if i >= 0 else None
+        if fid != self._front_id:
+            self._front_id = fid
+            self._front_cut_in = fid is not None and fid in self._side_ids and perc.gap_m[0] <= self.safe_distance_m
+            self._front_since = t
+        idx = perc.index[_SIDE_SECTORS]
+        self._side_ids = {ids[j] for j in idx.tolist() if j >= 0}
+
+
+def measure(res: EpisodeResult, perc: Perception, speed_mps: float) -> None:
+    """Keep the minimum gap, time headway and time to collision to the front vehicle in ``res``."""
+    if perc.present[0]:
+        gap = float(perc.gap_m[0])
+        res.min_gap_m = min(res.min_gap_m, gap)
+        if speed_mps > MIN_HEADWAY_SPEED_MPS and gap > 0:
+            res.min_thw_s = min(res.min_thw_s, gap / speed_mps)
+        closing = -float(perc.rel_speed_mps[0])
+        if closing > 1e-6 and gap > 0:
+            res.min_ttc_s = min(res.min_ttc_s, gap / closing)
