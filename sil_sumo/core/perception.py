@@ -204,6 +204,17 @@ class Neighbours:
         return int(self.ds_m.shape[0])
 
     @classmethod
+    def of_arrays(cls, ds_m: np.ndarray, dy_m: np.ndarray, rel_lane: np.ndarray, speed_mps: np.ndarray,
+                  length_m: np.ndarray, width_m: np.ndarray, ids: tuple[str, ...] = ()) -> "Neighbours":
+        """From 1-d arrays of one length that already are float64 (``rel_lane``: intp), without
+        the coercions and checks of the constructor (the simulation's hot loop builds them so)."""
+        nb = object.__new__(cls)
+        for name, value in (("ds_m", ds_m), ("dy_m", dy_m), ("rel_lane", rel_lane), ("speed_mps", speed_mps),
+                            ("length_m", length_m), ("width_m", width_m), ("ids", ids)):
+            object.__setattr__(nb, name, value)
+        return nb
+
+    @classmethod
     def empty(cls) -> "Neighbours":
         """No surrounding vehicles."""
         z = np.zeros(0)
@@ -346,32 +357,35 @@ def _lane_end(pred: np.ndarray, ego: Ego, params: PerceptionParams) -> None:
 
 def _gaps(pred: np.ndarray, nb: "Neighbours", gap: np.ndarray, ego: Ego,
           valid: tuple[bool, bool], params: PerceptionParams) -> None:
-    """Set the four adjacent-lane gap predicates (module docstring) in ``pred``."""
-    rel = nb.rel_lane
-    side = np.abs(rel) == 1
-    if not valid[0]:
-        side &= rel != 1
-    if not valid[1]:
-        side &= rel != -1
-    safe = pred[_GAP0:_GAP0 + 4]
-    safe[:] = True
-    if not side.any():
-        return
-    idx = np.flatnonzero(side & (gap <= params.gap_range_m))
-    if idx.shape[0] == 0:
-        return
-    ahead = nb.ds_m.take(idx) > 0.0
-    v_tv = nb.speed_mps.take(idx)
+    """Set the four adjacent-lane gap predicates (module docstring) in ``pred``.
+
+    Plain Python over the few vehicles (each numpy call on arrays this small costs more than
+    the arithmetic); the same float operations in the same order as the formula."""
+    safe = [True, True, True, True]
+    gap_range = params.gap_range_m
     v_av = float(ego.speed_mps)
-    closing = np.where(ahead, v_av - v_tv, v_tv - v_av).clip(0.0, None)
-    rear = np.where(ahead, v_av, v_tv)
-    need = closing * (params.gap_reaction_s + closing / (2.0 * params.gap_closing_decel_mps2))
-    need += rear * params.gap_headway_s
-    need += params.gap_min_m
-    bad = gap.take(idx) <= need
-    if bad.any():
-        slot = rel.take(idx)[bad] + 1 + ahead[bad]
-        safe[slot] = False
+    reaction, decel2 = params.gap_reaction_s, 2.0 * params.gap_closing_decel_mps2
+    headway, gap_min = params.gap_headway_s, params.gap_min_m
+    left_ok, right_ok = valid
+    for r, g, d, v_tv in zip(nb.rel_lane.tolist(), gap.tolist(), nb.ds_m.tolist(), nb.speed_mps.tolist()):
+        if r == 1:
+            if not left_ok:
+                continue
+        elif r == -1:
+            if not right_ok:
+                continue
+        else:
+            continue
+        if not g <= gap_range:
+            continue
+        ahead = d > 0.0
+        closing = max(v_av - v_tv if ahead else v_tv - v_av, 0.0)
+        need = closing * (reaction + closing / decel2)
+        need += (v_av if ahead else v_tv) * headway
+        need += gap_min
+        if g <= need:
+            safe[r + 1 + ahead] = False
+    pred[_GAP0:_GAP0 + 4] = safe
 
 
 def perceive(ego: Ego, nb: Neighbours, params: PerceptionParams = _DEFAULT_PARAMS) -> Perception:

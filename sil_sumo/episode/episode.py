@@ -180,6 +180,9 @@ class Episode:
         self.gui = gui
         self._jumped = False
         self._seg: Segment | None = None
+        #: One segment: the lanes around the AV depend on its lane only (``_lanes_around``).
+        self._one_segment = len(self.road.segments) == 1
+        self._lanes_cache: dict[int, tuple[bool, bool, float, float, float]] = {}
 
     # --- the loop ------------------------------------------------------------------------
     def run(self) -> EpisodeResult:
@@ -232,9 +235,8 @@ class Episode:
         res.start_time_s, res.start_lane, res.start_speed_mps = t0, lane, v0
         res.regime, res.start_space_mean_speed_mps, res.start_density_veh_km_lane = start_regime(
             self.world.traffic_data, self.road, self.k, self.window, self.world.dropped)
+        # Inserted at its place and speed; ``act`` moves it (moveToXY) before the next step.
         add_av(conn, self.road, av, self.av_params, self.policy.sumo_driven)
-        if not self.policy.sumo_driven:
-            self._push(conn, av)
         self.lon.reset(v0)
         self.lat.reset()
         self.distance = 0.0
@@ -255,7 +257,7 @@ class Episode:
         if self.policy.sumo_driven:
             self._read_back(conn, av)
         sign = self.road.sign
-        seg = self.road.segment_at(av.x) if len(self.road.segments) > 1 else self.road.segments[0]
+        seg = self.road.segments[0] if self._one_segment else self.road.segment_at(av.x)
         nearby = traffic.nearby(conn, av.x, av.y, self._reach, self.road)
         av_len, av_wid = self.av_params.length_m, self.av_params.width_m
         n_near = len(nearby.x)
@@ -288,18 +290,11 @@ class Episode:
             self.policy.lon = lon
         n_lanes = seg.n_lanes
         if n_near:
-            nb = Neighbours(ds_m=ds, dy_m=dy, rel_lane=np.where(lanes >= 0, lanes - lane_now, 99),
-                            speed_mps=nearby.speed, length_m=nearby.length, width_m=nearby.width,
-                            ids=nearby.ids)
+            nb = Neighbours.of_arrays(ds, dy, np.where(lanes >= 0, lanes - lane_now, 99),
+                                      nearby.speed, nearby.length, nearby.width, nearby.ids)
         else:
             nb = NO_NEIGHBOURS
-        front_x = av.x + sign * av_len * 0.5
-        ego = Ego(speed_mps=av.speed, length_m=av_len, width_m=av_wid,
-                  left_valid=lane_continues(self.road, seg, lane_now + 1, av.x),
-                  right_valid=lane_continues(self.road, seg, lane_now - 1, av.x),
-                  lane_remaining_m=self.road.lane_remaining_m(seg, lane_now, front_x),
-                  left_remaining_m=self.road.lane_remaining_m(seg, lane_now + 1, front_x),
-                  right_remaining_m=self.road.lane_remaining_m(seg, lane_now - 1, front_x))
+        ego = Ego(av.speed, av_len, av_wid, *self._lanes_around(seg, lane_now, av.x))
         perc = perceive(ego, nb, sc.perception)
         self.monitor.track_front(perc, nearby.ids, t)
         measure(res, perc, av.speed)
@@ -371,6 +366,24 @@ class Episode:
         return res
 
     # --- helpers -------------------------------------------------------------------------
+    def _lanes_around(self, seg: Segment, lane: int, x: float) -> tuple[bool, bool, float, float, float]:
+        """Whether the lanes left / right of ``lane`` are valid to change into, and the remaining
+        length of it and of them ahead of the AV's front bumper, m (``Ego``'s lane fields). On a
+        one-segment road they depend on the lane only, so they are computed once per lane."""
+        one = self._one_segment
+        if one:
+            hit = self._lanes_cache.get(lane)
+            if hit is not None:
+                return hit
+        road = self.road
+        front_x = x + road.sign * self.av_params.length_m * 0.5
+        out = (lane_continues(road, seg, lane + 1, x), lane_continues(road, seg, lane - 1, x),
+               road.lane_remaining_m(seg, lane, front_x), road.lane_remaining_m(seg, lane + 1, front_x),
+               road.lane_remaining_m(seg, lane - 1, front_x))
+        if one:
+            self._lanes_cache[lane] = out
+        return out
+
     def _treadmill(self, av: AVState) -> None:
         """Re-enter at the start when the AV nears the recorded window's end (``Entry.wrap``)."""
         what = self.entry.wrap(av, self.conn, self.traffic)

@@ -29,7 +29,7 @@ COLLISION_DY_M = 4.0
 #: Below this AV speed no time headway is taken (gap / speed diverges at standstill), m/s.
 MIN_HEADWAY_SPEED_MPS = 1.0
 #: Sectors a vehicle cuts in from: frontRight, right, left, frontLeft (SECTORS order 1, 2, 6, 7).
-_SIDE_SECTORS = np.array([1, 2, 6, 7])
+_SIDE_SECTORS = (1, 2, 6, 7)
 
 
 class CollisionMonitor:
@@ -59,11 +59,12 @@ class CollisionMonitor:
         the AV's heading, degrees. ``ds``, ``dy``: the vehicles' offsets from the AV along /
         across its direction, m."""
         av_len, av_wid = self.av_params.length_m, self.av_params.width_m
-        close = (np.abs(ds) < (av_len + nearby.length) * 0.5 + 0.5) & (np.abs(dy) < COLLISION_DY_M)
-        if not close.any() or not self.checked(av):
+        close = np.abs(ds) < (av_len + nearby.length) * 0.5 + 0.5
+        close &= np.abs(dy) < COLLISION_DY_M
+        idx = close.nonzero()[0]
+        if not idx.shape[0] or not self.checked(av):
             return -1, math.nan
         heading = heading_deg(self.sign, av.speed, av.v_lat)
-        idx = np.flatnonzero(close)
         hit = collision.overlaps((av.x, av.y, heading, av_len, av_wid), nearby.x[idx], nearby.y[idx],
                                  nearby.heading[idx], nearby.length[idx], nearby.width[idx])
         return (int(idx[np.flatnonzero(hit)[0]]) if hit.any() else -1), heading
@@ -99,8 +100,8 @@ class CollisionMonitor:
             self._front_id = fid
             self._front_cut_in = fid is not None and fid in self._side_ids and perc.gap_m[0] <= self.safe_distance_m
             self._front_since = t
-        idx = perc.index[_SIDE_SECTORS]
-        self._side_ids = {ids[j] for j in idx.tolist() if j >= 0}
+        index = perc.index.tolist()
+        self._side_ids = {ids[index[k]] for k in _SIDE_SECTORS if index[k] >= 0}
 
 
 def measure(res: EpisodeResult, perc: Perception, speed_mps: float) -> None:

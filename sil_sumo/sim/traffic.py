@@ -166,6 +166,10 @@ class ReplayTraffic:
         self._row_cx = s.x_m
         self._row_cy = s.y_m
         self._rows = data.row_table
+        self._offsets: list[int] = s.offsets.tolist()   # plain ints: per-step slicing without numpy scalars
+        self._n_frames = s.n_frames
+        self._last_step = s.last_step
+        self._ones = np.ones(len(s.vehicle_ids) + 1, bool)   # 'replayed' flags (read-only views)
         self._skip_mask = np.zeros(len(s.vehicle_ids), bool)
         self._skip_count = 0
 
@@ -184,7 +188,7 @@ class ReplayTraffic:
         return k0
 
     def has_frame(self, frame: int) -> bool:
-        return frame <= self.data.schedule.last_step
+        return frame <= self._last_step
 
     def advance(self, conn: Any, step: int) -> None:
         """Before the simulation step ``step -> step + 1``."""
@@ -221,13 +225,16 @@ class ReplayTraffic:
 
     def _nearby_replayed(self, x: float, y: float, radius_m: float) -> Nearby:
         s = self.data.schedule
-        r = s.rows(self.frame)
-        if r.start == r.stop:
+        f = self.frame
+        if not 0 <= f < self._n_frames:
             return Nearby.empty()
-        cx = self._row_cx[r]
-        cy = self._row_cy[r]
-        idx = np.flatnonzero((np.abs(cx - x) <= radius_m) & (np.abs(cy - y) <= NEARBY_LATERAL_M))
-        idx += r.start
+        a, b = self._offsets[f], self._offsets[f + 1]
+        if a == b:
+            return Nearby.empty()
+        m = np.abs(self._row_cx[a:b] - x) <= radius_m
+        m &= np.abs(self._row_cy[a:b] - y) <= NEARBY_LATERAL_M
+        idx = m.nonzero()[0]
+        idx += a
         skip = self.replay._skip
         if len(skip) != self._skip_count:   # rebuild the per-vehicle mask when the set changed
             self._skip_mask[:] = False
@@ -241,7 +248,7 @@ class ReplayTraffic:
         row_id = s.row_id
         t = self._rows.take(idx, axis=0).T
         return Nearby(ids=[row_id[i] for i in idx.tolist()], x=t[0], y=t[1], heading=t[2], speed=t[3],
-                      lateral_speed=t[4], length=t[5], width=t[6], replayed=np.ones(len(idx), bool))
+                      lateral_speed=t[4], length=t[5], width=t[6], replayed=self._ones[:idx.shape[0]])
 
     def _nearby_sumo(self, conn: Any, x: float, y: float, radius_m: float,
                      among: set[str] | None = None, around_av: bool = True) -> Nearby:
