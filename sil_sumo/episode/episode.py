@@ -79,21 +79,56 @@ class Observation:
 ENTRY_TYPE_SPEED_FACTOR = 3.0
 
 
+@dataclass
+class Demand:
+    """The route file's vTypes and routes without its vehicles, serialised once per process.
+
+    ``types`` maps each vType id to its element (file order); ``rest`` holds the routes and
+    vType distributions. SUMO parses every vType of an additional file at each load (~60 µs
+    each, 1,659 in the synthetic highd_25: ~0.1 s per episode), so each episode loads only the
+    vTypes of the vehicles its time window can meet (``types_for``)."""
+
+    types: dict[str, bytes]
+    rest: list[bytes]
+
+    @classmethod
+    def read(cls, routes: Path) -> "Demand":
+        """From ``routes`` (a .rou.xml); the vTypes get ``speedFactor`` ENTRY_TYPE_SPEED_FACTOR."""
+        from lxml import etree  # noqa: PLC0415
+
+        types: dict[str, bytes] = {}
+        rest: list[bytes] = []
+        for _, el in etree.iterparse(str(routes), tag=("vType", "route", "vTypeDistribution")):
+            parent = el.getparent()
+            if parent is not None and parent.tag in ("vehicle", "vTypeDistribution"):
+                continue  # an embedded route belongs to its vehicle; a distribution's vTypes to it
+            copy = etree.fromstring(etree.tostring(el))
+            for vtype in ([copy] if copy.tag == "vType" else copy.iter("vType")):
+                vtype.set("speedFactor", repr(ENTRY_TYPE_SPEED_FACTOR))
+            if copy.tag == "vType":
+                types[copy.get("id")] = etree.tostring(copy)
+            else:
+                rest.append(etree.tostring(copy))
+        return cls(types, rest)
+
+    def write(self, out: Path, type_ids: "set[str] | None" = None) -> Path:
+        """An additional file with the vTypes in ``type_ids`` (None: all) and every route."""
+        keep = self.types.values() if type_ids is None else [x for t, x in self.types.items() if t in type_ids]
+        tmp = out.with_name(out.name + ".tmp")
+        tmp.write_bytes(b"<?xml version='1.0' encoding='UTF-8'?>\n<additional>"
+                        + b"".join(keep) + b"".join(self.rest) + b"</additional>")
+        tmp.replace(out)
+        return out
+
+
 def write_demand_free(routes: Path, out: Path) -> Path:
     """An additional file with the vTypes and routes of ``routes`` (a .rou.xml), no vehicles;
     the vTypes get ``speedFactor`` ENTRY_TYPE_SPEED_FACTOR (see there)."""
-    from lxml import etree  # noqa: PLC0415
+    return Demand.read(routes).write(out)
 
-    root = etree.Element("additional")
-    for _, el in etree.iterparse(str(routes), tag=("vType", "route", "vTypeDistribution")):
-        if el.getparent() is not None and el.getparent().tag == "vehicle":
-            continue  # an embedded route belongs to its vehicle
-        copy = etree.fromstring(etree.tostring(el))
-        for vtype in ([copy] if copy.tag == "vType" else copy.iter("vType")):
-            vtype.set("speedFactor", repr(ENTRY_TYPE_SPEED_FACTOR))
-        root.append(copy)
-    etree.ElementTree(root).write(str(out), xml_declaration=True, encoding="UTF-8")
-    return out
+
+#: Vehicles that appear up to this long after an episode's time limit still get their vType, s.
+TYPE_WINDOW_MARGIN_S = 5.0
 
 
 class World:
@@ -115,7 +150,8 @@ class World:
         # the traffic modes put every recorded vehicle in themselves, at its recorded state, from
         # any start time (SUMO's own insertion of the route file cannot start mid-recording).
         self._tmp = tempfile.TemporaryDirectory(prefix="sil_sumo_")
-        self.demand_free = write_demand_free(files.routes, Path(self._tmp.name) / "types_routes.add.xml")
+        self.demand = Demand.read(files.routes)
+        self.demand_free = self.demand.write(Path(self._tmp.name) / "types_routes.add.xml")
         self.inputs = ["-n", str(files.net), "--additional-files", str(self.demand_free)]
 
     @classmethod
@@ -129,9 +165,22 @@ class World:
             cls._cache[key] = cls(scenario, files)
         return cls._cache[key]
 
-    def start(self, seed: int, begin_s: float, extra: list[str], gui: bool = False) -> Any:
+    def types_for(self, begin_s: float, duration_s: float) -> set[str]:
+        """The vType ids of the recorded vehicles on the road at some time in
+        [begin_s, begin_s + duration_s + TYPE_WINDOW_MARGIN_S]."""
+        s = self.traffic_data.schedule
+        k0 = int(begin_s / self.step_length_s)
+        k1 = int(math.ceil((begin_s + duration_s + TYPE_WINDOW_MARGIN_S) / self.step_length_s))
+        on = np.flatnonzero((s.first_frame <= k1) & (s.last_frame >= k0)).tolist()
+        ids, routes = s.vehicle_ids, s.routes
+        return {routes[ids[i]][1] for i in on if ids[i] in routes}
+
+    def start(self, seed: int, begin_s: float, extra: list[str], gui: bool = False,
+              vehicle_types: set[str] | None = None) -> Any:
         """SUMO at ``begin_s`` with ``extra`` options (a reload of this process's session); the
-        connection (libsumo, or traci for ``gui``)."""
+        connection (libsumo, or traci for ``gui``). ``vehicle_types``: the vTypes to load
+        (``types_for``; None: all of them)."""
+        self.demand.write(self.demand_free, vehicle_types)
         args = ["--begin", f"{begin_s:.3f}", *extra]
         if self.session is None or gui:
             if self.session is not None:
@@ -219,7 +268,8 @@ class Episode:
         if paper is not None:
             extra += ["--insertion-checks", "none"]   # the AV's blind (re-)entries are never delayed
         extra += fcd_args(spec, self.protocol)
-        self.conn = conn = self.world.start(spec.seed, t0, extra, gui=self.gui)
+        types = self.world.types_for(t0, sc.episode.time_limit_s)
+        self.conn = conn = self.world.start(spec.seed, t0, extra, gui=self.gui, vehicle_types=types)
         self.traffic = traffic = make_traffic(spec.mode, self.world.traffic_data, conn, self.world.dropped)
         # Put the traffic of the start frame into SUMO, then the AV at a free gap among it.
         k = traffic.begin(conn, t0)
