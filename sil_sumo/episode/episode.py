@@ -45,7 +45,8 @@ from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode import entry as entry_mod
 from sil_sumo.episode.entry import Entry, add_av, reinsert_av, start_regime, start_time
-from sil_sumo.episode.manoeuvre import AVState, arrive, execute_manoeuvre, lane_continues, renumber
+from sil_sumo.episode.manoeuvre import (LANE_END_LOOKAHEAD_M, AVState, arrive, execute_manoeuvre, lane_continues,
+                                        renumber)
 from sil_sumo.episode.monitor import CollisionMonitor, measure
 from sil_sumo.episode.protocol import protocol_scenario
 from sil_sumo.episode.recorder import Recorder, fcd_args
@@ -232,6 +233,7 @@ class Episode:
         #: One segment: the lanes around the AV depend on its lane only (``_lanes_around``).
         self._one_segment = len(self.road.segments) == 1
         self._lanes_cache: dict[int, tuple[bool, bool, float, float, float]] = {}
+        self._valid_cache: dict[tuple[str, int, str], tuple[bool, bool]] = {}
 
     # --- the loop ------------------------------------------------------------------------
     def run(self) -> EpisodeResult:
@@ -418,21 +420,29 @@ class Episode:
     # --- helpers -------------------------------------------------------------------------
     def _lanes_around(self, seg: Segment, lane: int, x: float) -> tuple[bool, bool, float, float, float]:
         """Whether the lanes left / right of ``lane`` are valid to change into, and the remaining
-        length of it and of them ahead of the AV's front bumper, m (``Ego``'s lane fields). On a
-        one-segment road they depend on the lane only, so they are computed once per lane."""
-        one = self._one_segment
-        if one:
-            hit = self._lanes_cache.get(lane)
-            if hit is not None:
-                return hit
+        length of it and of them ahead of the AV's front bumper at ``x``, m (``Ego``'s lane
+        fields; ``manoeuvre.lane_continues``, ``Carriageway.lane_remaining_m``). What depends
+        only on the lane and the segments around is computed once: on a one-segment road all
+        of it; otherwise the validity per (segment, lane, segment LANE_END_LOOKAHEAD_M ahead)."""
         road = self.road
-        front_x = x + road.sign * self.av_params.length_m * 0.5
-        out = (lane_continues(road, seg, lane + 1, x), lane_continues(road, seg, lane - 1, x),
-               road.lane_remaining_m(seg, lane, front_x), road.lane_remaining_m(seg, lane + 1, front_x),
-               road.lane_remaining_m(seg, lane - 1, front_x))
-        if one:
-            self._lanes_cache[lane] = out
-        return out
+        if self._one_segment:
+            hit = self._lanes_cache.get(lane)
+            if hit is None:
+                hit = self._lanes_cache[lane] = (
+                    lane_continues(road, seg, lane + 1, x), lane_continues(road, seg, lane - 1, x),
+                    road.lane_remaining_m(seg, lane, x), road.lane_remaining_m(seg, lane + 1, x),
+                    road.lane_remaining_m(seg, lane - 1, x))   # +inf: no lane ends on one segment
+            return hit
+        sign = road.sign
+        ahead = road.segment_at(x + sign * LANE_END_LOOKAHEAD_M)
+        key = (seg.edge_id, lane, ahead.edge_id)
+        valid = self._valid_cache.get(key)
+        if valid is None:
+            valid = self._valid_cache[key] = (lane_continues(road, seg, lane + 1, x),
+                                              lane_continues(road, seg, lane - 1, x))
+        front_x = x + sign * self.av_params.length_m * 0.5
+        return (valid[0], valid[1], road.lane_remaining_m(seg, lane, front_x),
+                road.lane_remaining_m(seg, lane + 1, front_x), road.lane_remaining_m(seg, lane - 1, front_x))
 
     def _treadmill(self, av: AVState) -> None:
         """Re-enter at the start when the AV nears the recorded window's end (``Entry.wrap``)."""

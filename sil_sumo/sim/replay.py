@@ -84,6 +84,14 @@ class ReplaySchedule:
             return slice(0, 0)
         return slice(int(self.offsets[frame]), int(self.offsets[frame + 1]))
 
+    @property
+    def index(self) -> dict[str, int]:
+        """Vehicle id -> its index in ``vehicle_ids`` (built once)."""
+        idx = self.__dict__.get("_index")
+        if idx is None:
+            idx = self.__dict__["_index"] = {v: i for i, v in enumerate(self.vehicle_ids)}
+        return idx
+
     def ids_at(self, frame: int) -> list[str]:
         """Vehicle ids recorded at ``frame``."""
         return self.row_id[self.rows(frame)]
@@ -144,6 +152,9 @@ class ReplayEngine:
         self.released: set[str] = set()
         self.gone: set[str] = set()          #: removed by someone else, or could not be placed
         self._skip: set[str] = set()         #: released | gone
+        #: Per vehicle (schedule order): in ``_skip`` (kept with it, for the neighbour gather).
+        self.skip_mask = np.zeros(len(schedule.vehicle_ids), bool)
+        self._index = schedule.index
         self._frame = 0
         self._last_step: int | None = None
         self._ids = frozenset(schedule.vehicle_ids)
@@ -175,7 +186,7 @@ class ReplayEngine:
                     v.remove(vid)
                 except exc:
                     pass
-                skip.add(vid)
+                self._skip_add(vid)
                 self.gone.add(vid)
         r = s.rows(frame)
         if r.start == r.stop:
@@ -207,8 +218,15 @@ class ReplayEngine:
                         continue
                     except exc:
                         pass
-                skip.add(vid)                     # removed by someone else: leave it alone
+                self._skip_add(vid)               # removed by someone else: leave it alone
                 self.gone.add(vid)
+
+    def _skip_add(self, vehicle_id: str) -> None:
+        """Leave ``vehicle_id`` alone from now on (``_skip`` and ``skip_mask``)."""
+        self._skip.add(vehicle_id)
+        i = self._index.get(vehicle_id)
+        if i is not None:
+            self.skip_mask[i] = True
 
     def enter(self, vehicle_id: str, speed_mps: float = 0.0) -> None:
         """Make sure SUMO knows ``vehicle_id`` and switch its own models off — for vehicles already
@@ -219,7 +237,8 @@ class ReplayEngine:
     def stop_replaying(self, vehicle_ids: Iterable[str]) -> None:
         """Never touch these vehicles again (no moves, no removal) without changing their modes,
         e.g. vehicles SUMO inserts from the route file in reactive mode."""
-        self._skip.update(vehicle_ids)
+        for vid in vehicle_ids:
+            self._skip_add(vid)
 
     def _enter(self, vid: str, speed_mps: float = 0.0) -> None:
         """First frame of a vehicle: make sure SUMO knows it, switch its own models off."""
@@ -250,7 +269,7 @@ class ReplayEngine:
         if vehicle_id in self.released:
             return
         self.released.add(vehicle_id)
-        self._skip.add(vehicle_id)
+        self._skip_add(vehicle_id)
         if vehicle_id in self.gone:
             return
         v = self.conn.vehicle

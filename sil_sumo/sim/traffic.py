@@ -170,8 +170,6 @@ class ReplayTraffic:
         self._n_frames = s.n_frames
         self._last_step = s.last_step
         self._ones = np.ones(len(s.vehicle_ids) + 1, bool)   # 'replayed' flags (read-only views)
-        self._skip_mask = np.zeros(len(s.vehicle_ids), bool)
-        self._skip_count = 0
 
     # --- time ---------------------------------------------------------------------------
     def begin(self, conn: Any, t0_s: float) -> int:
@@ -235,14 +233,8 @@ class ReplayTraffic:
         m &= np.abs(self._row_cy[a:b] - y) <= NEARBY_LATERAL_M
         idx = m.nonzero()[0]
         idx += a
-        skip = self.replay._skip
-        if len(skip) != self._skip_count:   # rebuild the per-vehicle mask when the set changed
-            self._skip_mask[:] = False
-            index = self.data.index
-            self._skip_mask[[index[v] for v in skip if v in index]] = True
-            self._skip_count = len(skip)
-        if self._skip_count:
-            idx = idx[~self._skip_mask[s.row_vehicle[idx]]]
+        if self.replay._skip:
+            idx = idx[~self.replay.skip_mask[s.row_vehicle[idx]]]
         if len(idx) == 0:
             return Nearby.empty()
         row_id = s.row_id
