@@ -53,6 +53,7 @@ from sil_sumo.episode.recorder import Recorder, fcd_args
 from sil_sumo.metrics import EpisodeResult
 from sil_sumo.policies import Policy, make_policy
 from sil_sumo.sim.controllers import LateralController, LongitudinalController, heading_deg
+from sil_sumo.sim.replay import vehicle_calls
 from sil_sumo.sim.road import Carriageway, Segment, read_carriageways
 from sil_sumo.sim.session import Session
 from sil_sumo.sim.traffic import ReplayTraffic, make_traffic, thinned
@@ -272,6 +273,7 @@ class Episode:
         extra += fcd_args(spec, self.protocol)
         types = self.world.types_for(t0, sc.episode.time_limit_s)
         self.conn = conn = self.world.start(spec.seed, t0, extra, gui=self.gui, vehicle_types=types)
+        self._move_av, self._set_av_speed = vehicle_calls(conn, "moveToXY", "setSpeed")
         self.traffic = traffic = make_traffic(spec.mode, self.world.traffic_data, conn, self.world.dropped)
         # Put the traffic of the start frame into SUMO, then the AV at a free gap among it.
         k = traffic.begin(conn, t0)
@@ -322,7 +324,6 @@ class Episode:
                 self.monitor.record(res, av, nearby, i, heading, t, self.recorder.formatted_trace())
                 self.end = "collision"
                 return None
-            lanes = seg.lanes_of(nearby.y)
         if seg is not self._seg:
             if self._seg is not None:
                 renumber(av, self._seg, seg)
@@ -342,7 +343,7 @@ class Episode:
             self.policy.lon = lon
         n_lanes = seg.n_lanes
         if n_near:
-            nb = Neighbours.of_arrays(ds, dy, np.where(lanes >= 0, lanes - lane_now, 99),
+            nb = Neighbours.of_arrays(ds, dy, seg.relative_lanes(lane_now, nearby.y),
                                       nearby.speed, nearby.length, nearby.width, nearby.ids)
         else:
             nb = NO_NEIGHBOURS
@@ -470,8 +471,8 @@ class Episode:
         if self._jumped:
             self._jumped = False
             reinsert_av(conn, self.road, av, self.av_params, False, self.traffic)
-        conn.vehicle.moveToXY(AV_ID, seg.edge_id, max(av.lane, 0), fx, fy, heading, 2)
-        conn.vehicle.setSpeed(AV_ID, av.speed)
+        self._move_av(AV_ID, seg.edge_id, max(av.lane, 0), fx, fy, heading, 2)
+        self._set_av_speed(AV_ID, av.speed)
 
     def _read_back(self, conn: Any, av: AVState) -> None:
         """The SUMO-driven AV's state from SUMO (kept as is until SUMO has inserted it)."""

@@ -19,7 +19,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 import pandas as pd
@@ -152,14 +152,17 @@ class ReplayEngine:
         self.released: set[str] = set()
         self.gone: set[str] = set()          #: removed by someone else, or could not be placed
         self._skip: set[str] = set()         #: released | gone
-        #: Per vehicle (schedule order): in ``_skip`` (kept with it, for the neighbour gather).
+        #: Per vehicle (schedule order): in ``_skip`` before its track ended (released, removed
+        #: by someone else, never replayed), for the neighbour gather; ``masked`` counts them.
         self.skip_mask = np.zeros(len(schedule.vehicle_ids), bool)
+        self.masked = 0
         self._index = schedule.index
         self._frame = 0
         self._last_step: int | None = None
         self._ids = frozenset(schedule.vehicle_ids)
         self._entered: set[str] = set()      #: vehicles whose SUMO models were switched off
         self._exc = _traci_exception(conn)
+        self._move, self._set_speed = vehicle_calls(conn, "moveToXY", "setSpeed")
 
     def advance(self, step: int) -> None:
         """Prepare the step ``step -> step + 1``: remove ended tracks, place frame ``step + 1``.
@@ -186,7 +189,7 @@ class ReplayEngine:
                     v.remove(vid)
                 except exc:
                     pass
-                self._skip_add(vid)
+                skip.add(vid)     # its track ended: it is in no later frame, so not masked
                 self.gone.add(vid)
         r = s.rows(frame)
         if r.start == r.stop:
@@ -199,8 +202,8 @@ class ReplayEngine:
         angs = s.heading_deg[r].tolist()
         spds = s.speed_mps[r].tolist()
         firsts = s.row_first[r].tolist()
-        mv = v.moveToXY
-        ss = v.setSpeed
+        mv = self._move
+        ss = self._set_speed
         for vid, e, ln, x, y, a, sp, fst in zip(ids, edges, lanes, xs, ys, angs, spds, firsts):
             if vid in skip:
                 continue
@@ -225,8 +228,9 @@ class ReplayEngine:
         """Leave ``vehicle_id`` alone from now on (``_skip`` and ``skip_mask``)."""
         self._skip.add(vehicle_id)
         i = self._index.get(vehicle_id)
-        if i is not None:
+        if i is not None and not self.skip_mask[i]:
             self.skip_mask[i] = True
+            self.masked += 1
 
     def enter(self, vehicle_id: str, speed_mps: float = 0.0) -> None:
         """Make sure SUMO knows ``vehicle_id`` and switch its own models off — for vehicles already
@@ -288,6 +292,14 @@ class ReplayEngine:
     def is_replayed(self, vehicle_id: str) -> bool:
         """True for a recorded vehicle that is neither released nor gone."""
         return vehicle_id not in self._skip and vehicle_id in self._ids
+
+
+def vehicle_calls(conn: Any, *names: str) -> tuple[Callable[..., Any], ...]:
+    """``conn.vehicle.<name>`` for each name; for libsumo the C functions behind them (its
+    Python methods only forward their arguments, which costs ~0.2 µs per call, two calls per
+    replayed vehicle per step), for a traci connection its own methods."""
+    c = getattr(getattr(conn, "libsumo", None), "_libsumo", None)
+    return tuple(getattr(c, f"vehicle_{n}", None) or getattr(conn.vehicle, n) for n in names)
 
 
 def _traci_exception(conn: Any) -> tuple[type[BaseException], ...]:

@@ -41,6 +41,7 @@ class Segment:
         # order[k-1] for 1 <= k <= n, outside otherwise (gaps between lanes count as the lane below).
         object.__setattr__(self, "_edges", np.append(lo, hi[-1]))
         object.__setattr__(self, "_slot_lane", np.concatenate([[-1], order, [-1]]).astype(np.intp))
+        object.__setattr__(self, "_rel_tables", {})
         object.__setattr__(self, "_x_lo", min(self.x_start_m, self.x_end_m))
         object.__setattr__(self, "_x_hi", max(self.x_start_m, self.x_end_m))
 
@@ -62,6 +63,14 @@ class Segment:
         """Lane index of each lateral position (-1 outside every lane), vectorised."""
         # Lanes are contiguous: one sorted list of borders; the lookup table maps slot -> lane.
         return self._slot_lane[np.searchsorted(self._edges, y, side="right")]
+
+    def relative_lanes(self, lane: int, y: np.ndarray) -> np.ndarray:
+        """Lane of each lateral position relative to ``lane`` (``lanes_of(y) - lane``, + = a
+        higher index; 99 outside every lane), through one lookup table per lane (hot loop)."""
+        table = self._rel_tables.get(lane)
+        if table is None:
+            table = self._rel_tables[lane] = np.where(self._slot_lane >= 0, self._slot_lane - lane, 99)
+        return table.take(self._edges.searchsorted(y, "right"))
 
 
 @dataclass(frozen=True)

@@ -86,6 +86,14 @@ class TrafficData:
             self._row_table = t
         return t
 
+    @property
+    def offsets_list(self) -> list[int]:
+        """``schedule.offsets`` as a list of ints (built once)."""
+        o = getattr(self, "_offsets_list", None)
+        if o is None:
+            o = self._offsets_list = self.schedule.offsets.tolist()
+        return o
+
     @classmethod
     def load(cls, files: ScenarioFiles) -> "TrafficData":
         from converters.scenario import read_step_length, read_tracks  # noqa: PLC0415
@@ -166,7 +174,7 @@ class ReplayTraffic:
         self._row_cx = s.x_m
         self._row_cy = s.y_m
         self._rows = data.row_table
-        self._offsets: list[int] = s.offsets.tolist()   # plain ints: per-step slicing without numpy scalars
+        self._offsets = data.offsets_list   # plain ints: per-step slicing without numpy scalars
         self._n_frames = s.n_frames
         self._last_step = s.last_step
         self._ones = np.ones(len(s.vehicle_ids) + 1, bool)   # 'replayed' flags (read-only views)
@@ -233,7 +241,7 @@ class ReplayTraffic:
         m &= np.abs(self._row_cy[a:b] - y) <= NEARBY_LATERAL_M
         idx = m.nonzero()[0]
         idx += a
-        if self.replay._skip:
+        if self.replay.masked:
             idx = idx[~self.replay.skip_mask[s.row_vehicle[idx]]]
         if len(idx) == 0:
             return Nearby.empty()
