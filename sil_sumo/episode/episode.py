@@ -81,24 +81,33 @@ class Observation:
 ENTRY_TYPE_SPEED_FACTOR = 3.0
 
 
+#: Id prefix of the template vTypes the recorded vehicles' types are copied from (``Demand``).
+TEMPLATE_PREFIX = "__sil_sumo_vtype_"
+
+
 @dataclass
 class Demand:
-    """The route file's vTypes and routes without its vehicles, serialised once per process.
+    """The route file's vTypes and routes without its vehicles, read once per process.
 
-    ``types`` maps each vType id to its element (file order); ``rest`` holds the routes and
-    vType distributions. SUMO parses every vType of an additional file at each load (~60 µs
-    each, 1,659 in the synthetic highd_25: ~0.1 s per episode), so each episode loads only the
-    vTypes of the vehicles its time window can meet (``types_for``)."""
+    SUMO parses every vType of an additional file at each load (~60 µs each; 1,659 in the
+    synthetic highd_25, one per recorded size: ~0.1 s per episode). So the file SUMO loads holds
+    one template per group of vTypes that differ only in id, length and width, and each
+    recorded type is made when its first vehicle enters (``type_maker``: a copy of its template
+    with its own length and width, the same parameters as its element)."""
 
-    types: dict[str, bytes]
-    rest: list[bytes]
+    #: The additional file's elements: templates, vTypes that are not copied, routes.
+    elements: list[bytes]
+    #: vType id -> (template id, length m, width m) for the types made on demand.
+    made: dict[str, tuple[str, float, float]]
 
     @classmethod
     def read(cls, routes: Path) -> "Demand":
         """From ``routes`` (a .rou.xml); the vTypes get ``speedFactor`` ENTRY_TYPE_SPEED_FACTOR."""
         from lxml import etree  # noqa: PLC0415
 
-        types: dict[str, bytes] = {}
+        templates: dict[tuple, str] = {}
+        made: dict[str, tuple[str, float, float]] = {}
+        types: list[bytes] = []
         rest: list[bytes] = []
         for _, el in etree.iterparse(str(routes), tag=("vType", "route", "vTypeDistribution")):
             parent = el.getparent()
@@ -107,30 +116,51 @@ class Demand:
             copy = etree.fromstring(etree.tostring(el))
             for vtype in ([copy] if copy.tag == "vType" else copy.iter("vType")):
                 vtype.set("speedFactor", repr(ENTRY_TYPE_SPEED_FACTOR))
-            if copy.tag == "vType":
-                types[copy.get("id")] = etree.tostring(copy)
-            else:
+            if copy.tag != "vType":
                 rest.append(etree.tostring(copy))
-        return cls(types, rest)
+                continue
+            if len(copy) or copy.get("length") is None or copy.get("width") is None:
+                types.append(etree.tostring(copy))    # with children or default sizes: as it is
+                continue
+            key = tuple(sorted((k, v) for k, v in copy.attrib.items() if k not in ("id", "length", "width")))
+            tpl = templates.get(key)
+            if tpl is None:
+                tpl = templates[key] = f"{TEMPLATE_PREFIX}{len(templates)}"
+                template = etree.fromstring(etree.tostring(copy))
+                template.set("id", tpl)
+                types.append(etree.tostring(template))
+            made[copy.get("id")] = (tpl, float(copy.get("length")), float(copy.get("width")))
+        return cls(types + rest, made)
 
-    def write(self, out: Path, type_ids: "set[str] | None" = None) -> Path:
-        """An additional file with the vTypes in ``type_ids`` (None: all) and every route."""
-        keep = self.types.values() if type_ids is None else [x for t, x in self.types.items() if t in type_ids]
+    def write(self, out: Path) -> Path:
+        """The additional file SUMO loads (templates, other vTypes, routes); temp, then rename."""
         tmp = out.with_name(out.name + ".tmp")
         tmp.write_bytes(b"<?xml version='1.0' encoding='UTF-8'?>\n<additional>"
-                        + b"".join(keep) + b"".join(self.rest) + b"</additional>")
+                        + b"".join(self.elements) + b"</additional>")
         tmp.replace(out)
         return out
+
+    def type_maker(self, conn: Any) -> Callable[[str], None]:
+        """For one SUMO run: ``make(type_id)`` creates a recorded vType on first use."""
+        done: set[str] = set()
+        vt = conn.vehicletype
+
+        def make(type_id: str) -> None:
+            if type_id in done:
+                return
+            done.add(type_id)
+            spec = self.made.get(type_id)
+            if spec is not None:
+                vt.copy(spec[0], type_id)
+                vt.setLength(type_id, spec[1])
+                vt.setWidth(type_id, spec[2])
+        return make
 
 
 def write_demand_free(routes: Path, out: Path) -> Path:
     """An additional file with the vTypes and routes of ``routes`` (a .rou.xml), no vehicles;
     the vTypes get ``speedFactor`` ENTRY_TYPE_SPEED_FACTOR (see there)."""
     return Demand.read(routes).write(out)
-
-
-#: Vehicles that appear up to this long after an episode's time limit still get their vType, s.
-TYPE_WINDOW_MARGIN_S = 5.0
 
 
 class World:
@@ -167,22 +197,15 @@ class World:
             cls._cache[key] = cls(scenario, files)
         return cls._cache[key]
 
-    def types_for(self, begin_s: float, duration_s: float) -> set[str]:
-        """The vType ids of the recorded vehicles on the road at some time in
-        [begin_s, begin_s + duration_s + TYPE_WINDOW_MARGIN_S]."""
-        s = self.traffic_data.schedule
-        k0 = int(begin_s / self.step_length_s)
-        k1 = int(math.ceil((begin_s + duration_s + TYPE_WINDOW_MARGIN_S) / self.step_length_s))
-        on = np.flatnonzero((s.first_frame <= k1) & (s.last_frame >= k0)).tolist()
-        ids, routes = s.vehicle_ids, s.routes
-        return {routes[ids[i]][1] for i in on if ids[i] in routes}
+    def traffic(self, mode: str, conn: Any) -> ReplayTraffic:
+        """The traffic of ``mode`` in the SUMO run of ``conn`` (recorded vTypes made on demand)."""
+        traffic = make_traffic(mode, self.traffic_data, conn, self.dropped)
+        traffic.replay.type_maker = self.demand.type_maker(conn)
+        return traffic
 
-    def start(self, seed: int, begin_s: float, extra: list[str], gui: bool = False,
-              vehicle_types: set[str] | None = None) -> Any:
+    def start(self, seed: int, begin_s: float, extra: list[str], gui: bool = False) -> Any:
         """SUMO at ``begin_s`` with ``extra`` options (a reload of this process's session); the
-        connection (libsumo, or traci for ``gui``). ``vehicle_types``: the vTypes to load
-        (``types_for``; None: all of them)."""
-        self.demand.write(self.demand_free, vehicle_types)
+        connection (libsumo, or traci for ``gui``)."""
         args = ["--begin", f"{begin_s:.3f}", *extra]
         if self.session is None or gui:
             if self.session is not None:
@@ -271,10 +294,9 @@ class Episode:
         if paper is not None:
             extra += ["--insertion-checks", "none"]   # the AV's blind (re-)entries are never delayed
         extra += fcd_args(spec, self.protocol)
-        types = self.world.types_for(t0, sc.episode.time_limit_s)
-        self.conn = conn = self.world.start(spec.seed, t0, extra, gui=self.gui, vehicle_types=types)
+        self.conn = conn = self.world.start(spec.seed, t0, extra, gui=self.gui)
         self._move_av, self._set_av_speed = vehicle_calls(conn, "moveToXY", "setSpeed")
-        self.traffic = traffic = make_traffic(spec.mode, self.world.traffic_data, conn, self.world.dropped)
+        self.traffic = traffic = self.world.traffic(spec.mode, conn)
         # Put the traffic of the start frame into SUMO, then the AV at a free gap among it.
         k = traffic.begin(conn, t0)
         traffic.advance(conn, k)

@@ -30,10 +30,8 @@ CLOCK: Callable[[], float] = time.process_time
 
 def bare_replay_ms_per_step(world: World, t0_s: float, steps: int) -> tuple[float, float]:
     """ms per step of replaying the recorded traffic with no AV: (CPU, wall clock)."""
-    from sil_sumo.sim.traffic import ReplayTraffic  # noqa: PLC0415
-
     conn = world.start(seed=0, begin_s=t0_s, extra=[])
-    traffic = ReplayTraffic(world.traffic_data, conn, world.dropped)   # the same thinned set as the episodes
+    traffic = world.traffic("replay", conn)   # the same thinned set and vTypes as the episodes
     k = traffic.begin(conn, t0_s)
     last = world.traffic_data.schedule.last_step
     n = min(steps, last - k - 1)

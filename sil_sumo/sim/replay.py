@@ -163,6 +163,8 @@ class ReplayEngine:
         self._entered: set[str] = set()      #: vehicles whose SUMO models were switched off
         self._exc = _traci_exception(conn)
         self._move, self._set_speed = vehicle_calls(conn, "moveToXY", "setSpeed")
+        #: Called with a vType id before a vehicle of that type is added (types made on demand).
+        self.type_maker: Callable[[str], None] | None = None
 
     def advance(self, step: int) -> None:
         """Prepare the step ``step -> step + 1``: remove ended tracks, place frame ``step + 1``.
@@ -259,6 +261,8 @@ class ReplayEngine:
             # inserts it at 0 m/s whatever setSpeed says in that step (measured, SUMO 1.28), and
             # a vehicle released to SUMO's models then starts from rest.
             depart = min(max(float(speed_mps), 0.0), REPLAY_MAX_SPEED_MPS)
+            if self.type_maker is not None:
+                self.type_maker(route[1])
             v.add(vid, route[0], typeID=route[1], depart="now", departLane="first", departPos="0",
                   departSpeed=f"{depart:.3f}")
             if route[2].get("speedFactor"):
