@@ -5,6 +5,10 @@ traffic mode; target < 1 h).
 Measures a sample of real episodes in this process (libsumo, one simulation; the scenario's World
 is built once, as in a worker), or reads the measured per-episode wall times of an existing
 experiment store (``--from results/paper``). Prints measured figures and the projection.
+Episodes are timed in CPU time of this process by default (``--clock cpu``; libsumo runs in the
+process), which on a shared machine is what one process with a core of its own takes; ``--clock
+wall`` times them by the wall clock. The first episode of each scenario (SUMO start, imports)
+is run once untimed, as a worker pays it once for hundreds of episodes.
 
     python benchmarks/bench_experiment.py --episodes 4
     python benchmarks/bench_experiment.py --from results/paper
@@ -26,8 +30,10 @@ TARGET_S = 3600.0          #: the issue's target for the full experiment, one pr
 FULL_EPISODES = 500        #: per (direction, policy) cell in the full experiment (100 x 5 seeds)
 
 
-def measure(policies: list[str], highd: str, ngsim: str, episodes: int, mode: str) -> dict[str, dict]:
-    """Per cell (scenario, policy): mean wall s per episode over ``episodes`` per direction."""
+def measure(policies: list[str], highd: str, ngsim: str, episodes: int, mode: str,
+            clock: str = "cpu") -> dict[str, dict]:
+    """Per cell (scenario, policy): mean s per episode (``clock``: 'cpu' or 'wall') over
+    ``episodes`` per direction."""
     from sil_sumo.experiments.batch import EpisodeSpec, run_spec
     from sil_sumo.core.scenario import load_scenario
     from sil_sumo.sources import ensure_converted
@@ -38,14 +44,16 @@ def measure(policies: list[str], highd: str, ngsim: str, episodes: int, mode: st
             continue
         sc = load_scenario(scen)
         ensure_converted(sc, None, quiet=True)
+        run_spec(EpisodeSpec(scen, sc.episode.directions[0], mode, pols[0], 999, 999))   # warm-up
+        timer = time.process_time if clock == "cpu" else time.perf_counter
         for policy in pols:
             walls, steps, failed = [], 0, 0
             for d in sc.episode.directions:
                 for e in range(episodes):
                     spec = EpisodeSpec(scen, d, mode, policy, 1000 + e, e)
-                    t0 = time.perf_counter()
+                    t0 = timer()
                     res = run_spec(spec)
-                    walls.append(time.perf_counter() - t0)
+                    walls.append(timer() - t0)
                     steps += res.steps
                     failed += res.status != "ok"
             cells[f"{scen}:{policy}"] = {"scenario": scen, "policy": policy, "episodes": len(walls),
@@ -97,17 +105,19 @@ def main() -> int:
     ap.add_argument("--episodes", type=int, default=4, help="sample episodes per policy and direction")
     ap.add_argument("--mode", default="replay")
     ap.add_argument("--from", dest="store", type=Path, default=None, help="use an experiment store's wall_s instead")
+    ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu", help="time episodes in CPU or wall time")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     load = os.getloadavg()
     cells = from_store(args.store, args.mode) if args.store else measure(args.policies, args.highd, args.ngsim,
-                                                                         args.episodes, args.mode)
+                                                                         args.episodes, args.mode, args.clock)
     proj = project(cells, [p for p in args.policies])
     if args.json:
         print(json.dumps({"cells": cells, "projection": proj, "loadavg": load}, indent=2))
         return 0
     print(f"load average at start: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (shared machine; 2 cores ~ 1)")
-    print(f"source: {'stored rows of ' + str(args.store) if args.store else 'measured now, this process'}")
+    print(f"source: {'stored rows of ' + str(args.store) if args.store else 'measured now, this process'}"
+          f"{'' if args.store else f' ({args.clock} time)'}")
     print(f"{'cell':>24} {'episodes':>8} {'s/episode':>10} {'episodes/h':>11} {'ms/step':>8}")
     for k, c in sorted(cells.items()):
         print(f"{k:>24} {c['episodes']:>8} {c['s_per_episode']:>10.2f} {3600 / c['s_per_episode']:>11.0f} "

@@ -164,6 +164,19 @@ def overlaps(ego: BoxLike, others: Box | np.ndarray, y_m: np.ndarray | None = No
     he = math.radians(eh)
     ux, uy = math.sin(he), math.cos(he)  # ego heading; its left normal is (-uy, ux)
     el2, ew2 = 0.5 * el, 0.5 * ew
+    if n <= _SCALAR_MAX:
+        # A few boxes (the usual case: the AV's close neighbours): the same arithmetic on plain
+        # floats, one by one, costs less than the numpy calls below.
+        radii = np.hypot(ol, ow).tolist()
+        for i, (x, y, h, L, W, r) in enumerate(zip(ox.tolist(), oy.tolist(), oh.tolist(), ol.tolist(),
+                                                   ow.tolist(), radii)):
+            dx, dy = x - ex, y - ey
+            dl = dx * ux + dy * uy
+            dt = dy * ux - dx * uy
+            r *= 0.5
+            if abs(dl) < el2 + r and abs(dt) < ew2 + r:
+                result[i] = _sat_overlap(dl, dt, dx, dy, el2, ew2, he, 0.5 * L, 0.5 * W, math.radians(h))
+        return result
     dx = ox - ex
     dy = oy - ey
     dl = dx * ux
