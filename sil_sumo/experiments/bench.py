@@ -77,9 +77,10 @@ def stage_breakdown(world: World, spec: EpisodeSpec, policy: Any) -> tuple[dict[
 
     The stages are timed by wrapping the functions the loop calls (SUMO's step, the replay
     moves, the neighbour gather, ``perceive``, the policy, the controllers and the AV's move,
-    the box overlap test, the metrics/trace records); 'other' is the rest of the loop. The
-    wrappers cost ~0.3 µs per call, which is why this is a separate pass from the timed one."""
-    from sil_sumo.sim import collision as collision_mod  # noqa: PLC0415
+    the collision monitor's box test, the metrics/trace records); 'other' is the rest of the
+    loop (the neighbours in the AV's frame, the AV's state, the manoeuvre, the treadmill). The
+    wrappers cost ~1 µs per call (two CPU-clock reads), which is why this is a separate pass
+    from the timed one."""
     from sil_sumo.episode import episode as episode_mod  # noqa: PLC0415
 
     acc = dict.fromkeys(STAGES, 0.0)
@@ -89,7 +90,7 @@ def stage_breakdown(world: World, spec: EpisodeSpec, policy: Any) -> tuple[dict[
     wraps = [(conn, "simulationStep", "sumo_step"), (traffic, "advance", "replay_moves"),
              (traffic, "nearby", "neighbour_gather"), (episode_mod, "perceive", "perception"),
              (policy, "decide", "decision"), (ep.lon, "step", "controls"), (ep.lat, "step", "controls"),
-             (ep, "_push", "controls"), (collision_mod, "overlaps", "collision_check"),
+             (ep, "_push", "controls"), (ep.monitor, "hit", "collision_check"),
              (episode_mod, "measure", "recording"), (ep.recorder, "keep", "recording"),
              (ep.monitor, "track_front", "recording")]
     t0 = CLOCK()
