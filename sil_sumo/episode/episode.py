@@ -30,9 +30,10 @@ import json
 import math
 import tempfile
 import time as _time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -45,14 +46,24 @@ from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode import entry as entry_mod
 from sil_sumo.episode.entry import Entry, add_av, reinsert_av, start_regime, start_time
-from sil_sumo.episode.manoeuvre import (LANE_END_LOOKAHEAD_M, AVState, arrive, execute_manoeuvre, lane_continues,
-                                        renumber)
+from sil_sumo.episode.manoeuvre import (
+    LANE_END_LOOKAHEAD_M,
+    AVState,
+    arrive,
+    execute_manoeuvre,
+    lane_continues,
+    renumber,
+)
 from sil_sumo.episode.monitor import CollisionMonitor, measure
 from sil_sumo.episode.protocol import protocol_scenario
 from sil_sumo.episode.recorder import Recorder, fcd_args
 from sil_sumo.metrics import EpisodeResult
 from sil_sumo.policies import Policy, make_policy
-from sil_sumo.sim.controllers import LateralController, LongitudinalController, heading_deg
+from sil_sumo.sim.controllers import (
+    LateralController,
+    LongitudinalController,
+    heading_deg,
+)
 from sil_sumo.sim.replay import vehicle_calls
 from sil_sumo.sim.road import Carriageway, Segment, read_carriageways
 from sil_sumo.sim.session import Session
@@ -101,7 +112,7 @@ class Demand:
     made: dict[str, tuple[str, float, float]]
 
     @classmethod
-    def read(cls, routes: Path) -> "Demand":
+    def read(cls, routes: Path) -> Demand:
         """From ``routes`` (a .rou.xml); the vTypes get ``speedFactor`` ENTRY_TYPE_SPEED_FACTOR."""
         from lxml import etree  # noqa: PLC0415
 
@@ -157,16 +168,10 @@ class Demand:
         return make
 
 
-def write_demand_free(routes: Path, out: Path) -> Path:
-    """An additional file with the vTypes and routes of ``routes`` (a .rou.xml), no vehicles;
-    the vTypes get ``speedFactor`` ENTRY_TYPE_SPEED_FACTOR (see there)."""
-    return Demand.read(routes).write(out)
-
-
 class World:
     """What one worker process keeps across episodes: scenario, files, road, traffic data, SUMO."""
 
-    _cache: dict[tuple[str, str], "World"] = {}
+    _cache: dict[tuple[str, str], World] = {}
 
     def __init__(self, scenario: Scenario, files: ScenarioFiles) -> None:
         self.scenario = scenario
@@ -187,7 +192,7 @@ class World:
         self.inputs = ["-n", str(files.net), "--additional-files", str(self.demand_free)]
 
     @classmethod
-    def get(cls, scenario_name: str, data_dir: str = "") -> "World":
+    def get(cls, scenario_name: str, data_dir: str = "") -> World:
         """The world of a converted scenario (cached per process). Never converts: a scenario not
         converted yet is a ``SilSumoError`` that says which command converts it."""
         key = (scenario_name, data_dir)
