@@ -1,7 +1,7 @@
 """Step-time benchmark of the co-simulation core and the SIL decision (issues 3 and 5).
 
 Prints, measured side by side in one process, the same table as ``python -m sil_sumo bench``:
-ms per step of bare replay vs the full loop for 'keep', 'sil' and a neural policy on highd_25
+ms (CPU) per step of bare replay vs the full loop for 'keep', 'sil' and a neural policy on highd_25
 and ngsim_us101, the ratio (target <= 1.3) and µs per step of each stage (SUMO step, replay
 moves, neighbour gather, perception, decision, controls, collision check, recording); then the
 SIL decision time per step (rule evaluation + aggregation + controllers; target <= 20 us) and
@@ -70,11 +70,19 @@ def main() -> None:
     from sil_sumo.core.scenario import load_scenario
     from sil_sumo.sources import ensure_converted
 
+    from sil_sumo.core.names import NEURAL_POLICIES
+    from sil_sumo.sources import scenario_dir
+    from sil_sumo.training.checkpoint import checkpoint_path
+
     figures = []
     for name in args.scenario:
         scenario = load_scenario(name)
         files = ensure_converted(scenario, None)
-        figures += [run_bench(scenario, files, policy, "replay", args.episodes) for policy in args.policy]
+        for policy in args.policy:
+            if policy in NEURAL_POLICIES and not checkpoint_path(scenario_dir(scenario, None).name, policy).is_file():
+                print(f"no {policy} checkpoint for {scenario.name}: left out (never trained here)")
+                continue
+            figures.append(run_bench(scenario, files, policy, "replay", args.episodes))
     print(format_breakdown(figures))
     for f in figures:
         print(f"{f['scenario']} {f['policy']}: ratio {f['ratio_full_over_bare']:.2f} (target <= 1.3), "
