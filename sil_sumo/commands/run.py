@@ -9,12 +9,15 @@ from typing import Any
 
 from tqdm import tqdm
 
+from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.core.paths import results_root
 from sil_sumo.core.names import NEURAL_POLICIES, PROTOCOLS, TRAFFIC_MODES
+from sil_sumo.core.paths import results_root
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.schema import DIRECTIONS, ScenarioFiles
+from sil_sumo.episode.episode import run_episode
+from sil_sumo.episode.protocol import start_window_note
 from sil_sumo.experiments.batch import (
     CAUSE_EPISODE,
     ResultStore,
@@ -29,8 +32,6 @@ from sil_sumo.experiments.bench import format_breakdown, run_bench
 from sil_sumo.metrics import EpisodeResult, aggregate, format_table
 from sil_sumo.policies import make_policy, policy_names
 from sil_sumo.policies.neural import default_checkpoint
-from sil_sumo.sim.episode import run_episode, start_window_note
-from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
 
 DIRECTION_CHOICES = (*DIRECTIONS, "both")
 

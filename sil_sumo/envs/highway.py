@@ -1,6 +1,6 @@
 """``sil_sumo/HighwayReplay-v0``: the AV among recorded traffic in libsumo as a Gymnasium env.
 
-Built on the simulation's step-wise API (``sil_sumo.sim.episode.Episode``: start/act/observe),
+Built on the simulation's step-wise API (``sil_sumo.episode.episode.Episode``: start/act/observe),
 so an agent here drives exactly as a policy does under ``python -m sil_sumo run``.
 
 * Observation: the DNNIL state, ``Perception.features()`` (``FEATURE_NAMES``, 17 float32 in
@@ -31,8 +31,8 @@ from sil_sumo.core.decision import LANE_ACTIONS, Decision, EgoState, Policy
 from sil_sumo.core.names import TRAFFIC_MODES
 from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale, Perception
 from sil_sumo.core.spec import EpisodeSpec
+from sil_sumo.episode.episode import Episode, World
 from sil_sumo.policies.reference import paper_phase, phase_decision
-from sil_sumo.sim.episode import Episode, World
 
 TERMINAL_ENDS = frozenset({"collision", "off_road", "track_length"})
 FAILURE_ENDS = frozenset({"collision", "off_road"})

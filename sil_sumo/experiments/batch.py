@@ -41,9 +41,9 @@ from converters.scenario import sha256_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import SCENARIOS_DIR, Scenario
 from sil_sumo.core.spec import EpisodeSpec, spec_inputs
+from sil_sumo.episode.episode import run_episode
 from sil_sumo.metrics import EpisodeResult, episode_key
 from sil_sumo.policies.sil import DEFAULT_RULES
-from sil_sumo.sim.episode import run_episode
 from sil_sumo.sim.session import close_outputs
 
 EPISODES_FILE = "episodes.jsonl"

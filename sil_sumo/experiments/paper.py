@@ -18,14 +18,15 @@ from typing import Any, Callable, Mapping, Sequence
 
 import pandas as pd
 
+from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.core.names import NEURAL_POLICIES, PAPER_POLICIES, TRAFFIC_MODES
+from sil_sumo.core.names import NEURAL_POLICIES, PAPER_POLICIES, PROTOCOLS, TRAFFIC_MODES
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.spec import EpisodeSpec
+from sil_sumo.episode.protocol import start_window_note
 from sil_sumo.experiments.batch import ResultStore, execute, run_inputs
 from sil_sumo.policies import REGISTRY, make_policy
-from sil_sumo.sim.episode import PROTOCOLS, start_window_note
-from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
+from sil_sumo.policies.neural import load_neural_policy
 
 #: The paper's policies (Table 'tabresults'), traffic modes and scenarios.
 MANIFEST_FILE = "experiment.json"
@@ -144,7 +145,6 @@ def check_policies(cfg: PaperConfig, say: Callable[[str], None] = print,
             continue
         try:
             if name in NEURAL_POLICIES:
-                from sil_sumo.policies.neural import load_neural_policy  # lazy: torch
                 from sil_sumo.training.trainer import ensure_checkpoint  # lazy: torch
 
                 if cfg.train:

@@ -15,6 +15,7 @@ import math
 
 from sil_sumo.core.params import LateralParams, LongitudinalParams
 
+
 class LongitudinalController:
     """Thrust controller: a_x as feed-forward plus a PI(D) on the speed reference; returns m/s^2.
 

@@ -1,7 +1,7 @@
 """Replay of recorded traffic in SUMO: every recorded vehicle exactly at its recorded place.
 
 Frame convention (``sil_sumo.core.schema``): frame ``f`` is the state after ``f`` simulation steps,
-at simulation time ``f * step_length_s``. ``ReplayTraffic.advance(k)`` is called right before the
+at simulation time ``f * step_length_s``. ``ReplayEngine.advance(k)`` is called right before the
 ``simulationStep()`` that takes the simulation from step ``k`` to ``k + 1``; after that step every
 vehicle recorded at frame ``k + 1`` is at its recorded front-bumper position, angle, lane and speed.
 
@@ -16,16 +16,21 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 import pandas as pd
+from lxml import etree
 
 # The replay vTypes' maxSpeed caps an entering vehicle's departSpeed (above it is fatal in SUMO).
 from converters.demand import REPLAY_MAX_SPEED_MPS
+from converters.scenario import read_step_length, read_tracks
+from sil_sumo.core.schema import ScenarioFiles
+from sil_sumo.sim.session import Session
 
 #: SUMO 1.28's default speed mode and lane-change mode (measured), restored on ``release``.
 DEFAULT_SPEED_MODE = 31
@@ -84,6 +89,14 @@ class ReplaySchedule:
             return slice(0, 0)
         return slice(int(self.offsets[frame]), int(self.offsets[frame + 1]))
 
+    @property
+    def index(self) -> dict[str, int]:
+        """Vehicle id -> its index in ``vehicle_ids`` (built once)."""
+        idx = self.__dict__.get("_index")
+        if idx is None:
+            idx = self.__dict__["_index"] = {v: i for i, v in enumerate(self.vehicle_ids)}
+        return idx
+
     def ids_at(self, frame: int) -> list[str]:
         """Vehicle ids recorded at ``frame``."""
         return self.row_id[self.rows(frame)]
@@ -125,8 +138,6 @@ class ReplaySchedule:
 
 def _read_routes(path: Path) -> dict[str, tuple[str, str, dict[str, str]]]:
     """Vehicle id -> (route id, type id, depart attributes) from a .rou.xml."""
-    from lxml import etree  # noqa: PLC0415
-
     out = {}
     for _, el in etree.iterparse(str(path), tag="vehicle"):
         out[el.get("id")] = (el.get("route"), el.get("type"),
@@ -135,7 +146,7 @@ def _read_routes(path: Path) -> dict[str, tuple[str, str, dict[str, str]]]:
     return out
 
 
-class ReplayTraffic:
+class ReplayEngine:
     """Moves the recorded vehicles each step; ``release`` hands one over to SUMO's models."""
 
     def __init__(self, conn: Any, schedule: ReplaySchedule) -> None:
@@ -144,11 +155,19 @@ class ReplayTraffic:
         self.released: set[str] = set()
         self.gone: set[str] = set()          #: removed by someone else, or could not be placed
         self._skip: set[str] = set()         #: released | gone
+        #: Per vehicle (schedule order): in ``_skip`` before its track ended (released, removed
+        #: by someone else, never replayed), for the neighbour gather; ``masked`` counts them.
+        self.skip_mask = np.zeros(len(schedule.vehicle_ids), bool)
+        self.masked = 0
+        self._index = schedule.index
         self._frame = 0
         self._last_step: int | None = None
         self._ids = frozenset(schedule.vehicle_ids)
         self._entered: set[str] = set()      #: vehicles whose SUMO models were switched off
         self._exc = _traci_exception(conn)
+        self._move, self._set_speed = vehicle_calls(conn, "moveToXY", "setSpeed")
+        #: Called with a vType id before a vehicle of that type is added (types made on demand).
+        self.type_maker: Callable[[str], None] | None = None
 
     def advance(self, step: int) -> None:
         """Prepare the step ``step -> step + 1``: remove ended tracks, place frame ``step + 1``.
@@ -175,7 +194,7 @@ class ReplayTraffic:
                     v.remove(vid)
                 except exc:
                     pass
-                skip.add(vid)
+                skip.add(vid)     # its track ended: it is in no later frame, so not masked
                 self.gone.add(vid)
         r = s.rows(frame)
         if r.start == r.stop:
@@ -188,8 +207,8 @@ class ReplayTraffic:
         angs = s.heading_deg[r].tolist()
         spds = s.speed_mps[r].tolist()
         firsts = s.row_first[r].tolist()
-        mv = v.moveToXY
-        ss = v.setSpeed
+        mv = self._move
+        ss = self._set_speed
         for vid, e, ln, x, y, a, sp, fst in zip(ids, edges, lanes, xs, ys, angs, spds, firsts):
             if vid in skip:
                 continue
@@ -207,8 +226,16 @@ class ReplayTraffic:
                         continue
                     except exc:
                         pass
-                skip.add(vid)                     # removed by someone else: leave it alone
+                self._skip_add(vid)               # removed by someone else: leave it alone
                 self.gone.add(vid)
+
+    def _skip_add(self, vehicle_id: str) -> None:
+        """Leave ``vehicle_id`` alone from now on (``_skip`` and ``skip_mask``)."""
+        self._skip.add(vehicle_id)
+        i = self._index.get(vehicle_id)
+        if i is not None and not self.skip_mask[i]:
+            self.skip_mask[i] = True
+            self.masked += 1
 
     def enter(self, vehicle_id: str, speed_mps: float = 0.0) -> None:
         """Make sure SUMO knows ``vehicle_id`` and switch its own models off — for vehicles already
@@ -219,7 +246,8 @@ class ReplayTraffic:
     def stop_replaying(self, vehicle_ids: Iterable[str]) -> None:
         """Never touch these vehicles again (no moves, no removal) without changing their modes,
         e.g. vehicles SUMO inserts from the route file in reactive mode."""
-        self._skip.update(vehicle_ids)
+        for vid in vehicle_ids:
+            self._skip_add(vid)
 
     def _enter(self, vid: str, speed_mps: float = 0.0) -> None:
         """First frame of a vehicle: make sure SUMO knows it, switch its own models off."""
@@ -236,6 +264,8 @@ class ReplayTraffic:
             # inserts it at 0 m/s whatever setSpeed says in that step (measured, SUMO 1.28), and
             # a vehicle released to SUMO's models then starts from rest.
             depart = min(max(float(speed_mps), 0.0), REPLAY_MAX_SPEED_MPS)
+            if self.type_maker is not None:
+                self.type_maker(route[1])
             v.add(vid, route[0], typeID=route[1], depart="now", departLane="first", departPos="0",
                   departSpeed=f"{depart:.3f}")
             if route[2].get("speedFactor"):
@@ -250,7 +280,7 @@ class ReplayTraffic:
         if vehicle_id in self.released:
             return
         self.released.add(vehicle_id)
-        self._skip.add(vehicle_id)
+        self._skip_add(vehicle_id)
         if vehicle_id in self.gone:
             return
         v = self.conn.vehicle
@@ -271,6 +301,14 @@ class ReplayTraffic:
         return vehicle_id not in self._skip and vehicle_id in self._ids
 
 
+def vehicle_calls(conn: Any, *names: str) -> tuple[Callable[..., Any], ...]:
+    """``conn.vehicle.<name>`` for each name; for libsumo the C functions behind them (its
+    Python methods only forward their arguments, which costs ~0.2 µs per call, two calls per
+    replayed vehicle per step), for a traci connection its own methods."""
+    c = getattr(getattr(conn, "libsumo", None), "_libsumo", None)
+    return tuple(getattr(c, f"vehicle_{n}", None) or getattr(conn.vehicle, n) for n in names)
+
+
 def _traci_exception(conn: Any) -> tuple[type[BaseException], ...]:
     """The exception classes a TraCI error can arrive as on ``conn``.
 
@@ -278,14 +316,12 @@ def _traci_exception(conn: Any) -> tuple[type[BaseException], ...]:
     traci connection opened earlier or later still raises traci's original one (measured, SUMO
     1.28), so every variant present is caught.
     """
-    import sys  # noqa: PLC0415
-
     found = [getattr(conn, "TraCIException", None)]
     for name in ("traci.connection", "traci.exceptions", "traci.domain", "libsumo"):
         mod = sys.modules.get(name)
         found.append(getattr(mod, "TraCIException", None) if mod else None)
     if not any(found):
-        from traci.exceptions import TraCIException  # noqa: PLC0415
+        from traci.exceptions import TraCIException  # lazy: traci: only sumo-gui / --traci runs use it
 
         found.append(TraCIException)
     return tuple(dict.fromkeys(e for e in found if isinstance(e, type)))
@@ -298,10 +334,6 @@ def check_replay(scenario_dir: Path, position_bound_m: float | None = None,
     Returns max / p95 / mean centre error (m), lane agreement and presence agreement (fraction of
     recorded vehicle-frames present, and count of extra vehicle-frames), and ``passed``.
     """
-    from sil_sumo.core.schema import ScenarioFiles  # noqa: PLC0415
-    from converters.scenario import read_step_length, read_tracks  # noqa: PLC0415
-    from sil_sumo.sim.session import Session  # noqa: PLC0415
-
     files = ScenarioFiles(Path(scenario_dir))
     dataset = "highd"
     if files.meta.is_file():
@@ -322,7 +354,7 @@ def check_replay(scenario_dir: Path, position_bound_m: float | None = None,
     session = Session(files.sumocfg, step_length, seed=0)
     conn = session.conn
     try:
-        traffic = ReplayTraffic(conn, sched)
+        traffic = ReplayEngine(conn, sched)
         v = conn.vehicle
         lengths: dict[str, float] = {}
         rad = math.pi / 180.0

@@ -20,6 +20,9 @@ import weakref
 from pathlib import Path
 from typing import Any, Sequence
 
+import libsumo
+from sumolib import checkBinary
+
 #: SUMO options every session uses (see docs/architecture.md for why each is needed).
 BASE_OPTIONS: tuple[str, ...] = (
     "--collision.action", "warn",
@@ -46,7 +49,6 @@ def import_libsumo() -> Any:
     """Import libsumo quietly (it warns about pyarrow builds it was not compiled against)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        import libsumo  # noqa: PLC0415
     return libsumo
 
 
@@ -103,9 +105,7 @@ class Session:
         self.gui = gui
         self.args = sumo_args(self.sumocfg, step_length_s, seed, extra)
         if gui:
-            import traci  # noqa: PLC0415
-            from sumolib import checkBinary  # noqa: PLC0415
-
+            import traci  # lazy: traci: only sumo-gui / --traci runs use it
             Session._label_counter += 1
             label = f"sil_sumo_{os.getpid()}_{Session._label_counter}"
             # SIL_SUMO_GUI_BINARY=sumo runs the same traci path headless (used by the tests).

@@ -1,12 +1,12 @@
 """The three traffic modes around the AV: ``replay``, ``reactive`` and ``hybrid``.
 
-- ``replay`` (the paper's, non-reactive): every recorded vehicle follows its track exactly
-  (``sil_sumo.sim.replay.ReplayTraffic``); nobody reacts to the AV.
-- ``reactive``: every vehicle enters at its recorded state (position, lane, speed) and is then
+- ``replay`` (the paper's, non-reactive, ``ReplayTraffic``): every recorded vehicle follows its
+  track exactly (moved by ``sil_sumo.sim.replay.ReplayEngine``); nobody reacts to the AV.
+- ``reactive`` (``ReactiveTraffic``): every vehicle enters at its recorded state (position, lane, speed) and is then
   driven by SUMO's IDM car-following and LC2013 lane-change models. Its desired speed is its own
   mean recorded speed (the route file's per-vehicle ``speedFactor`` = mean speed / speed limit),
   its lane is the recorded departure lane; LC2013 then changes lanes as its own strategy says.
-- ``hybrid``: replay until a vehicle would interfere with the AV — the AV is its leader (same
+- ``hybrid`` (``HybridTraffic``): replay until a vehicle would interfere with the AV — the AV is its leader (same
   lane, or the lane the AV is changing into) at a gap below the vehicle's IDM desired gap
   s* = s0 + max(0, v T + v (v - v_AV) / (2 sqrt(a b))) — then SUMO's models drive it for the rest
   of its life (the pattern of NGSIM-env and SMARTS bubbles). Handovers are counted.
@@ -23,11 +23,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
+from converters.scenario import read_step_length, read_tracks
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.names import AV_ID, TRAFFIC_MODES
 from sil_sumo.core.schema import ScenarioFiles
-from sil_sumo.sim.replay import ReplaySchedule, ReplayTraffic
-
-AV_ID = "av"
+from sil_sumo.sim.replay import ReplayEngine, ReplaySchedule
 
 #: SUMO's IDM defaults (SUMO 1.28 vType defaults for passenger cars): used for s* in hybrid mode.
 IDM_MIN_GAP_M = 2.5
@@ -87,10 +89,16 @@ class TrafficData:
             self._row_table = t
         return t
 
+    @property
+    def offsets_list(self) -> list[int]:
+        """``schedule.offsets`` as a list of ints (built once)."""
+        o = getattr(self, "_offsets_list", None)
+        if o is None:
+            o = self._offsets_list = self.schedule.offsets.tolist()
+        return o
+
     @classmethod
     def load(cls, files: ScenarioFiles) -> "TrafficData":
-        from converters.scenario import read_step_length, read_tracks  # noqa: PLC0415
-
         dt = read_step_length(files.sumocfg)
         tracks = read_tracks(files.tracks)
         sched = ReplaySchedule.from_tracks(tracks, dt, files.routes)
@@ -137,13 +145,12 @@ def desired_speeds(tracks: Any, vehicle_ids: list[str], quantile: float = 0.95) 
 
 
 def pd_series(values: np.ndarray, index: Any) -> Any:
-    import pandas as pd  # noqa: PLC0415
-
     return pd.Series(values, index=index)
 
 
-class Traffic:
-    """Base: replays recorded traffic; subclasses hand vehicles to SUMO's models."""
+class ReplayTraffic:
+    """The replay mode: every recorded vehicle on its track; the other modes derive from it and
+    hand vehicles to SUMO's models."""
 
     mode = "replay"
 
@@ -154,7 +161,7 @@ class Traffic:
     def __init__(self, data: TrafficData, conn: Any, dropped: frozenset[str] = frozenset()) -> None:
         self.data = data
         self.conn = conn
-        self.replay = ReplayTraffic(conn, data.schedule)
+        self.replay = ReplayEngine(conn, data.schedule)
         #: Recorded vehicles left off the road altogether (scenario [traffic] vehicle_fraction).
         self.dropped = dropped
         if dropped:
@@ -166,8 +173,10 @@ class Traffic:
         self._row_cx = s.x_m
         self._row_cy = s.y_m
         self._rows = data.row_table
-        self._skip_mask = np.zeros(len(s.vehicle_ids), bool)
-        self._skip_count = 0
+        self._offsets = data.offsets_list   # plain ints: per-step slicing without numpy scalars
+        self._n_frames = s.n_frames
+        self._last_step = s.last_step
+        self._ones = np.ones(len(s.vehicle_ids) + 1, bool)   # 'replayed' flags (read-only views)
 
     # --- time ---------------------------------------------------------------------------
     def begin(self, conn: Any, t0_s: float) -> int:
@@ -184,7 +193,7 @@ class Traffic:
         return k0
 
     def has_frame(self, frame: int) -> bool:
-        return frame <= self.data.schedule.last_step
+        return frame <= self._last_step
 
     def advance(self, conn: Any, step: int) -> None:
         """Before the simulation step ``step -> step + 1``."""
@@ -221,27 +230,24 @@ class Traffic:
 
     def _nearby_replayed(self, x: float, y: float, radius_m: float) -> Nearby:
         s = self.data.schedule
-        r = s.rows(self.frame)
-        if r.start == r.stop:
+        f = self.frame
+        if not 0 <= f < self._n_frames:
             return Nearby.empty()
-        cx = self._row_cx[r]
-        cy = self._row_cy[r]
-        idx = np.flatnonzero((np.abs(cx - x) <= radius_m) & (np.abs(cy - y) <= NEARBY_LATERAL_M))
-        idx += r.start
-        skip = self.replay._skip
-        if len(skip) != self._skip_count:   # rebuild the per-vehicle mask when the set changed
-            self._skip_mask[:] = False
-            index = self.data.index
-            self._skip_mask[[index[v] for v in skip if v in index]] = True
-            self._skip_count = len(skip)
-        if self._skip_count:
-            idx = idx[~self._skip_mask[s.row_vehicle[idx]]]
+        a, b = self._offsets[f], self._offsets[f + 1]
+        if a == b:
+            return Nearby.empty()
+        m = np.abs(self._row_cx[a:b] - x) <= radius_m
+        m &= np.abs(self._row_cy[a:b] - y) <= NEARBY_LATERAL_M
+        idx = m.nonzero()[0]
+        idx += a
+        if self.replay.masked:
+            idx = idx[~self.replay.skip_mask[s.row_vehicle[idx]]]
         if len(idx) == 0:
             return Nearby.empty()
         row_id = s.row_id
         t = self._rows.take(idx, axis=0).T
         return Nearby(ids=[row_id[i] for i in idx.tolist()], x=t[0], y=t[1], heading=t[2], speed=t[3],
-                      lateral_speed=t[4], length=t[5], width=t[6], replayed=np.ones(len(idx), bool))
+                      lateral_speed=t[4], length=t[5], width=t[6], replayed=self._ones[:idx.shape[0]])
 
     def _nearby_sumo(self, conn: Any, x: float, y: float, radius_m: float,
                      among: set[str] | None = None, around_av: bool = True) -> Nearby:
@@ -255,7 +261,7 @@ class Traffic:
                 results = None
         ids, xs, ys, hs, sp = [], [], [], [], []
         if results is not None:
-            from traci import constants as tc  # noqa: PLC0415
+            from traci import constants as tc  # lazy: traci: only sumo-gui / --traci runs use it
 
             for vid, d in results.items():
                 if vid == AV_ID or (among is not None and vid not in among):
@@ -299,14 +305,14 @@ class Traffic:
 
     def subscribe(self, conn: Any, radius_m: float) -> None:
         """Context subscription around the AV for reading SUMO-driven neighbours cheaply."""
-        from traci import constants as tc  # noqa: PLC0415
+        from traci import constants as tc  # lazy: traci: only sumo-gui / --traci runs use it
 
         conn.vehicle.subscribeContext(AV_ID, tc.CMD_GET_VEHICLE_VARIABLE, radius_m,
                                       [tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED])
         self._subscribed = True
 
 
-class ReactiveTraffic(Traffic):
+class ReactiveTraffic(ReplayTraffic):
     """Every vehicle enters at its recorded state; SUMO's IDM + LC2013 drive it from then on."""
 
     mode = "reactive"
@@ -333,7 +339,7 @@ class ReactiveTraffic(Traffic):
         return self._nearby_sumo(conn, x, y, radius_m, None, around_av)
 
 
-class HybridTraffic(Traffic):
+class HybridTraffic(ReplayTraffic):
     """Replay until a vehicle would interfere with the AV, then SUMO's models drive it.
 
     A replayed vehicle is handed over when (a) the AV is its leader — it is in the AV's lane or
@@ -409,7 +415,9 @@ def _concat(a: Nearby, b: Nearby) -> Nearby:
                   replayed=np.concatenate([a.replayed, b.replayed]))
 
 
-MODES: dict[str, type[Traffic]] = {"replay": Traffic, "reactive": ReactiveTraffic, "hybrid": HybridTraffic}
+#: The traffic class of each mode (``sil_sumo.core.names.TRAFFIC_MODES``).
+MODES: dict[str, type[ReplayTraffic]] = {"replay": ReplayTraffic, "reactive": ReactiveTraffic, "hybrid": HybridTraffic}
+assert tuple(MODES) == TRAFFIC_MODES
 
 
 def thinned(data: TrafficData, fraction: float, seed: int) -> frozenset[str]:
@@ -422,9 +430,7 @@ def thinned(data: TrafficData, fraction: float, seed: int) -> frozenset[str]:
     return frozenset(v for v, k in zip(ids, keep) if not k)
 
 
-def make_traffic(mode: str, data: TrafficData, conn: Any, dropped: frozenset[str] = frozenset()) -> Traffic:
+def make_traffic(mode: str, data: TrafficData, conn: Any, dropped: frozenset[str] = frozenset()) -> ReplayTraffic:
     if mode not in MODES:
-        from sil_sumo.core.errors import SilSumoError  # noqa: PLC0415
-
-        raise SilSumoError(f"unknown traffic mode {mode!r} (known: {', '.join(MODES)})")
+        raise SilSumoError(f"unknown traffic mode {mode!r} (known: {', '.join(TRAFFIC_MODES)})")
     return MODES[mode](data, conn, dropped)
