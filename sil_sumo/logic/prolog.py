@@ -176,6 +176,9 @@ _FAST_NESTED_RE = re.compile(
     r"[ \t\r\n]*([a-z][A-Za-z0-9_]*)\(\s*([a-z][A-Za-z0-9_]*)\(\s*([a-z][A-Za-z0-9_]*|\d+)\s*\)\s*\)"
     r"[ \t]*\.(?=[\s%]|\Z)")
 
+#: Layout between clauses: blanks and ``%`` line comments (block comments handled apart).
+_LAYOUT_RE = re.compile(r"(?:[ \t\r\n\f\v\ufeff]+|%[^\n]*)*")
+
 # Operator table: name -> (priority, type). Infix and prefix tables are separate.
 _INFIX: dict[str, tuple[int, str]] = {
     ":-": (1200, "xfx"), "-->": (1200, "xfx"),
@@ -231,13 +234,8 @@ class _Lexer:
     def skip_layout(self, pos: int) -> int:
         text, n = self.text, len(self.text)
         while pos < n:
-            ch = text[pos]
-            if ch in " \t\r\n\f\v\ufeff":
-                pos += 1
-            elif ch == "%":
-                nl = text.find("\n", pos)
-                pos = n if nl < 0 else nl + 1
-            elif ch == "/" and text.startswith("/*", pos):
+            pos = _LAYOUT_RE.match(text, pos).end()   # blanks and % comments
+            if text.startswith("/*", pos):
                 end = text.find("*/", pos + 2)
                 if end < 0:
                     raise self.error(pos, "unterminated /* comment")

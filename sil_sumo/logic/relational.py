@@ -10,15 +10,18 @@ those facts, example by example.
 
 Exact mode enumerates every clause by body length (iterative deepening, pruning prefixes that
 cover no positive example; a consistent prefix is recorded and not extended) and picks the
-smallest program by exact set cover (``ilp._set_cover``): optimal within the bounds searched,
+smallest program by exact set cover (``cover.set_cover``): optimal within the bounds searched,
 which ``limited_by`` names. Noisy mode picks clauses from the same enumeration (consistent or
-not) by the MDL code of :class:`sil_sumo.logic.ilp.NoisyParams`.
+not) by the MDL code of :class:`sil_sumo.logic.cover.NoisyParams`.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from typing import Any
+
+from sil_sumo.logic.cover import NOISY_PARAMS, MdlCode, SearchTimeout, set_cover
+from sil_sumo.logic.result import LearnResult, RelHypothesis, RelLiteral
+from sil_sumo.logic.task import RelTask, TaskError
 
 __all__ = ["RelTask", "RelLiteral", "RelHypothesis", "learn_relational", "evaluate_relational",
            "DEFAULT_MAX_VARS", "DEFAULT_MAX_BODY_REL", "MAX_BINDINGS", "MAX_CLAUSE_NODES"]
@@ -30,77 +33,6 @@ DEFAULT_MAX_BODY_REL = 6
 #: reported); clause prefixes enumerated in one run.
 MAX_BINDINGS = 200_000
 MAX_CLAUSE_NODES = 300_000
-
-_VARS = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
-
-
-@dataclass
-class RelTask:
-    """A Popper task with relations: examples as argument tuples, the BK as ground facts."""
-
-    path: str
-    head: str
-    head_arity: int
-    #: body predicate -> arity, in bias order
-    body: dict[str, int]
-    types: dict[str, tuple[str, ...]]
-    directions: dict[str, tuple[str, ...]]
-    examples: list[tuple]
-    pos: int
-    neg: int
-    facts: dict[str, list[tuple]]
-    max_vars: int | None = None
-    max_body: int | None = None
-    max_clauses: int | None = None
-    max_literals: int | None = None
-    engine: str = "python"
-    sha256: str = ""
-    warnings: list[str] = field(default_factory=list)
-    allow_singletons: bool = False
-    relational: bool = True
-
-    @property
-    def n_examples(self) -> int:
-        return len(self.examples)
-
-    @property
-    def all_mask(self) -> int:
-        return (1 << len(self.examples)) - 1
-
-    @property
-    def constants(self) -> list[tuple]:
-        return self.examples
-
-
-@dataclass(frozen=True, order=True)
-class RelLiteral:
-    """``predicate(args)`` over variable indices (0 = A, ...)."""
-
-    predicate: str
-    args: tuple[int, ...]
-
-    def text(self) -> str:
-        return f"{self.predicate}({','.join(_VARS[a] for a in self.args)})"
-
-
-@dataclass(frozen=True)
-class RelHypothesis:
-    """A relational program: each clause a tuple of body literals; head variables 0..n-1."""
-
-    head: str
-    head_arity: int
-    clauses: tuple[tuple[RelLiteral, ...], ...]
-
-    @property
-    def size(self) -> int:
-        """Popper's size: literals including one head per clause."""
-        return sum(1 + len(c) for c in self.clauses)
-
-    def to_prolog(self, var: str = "") -> str:
-        head = f"{self.head}({','.join(_VARS[i] for i in range(self.head_arity))})"
-        return "\n".join(head + (" :- " + ", ".join(l.text() for l in c) if c else "") + "."
-                         for c in self.clauses)
-
 
 class _Index:
     """Facts of each predicate indexed by the positions bound in a lookup."""
@@ -286,9 +218,7 @@ def _safe(body: tuple[RelLiteral, ...], n_head: int) -> bool:
 
 def learn_relational(task: RelTask, *, noisy: bool = False, max_body: int | None = None,
                      max_clauses: int | None = None, timeout_s: float | None = None):
-    """Learn a relational program (see the module docstring); returns an ilp.LearnResult."""
-    from sil_sumo.logic.ilp import (  # noqa: PLC0415
-        NOISY_PARAMS, LearnResult, TaskError, _Code, _set_cover, _Timeout)
+    """Learn a relational program (see the module docstring); returns a LearnResult."""
 
     t0 = time.perf_counter()
     deadline = None if timeout_s is None else t0 + timeout_s
@@ -309,10 +239,10 @@ def learn_relational(task: RelTask, *, noisy: bool = False, max_body: int | None
 
     def check_time() -> None:
         if deadline is not None and time.perf_counter() > deadline:
-            raise _Timeout
+            raise SearchTimeout
 
     if noisy:
-        code = _Code(task.n_examples, n_pos, max(1, sum(task.body.values()) * mv), mb,
+        code = MdlCode(task.n_examples, n_pos, max(1, sum(task.body.values()) * mv), mb,
                      NOISY_PARAMS.significance_bits)
         for k, out in _enumerate(task, mb, mv, deadline, stats, limits, True):
             clauses.extend(out)
@@ -353,7 +283,7 @@ def learn_relational(task: RelTask, *, noisy: bool = False, max_body: int | None
                 k_done = k
                 clauses.extend(out)
                 if clauses:
-                    r = _set_cover(task.pos, [(s, P, b) for s, P, _, b in clauses],
+                    r = set_cover(task.pos, [(s, P, b) for s, P, _, b in clauses],
                                    best[0] + 1 if best else 10 ** 9, mc, task.max_literals,
                                    check_time)
                     if r is not None and (best is None or r[0] < best[0]):
@@ -361,7 +291,7 @@ def learn_relational(task: RelTask, *, noisy: bool = False, max_body: int | None
                 if best is not None and best[0] <= k + 2:
                     proved = True  # any clause longer than k alone is at least this large
                     break
-        except _Timeout:
+        except SearchTimeout:
             limits.append("timeout: set cover stopped")
             stats["timed_out"] = True
         if best is not None:

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Iterable
 
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.logic.ilp import Hypothesis
+from sil_sumo.logic.result import Hypothesis
 from sil_sumo.logic.prolog import (
     And, Atom, Clause, Cut, Formula, IfThenElse, Literal, Not, Or, Program, Var, parse_file,
     parse_program,

@@ -21,7 +21,7 @@ from sil_sumo.logic.prolog import (
     PrologSyntaxError, Struct, Term, Var, parse_program,
 )
 
-__all__ = ["TaskError", "UnsupportedTaskError", "Task", "load_task", "BK_ENGINES"]
+__all__ = ["TaskError", "UnsupportedTaskError", "Task", "RelTask", "load_task", "BK_ENGINES"]
 
 #: How the BK is evaluated: our bitset evaluator, clingo, or the first when it can.
 BK_ENGINES: tuple[str, ...] = ("auto", "python", "clingo")
@@ -72,6 +72,44 @@ class Task:
         return (1 << len(self.constants)) - 1
 
 
+@dataclass
+class RelTask:
+    """A Popper task with relations: examples as argument tuples, the BK as ground facts."""
+
+    path: str
+    head: str
+    head_arity: int
+    #: body predicate -> arity, in bias order
+    body: dict[str, int]
+    types: dict[str, tuple[str, ...]]
+    directions: dict[str, tuple[str, ...]]
+    examples: list[tuple]
+    pos: int
+    neg: int
+    facts: dict[str, list[tuple]]
+    max_vars: int | None = None
+    max_body: int | None = None
+    max_clauses: int | None = None
+    max_literals: int | None = None
+    engine: str = "python"
+    sha256: str = ""
+    warnings: list[str] = field(default_factory=list)
+    allow_singletons: bool = False
+    relational: bool = True
+
+    @property
+    def n_examples(self) -> int:
+        return len(self.examples)
+
+    @property
+    def all_mask(self) -> int:
+        return (1 << len(self.examples)) - 1
+
+    @property
+    def constants(self) -> list[tuple]:
+        return self.examples
+
+
 # ---------------------------------------------------------------------------- reading
 def _read(path: Path) -> tuple[str, bytes]:
     try:
@@ -89,6 +127,46 @@ def _read(path: Path) -> tuple[str, bytes]:
 
 
 _ASP_LINE = re.compile(r"^[ \t]*#.*$", re.MULTILINE)
+
+#: One ground unary fact alone on its line: ``p(c).`` (c an atom or an integer).
+_FACT_LINE = re.compile(
+    r"^[ \t]*([a-z][A-Za-z0-9_]*)\([ \t]*([a-z][A-Za-z0-9_]*|[0-9]+)[ \t]*\)[ \t]*\.[ \t\r]*$",
+    re.MULTILINE)
+
+
+def _split_unary_facts(text: str) -> tuple[dict[str, list], str] | None:
+    """The ground unary facts of a BK (``p(c).``, one per line) by predicate, and the text
+    with those lines emptied (so the rest parses with unchanged line numbers). A fact line
+    counts only after a line that ends a clause (else None: parse the file whole), and files
+    with quotes or block comments (where a line's meaning depends on more than its
+    neighbours) return None too. Reading 10^4 facts this way takes a few ms (regex scans)
+    instead of a full parse."""
+    if "/*" in text or "'" in text or '"' in text or "`" in text:
+        return None
+    pairs = _FACT_LINE.findall(text)
+    if not pairs:
+        return None
+    rest = _FACT_LINE.sub("", text)
+    # every line of the rest that does not end a clause must not be followed by a fact line
+    lines, orig = rest.split("\n"), None
+    for i, line in enumerate(lines):
+        t = line.strip()
+        if not t or t.startswith("%") or (t.endswith(".") and "%" not in t):
+            continue
+        orig = orig or text.split("\n")
+        for j in range(i + 1, len(lines)):
+            u = lines[j].strip()
+            if u and not u.startswith("%"):
+                break
+            if not u and orig[j].strip():
+                return None  # a fact-looking line inside a clause that spans lines
+    facts: dict[str, list] = {}
+    for p, c in pairs:
+        lst = facts.get(p)
+        if lst is None:
+            lst = facts[p] = []
+        lst.append(int(c) if c[0] <= "9" else c)
+    return facts, rest
 
 
 def _int_arg(t: Term) -> int | None:
@@ -294,7 +372,8 @@ def _constants_in(t: object, out: set) -> None:
 class _PyEngine:
     """Bitset evaluation of monadic BK over the example constants (exact for ground queries)."""
 
-    def __init__(self, prog: Program, domain: list, warn: list[str]) -> None:
+    def __init__(self, prog: Program, domain: list, warn: list[str],
+                 facts: dict[str, list] | None = None) -> None:
         self.index: dict[tuple[str, int], list[Clause]] = {}
         for c in prog.clauses:
             self.index.setdefault((c.head.predicate, c.head.arity), []).append(c)
@@ -303,6 +382,16 @@ class _PyEngine:
         self.dom = {c: i for i, c in enumerate(domain)}
         self.all = (1 << len(domain)) - 1
         self.memo: dict[tuple[str, int], int] = {}
+        # predicates given only by ground unary facts (``_split_unary_facts``): their masks
+        dom, n_bytes = self.dom, (len(domain) + 8) // 8
+        for name, consts in (facts or {}).items():
+            b = bytearray(n_bytes)   # bits set in bytes, then one int: no big-int per fact
+            for c in consts:
+                i = dom.get(c)
+                if i is not None:
+                    b[i >> 3] |= 1 << (i & 7)
+            self.memo[(name, 1)] = int.from_bytes(b, "little")
+            self.index.setdefault((name, 1), [])
         self.busy: set[tuple[str, int]] = set()
         self.warn = warn
         self.undefined_warned: set[tuple[str, int]] = set()
@@ -609,8 +698,6 @@ def _clingo_eval(prog: Program, domain: list, consts: set, preds: list[str],
 def _load_relational(root: Path, bias: _Bias, bk: Program, exs: Program, warn: list[str],
                      engine: str, sha: str):
     """A task with relations: examples as tuples, the BK ground into facts per predicate."""
-    from sil_sumo.logic.relational import RelTask  # noqa: PLC0415
-
     head, h_ar = bias.head[0], bias.head[1]
     exs_name = str(root / "exs.pl")
     examples, pos, neg = read_examples(exs, exs_name, head, h_ar)
@@ -748,9 +835,15 @@ def load_task(folder: str | Path, *, engine: str = "auto",
         text, raw = _read(root / name)
         texts[name] = text
         digest.update(name.encode() + b"\0" + text.encode("utf-8") + b"\0")
+    bk_name = str(root / "bk.pl")
     try:
         bias = _parse_bias(texts["bias.pl"], str(root / "bias.pl"))
-        bk = parse_program(texts["bk.pl"], str(root / "bk.pl"))
+        split = None if bias.relational else _split_unary_facts(texts["bk.pl"])
+        bk = parse_program(texts["bk.pl"] if split is None else split[1], bk_name)
+        facts = {} if split is None else split[0]
+        if facts and any(c.head.arity == 1 and c.head.predicate in facts for c in bk.clauses):
+            # a predicate with facts and rules: clause order matters (cuts); parse it whole
+            bk, facts = parse_program(texts["bk.pl"], bk_name), {}
         exs = parse_program(texts["exs.pl"], str(root / "exs.pl"))
     except PrologSyntaxError as exc:
         raise TaskError(str(exc)) from None
@@ -773,6 +866,8 @@ def load_task(folder: str | Path, *, engine: str = "auto",
 
     # unknown constants: the BK must mention every example constant
     known: set = set()
+    for consts_of_p in facts.values():
+        known.update(consts_of_p)
     for c in bk.clauses:
         args = c.head.args
         if c.body == TRUE and len(args) == 1 and isinstance(args[0], (str, int)):
@@ -794,7 +889,7 @@ def load_task(folder: str | Path, *, engine: str = "auto",
 
     # BK evaluation
     domain = list(dict.fromkeys(constants))
-    defined = bk.predicates() | bk.dynamic()
+    defined = bk.predicates() | bk.dynamic() | {(p, 1) for p in facts}
     for b in bias.body:
         if (b[0], 1) not in defined:
             warn.append(f"{root / 'bias.pl'}:{b[2].line}:{b[2].column}: body predicate "
@@ -805,7 +900,7 @@ def load_task(folder: str | Path, *, engine: str = "auto",
     used = "python"
     dom_cov: dict[str, int] = {}
     if engine in ("auto", "python"):
-        py = _PyEngine(bk, domain, warn)
+        py = _PyEngine(bk, domain, warn, facts)
         try:
             dom_cov = {p: py.pred(p, 1) for p in body}
         except _NeedsClingo as exc:
@@ -817,6 +912,11 @@ def load_task(folder: str | Path, *, engine: str = "auto",
         used = "clingo"
     if used == "clingo":
         consts: set = set(known) | set(domain)
+        if facts:  # clingo needs the whole program
+            try:
+                bk = parse_program(texts["bk.pl"], bk_name)
+            except PrologSyntaxError as exc:
+                raise TaskError(str(exc)) from None
         raw = _clingo_eval(bk, domain, consts, body, warn)
         dom_cov = raw
         # clingo's result is already over examples (handles repeated constants)
