@@ -216,6 +216,16 @@ def learn_exact(pos: int, neg: int, n_ex: int, masks: list[int], max_body: int,
             n = (m & -m).bit_length() - 1
             stats["inconsistent"] = (e, n)
             return None, 0, True, float("inf")
+    # every clause of a smallest program is consistent and covers a positive, so it has at
+    # least c_min literals with its head: 2 if one literal excludes every negative, 3 if two
+    # do, else at least 4 (longer bodies are not looked for here)
+    c_min = 4
+    if any(not ln[j] and lp[j] for j in range(n_l)):
+        c_min = 2
+    elif any(not (ln[i] & ln[j]) and lp[i] & lp[j]
+             for i in range(n_l) for j in range(i + 1, n_l)):
+        c_min = 3
+    stats["clause_size_at_least"] = c_min
     cache: dict[int, tuple[int, list[tuple[int, int, tuple[int, ...]]]]] = {}
     counters = {"cover_nodes": 0}
     budget = _Budget(deadline)
@@ -311,7 +321,7 @@ def learn_exact(pos: int, neg: int, n_ex: int, masks: list[int], max_body: int,
             return False
 
         result = None
-        for depth in range(0, limit + 1):  # iterative deepening: the first hit is smallest
+        for depth in range(min(c_min - 1, limit), limit + 1):  # deepening: first hit smallest
             if rec((), neg, 0, depth):
                 result = best[0]
                 break
@@ -322,19 +332,19 @@ def learn_exact(pos: int, neg: int, n_ex: int, masks: list[int], max_body: int,
         counters["cover_nodes"] += 1
         if not U:
             return chosen
-        if left == 0 or size_left < 2:
+        if left == 0 or size_left < c_min:
             return None
         # finish with one clause covering everything left, if one fits the budget
         last = single_cover(U, min(max_body, size_left - 1))
         if last is not None:
             return chosen + [last]
-        if left == 1 or size_left < 4:
+        if left == 1 or size_left < 2 * c_min:
             return None
-        # otherwise some clause covers the first uncovered positive e and leaves >= 2 for the
-        # rest: enumerate e's prime clauses with at most size_left - 3 body literals
+        # otherwise some clause covers the first uncovered positive e and leaves >= c_min for
+        # the rest: enumerate e's prime clauses with at most size_left - c_min - 1 literals
         e = (U & -U).bit_length() - 1
-        for size, P, body in clauses_for(e, min(max_body, size_left - 3)):
-            if size > size_left - 2:
+        for size, P, body in clauses_for(e, min(max_body, size_left - c_min - 1)):
+            if size > size_left - c_min:
                 break
             if U & ~P == 0:
                 continue  # covered everything: single_cover would have found it
