@@ -322,7 +322,8 @@ def test_noisy_mode_can_choose_the_fact(tmp_path):
 
 
 def test_noisy_time_out_still_returns_a_program(tasks):
-    res = learn_task(tasks["rlc_isBetter_noise20"], noisy=True, timeout_s=0.05)
+    # 0.01 s: less than reading the task plus one pool level, however fast the machine
+    res = learn_task(tasks["rlc_isBetter_noise20"], noisy=True, timeout_s=0.01)
     assert res.status == "timeout" and not res.optimal
     assert res.hypothesis is not None
     assert res.cost == res.hypothesis.size + res.fp + res.fn
