@@ -65,6 +65,10 @@ class _VecCode:
 MAX_WIDENED_CHILDREN = 400_000
 #: Local-search starts besides the empty program: the best single clauses.
 NOISY_STARTS = 4
+#: Width of the beam search over programs, and how many of its shortest programs start a
+#: local search.
+NOISY_BEAM = 8
+NOISY_BEAM_STARTS = 2
 
 
 def _words(mask: int, n_words: int) -> np.ndarray:
@@ -188,7 +192,8 @@ def learn_noisy(task: Task, lits: list[Literal], masks: list[int], max_body: int
         return code.program(len(sel)) + float(cbits[sel].sum()) + \
             float(code.data(_popc(C & pos_w), _popc(C & neg_w)))
 
-    def best_add(sel: list[int]) -> tuple[float, int]:
+    def add_costs(sel: list[int]) -> np.ndarray:
+        """Code length of sel plus each pool clause (inf where not allowed)."""
         if sel:
             C = np.bitwise_or.reduce(PW[sel] | NW[sel], axis=0)
             notc = ~C
@@ -206,8 +211,41 @@ def learn_noisy(task: Task, lits: list[Literal], masks: list[int], max_body: int
             lits_used = (int(size[sel].sum()) if sel else 0) + size
             tot = np.where(lits_used <= max_literals, tot, np.inf)
         tot[0] = np.inf  # the fact is compared on its own at the end (it absorbs any clause)
+        return tot
+
+    def best_add(sel: list[int]) -> tuple[float, int]:
+        tot = add_costs(sel)
         j = int(np.argmin(tot))
         return float(tot[j]), j
+
+    def beam_programs(width: int) -> list[tuple[float, list[int]]]:
+        """Beam search over programs: from the empty one, each of the ``width`` shortest
+        programs so far extended by each of its ``width`` best clauses; the shortest
+        programs met, shortest first (greedy addition is the width-1 case)."""
+        beam: list[tuple[float, tuple[int, ...]]] = [(bits_of([]), ())]
+        met: dict[tuple[int, ...], float] = {}
+        best_c, stale = beam[0][0], 0
+        while beam and stale < 2:
+            if deadline is not None and time.perf_counter() > deadline:
+                stats["timed_out"] = True
+                break
+            cand: dict[tuple[int, ...], float] = {}
+            for _, sel in beam:
+                if len(sel) >= max_clauses:
+                    continue
+                tot = add_costs(list(sel))
+                top = np.argpartition(tot, width)[:width] if len(tot) > width else \
+                    np.arange(len(tot))
+                for j in top.tolist():
+                    if np.isfinite(tot[j]) and j not in sel:
+                        key = tuple(sorted(sel + (j,)))
+                        if key not in met:
+                            cand[key] = float(tot[j])
+            beam = sorted((c, k) for k, c in cand.items())[:width]
+            met.update((k, c) for c, k in beam)
+            stale = 0 if beam and beam[0][0] < best_c - 1e-9 else stale + 1
+            best_c = min([best_c] + [c for c, _ in beam])
+        return sorted((c, list(k)) for k, c in met.items())[:width]
 
     def improve(sel: list[int], force: bool = False) -> tuple[list[int], float]:
         cur = bits_of(sel)
@@ -241,6 +279,9 @@ def learn_noisy(task: Task, lits: list[Literal], masks: list[int], max_body: int
     single[0] = np.inf
     starts = [[]] + [[int(j)] for j in np.argsort(single, kind="stable")[:NOISY_STARTS]
                      if len(PW) > j > 0]
+    # the shortest programs of a beam search over programs (several clauses chosen together
+    # escape the local minima of one-clause moves)
+    starts += [sel for _, sel in beam_programs(NOISY_BEAM)[:NOISY_BEAM_STARTS]]
     best_sel, best_bits = [], bits_of([])
     for n_start, st in enumerate(starts):
         if n_start and deadline is not None and time.perf_counter() > deadline:
