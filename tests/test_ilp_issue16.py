@@ -165,15 +165,79 @@ def test_builtin_body_predicate_is_rejected(tmp_path):
         load_task(_write(tmp_path / "gp", bias + "body_pred(succ,2).\n", bk, exs))
 
 
-def test_learn_command_starts_without_heavy_imports(tmp_path):
-    folder = _write(tmp_path / "gp", *GRANDPARENT)
+@pytest.mark.parametrize("kind", ["relational", "monadic"])
+def test_learn_command_starts_without_heavy_imports(tmp_path, kind):
+    """Exact learning needs neither numpy (pure-Python bitsets) nor clingo (ground facts and
+    simple monadic rules are evaluated by our own engine; clingo only grounds other rules)."""
+    if kind == "relational":
+        g = generate_trains(1, seed=0)
+        folder = g.write(tmp_path / g.name)
+    else:
+        g = generate_monadic(2, 2, seed=0)
+        folder = g.write(tmp_path / g.name)
     p = subprocess.run([sys.executable, "-X", "importtime", "-m", "sil_sumo", "learn", "--task",
                         str(folder)], cwd=REPO, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
+    assert "optimal" in subprocess.run(
+        [sys.executable, "-m", "sil_sumo", "learn", "--task", str(folder), "--json"], cwd=REPO,
+        capture_output=True, text=True).stdout
     mods = {line.split("|")[-1].strip() for line in p.stderr.splitlines()
             if line.startswith("import time:")}
-    for heavy in ("pandas", "scipy", "torch", "libsumo", "converters.ngsim"):
+    for heavy in ("numpy", "clingo", "pandas", "scipy", "torch", "libsumo", "converters.ngsim"):
         assert heavy not in mods, heavy
+
+
+def test_logic_package_imports_point_down_without_cycles():
+    """sil_sumo.logic: no import cycle between its modules, and every import of a project
+    module at module level (none hidden inside a function)."""
+    import ast
+
+    logic = REPO / "sil_sumo" / "logic"
+    graph: dict[str, set[str]] = {}
+    for path in sorted(logic.glob("*.py")):
+        tree = ast.parse(path.read_text())
+        top = {id(n) for n in tree.body}
+        graph[path.stem] = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("sil_sumo"):
+                assert id(node) in top, f"{path.name}:{node.lineno}: function-level import"
+                if node.module.startswith("sil_sumo.logic."):
+                    graph[path.stem].add(node.module.rsplit(".", 1)[1])
+            elif isinstance(node, ast.Import):
+                for a in node.names:
+                    assert not a.name.startswith("sil_sumo") or id(node) in top, \
+                        f"{path.name}:{node.lineno}: function-level import"
+    done: set[str] = set()
+
+    def visit(m: str, stack: tuple[str, ...]) -> None:
+        assert m not in stack, f"import cycle: {' -> '.join(stack + (m,))}"
+        if m in done:
+            return
+        for n in graph.get(m, ()):
+            visit(n, stack + (m,))
+        done.add(m)
+
+    for m in graph:
+        visit(m, ())
+
+
+def test_bk_read_by_fact_scan_equals_full_parse(tmp_path):
+    """Ground facts read by the line scan give the same coverage as the full parser,
+    including a fact-looking line that continues a clause (which disables the scan)."""
+    bias = "head_pred(h,1).\nbody_pred(p,1).\nbody_pred(q,1).\nbody_pred(r,1).\n"
+    exs = "".join(f"{'pos' if i % 2 else 'neg'}(h(e{i})).\n" for i in range(6))
+    bks = [
+        "p(e1).\np(e3).\n% comment\nq(e1). q(e2).\n  p(e5).\nr(X) :- p(X), \\+ q(X).\n",
+        "p(e1).\nq(X) :- ex(X),\n  p(e3).\np(e3).\nr(e5).\n",  # p(e3). continues a clause
+        "p(e1).\nq(X) :- p(X), !.\nq(e4).\nr(7).\np(e3). % trailing\np(e5).\n",
+    ]
+    for i, bk in enumerate(bks):
+        bk = "".join(f"ex(e{j}).\n" for j in range(6)) + bk
+        fast = load_task(_write(tmp_path / f"a{i}", bias, bk, exs))
+        # a quote anywhere turns the scan off: the whole file goes through the parser
+        slow = load_task(_write(tmp_path / f"b{i}", bias, bk + "% it's parsed whole\n", exs))
+        assert fast.coverage == slow.coverage, bk
+        assert fast.intensional == slow.intensional and fast.negated == slow.negated
 
 
 def test_relational_noisy_mode_on_clean_labels_gives_the_true_rule(tmp_path):
