@@ -35,8 +35,9 @@ RULE_BASE_HEADER = """\
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "learn", help="learn rules with the ILP learner (Popper task folders)",
-        description="Learn an optimal monadic program from a Popper task folder (bias.pl, bk.pl, "
-                    "exs.pl), or regenerate the SIL rule base.")
+        description="Learn the smallest program (monadic, or relational: non-recursive) from a "
+                    "Popper task folder (bias.pl, bk.pl, exs.pl), or regenerate the SIL rule "
+                    "base.")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--task", metavar="DIR", help="a Popper task folder")
     src.add_argument("--all", action="store_true",
@@ -51,7 +52,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE", help="with --all: the rule base to write "
                    "(default: print it)")
     p.add_argument("--noisy", action="store_true",
-                   help="minimise description length size + fp + fn (mislabelled examples)")
+                   help="labels may be wrong: minimise a two-part code length in bits (MDL) "
+                        "with a significance margin per clause (docs/learner.md)")
     p.add_argument("--json", action="store_true", help="print a JSON report instead")
     p.add_argument("--max-body", type=int, metavar="N", help="maximum body literals per clause")
     p.add_argument("--max-clauses", type=int, metavar="N", help="maximum clauses")
@@ -179,6 +181,8 @@ def _scenario_folder(arg: str) -> Path:
 
 
 def _run_tracks(args: argparse.Namespace) -> int:
+    # --from-tracks only: demonstrations imports numpy and pandas (via core.perception and the
+    # track reader), 0.2 s that learn --task must not pay at start-up
     from sil_sumo.logic.demonstrations import DEMO_HEADS, DemoParams, learn_from_tracks  # noqa: PLC0415
 
     folder = _scenario_folder(args.from_tracks)

@@ -1,11 +1,13 @@
 """A Popper task folder (``bias.pl``, ``bk.pl``, ``exs.pl``) read into per-predicate coverage bitsets.
 
-Only monadic tasks are supported (head and body predicates of arity 1 over the example
-variable, as every SIL task); anything else raises :class:`UnsupportedTaskError` naming the
-declaration. The BK is evaluated once, either by our bitset evaluator (facts and rules over one
-variable with ``,``/``;``/``->``/negation/cut, exact Prolog semantics for ground queries) or,
-for anything else (several variables, other arities, comparisons, recursion), by clingo.
-Bit ``i`` of every mask is example ``i`` in ``exs.pl`` order.
+Monadic tasks (head and body predicates of arity 1 over the example variable, as every SIL
+task) become a :class:`Task`; tasks with relations a :class:`RelTask` (examples as tuples, the
+BK ground into facts). Unsupported declarations raise :class:`UnsupportedTaskError` naming the
+file and line. The monadic BK is evaluated once, either by our bitset evaluator (facts and
+rules over one variable with ``,``/``;``/``->``/negation/cut, exact Prolog semantics for ground
+queries; ground facts read by a line scan, ``_split_unary_facts``) or, for anything else
+(several variables, other arities, comparisons, recursion), by clingo. Bit ``i`` of every mask
+is example ``i`` in ``exs.pl`` order.
 """
 from __future__ import annotations
 
