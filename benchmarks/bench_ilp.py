@@ -235,8 +235,9 @@ def _relational(root: Path, rows) -> bool:
 POPPER_WHOLE_S: dict[str, float | None] = {"dnf3x3": 303.0, "dnf5x1": 300.0, "dnf4x2": None,
                                            "dnf6x1": None, "dnf6x2": None, "dnf4x3": None}
 POPPER_FASTEST_S = 0.29
-#: Popper on the issue's relational-body task (0.11 s; compared with our in-process time,
-#: since a whole Python + SWI-Prolog + clingo process alone takes longer than that here).
+#: Popper on the issue's relational-body task (0.11 s). The issue does not say whether that
+#: is a whole process, so it is compared with our in-process time (the weaker claim); the
+#: whole-process column is printed beside it.
 POPPER_RELATIONAL_S = 0.11
 
 
@@ -255,8 +256,8 @@ def _wall(cmd: list[str], repo: Path, repeat: int) -> tuple[float, int]:
 
 
 def _startup(repo: Path) -> dict:
-    """Import time of ``learn`` (``python -X importtime``: the project's modules and all they
-    pull in, beyond the interpreter's own start-up) and whole ``learn --help`` wall time."""
+    """Import time of ``learn --help`` (``python -X importtime``: the project's modules and
+    all they pull in, beyond the interpreter's own start-up) and which heavy modules load."""
     import subprocess  # noqa: PLC0415
 
     p = subprocess.run([sys.executable, "-X", "importtime", "-m", "sil_sumo", "learn", "--help"],
