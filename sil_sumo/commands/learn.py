@@ -183,7 +183,7 @@ def _scenario_folder(arg: str) -> Path:
 def _run_tracks(args: argparse.Namespace) -> int:
     # --from-tracks only: demonstrations imports numpy and pandas (via core.perception and the
     # track reader), 0.2 s that learn --task must not pay at start-up
-    from sil_sumo.logic.demonstrations import DEMO_HEADS, DemoParams, learn_from_tracks  # noqa: PLC0415
+    from sil_sumo.logic.demonstrations import DEMO_HEADS, DemoParams, learn_from_tracks  # noqa: PLC0415, E501  # lazy: numpy/pandas
 
     folder = _scenario_folder(args.from_tracks)
     params = DemoParams(**{k: v for k, v in (("max_body", args.max_body),

@@ -75,7 +75,7 @@ def _paper_decisions(p: dict[str, bool]) -> dict[str, bool]:
 def _lane_counts(files: ScenarioFiles, tracks) -> dict[str, int]:
     """Lanes per edge: from the .net.xml when sumolib can read it, else the recorded maximum."""
     try:
-        import sumolib  # noqa: PLC0415
+        import sumolib  # noqa: PLC0415  # lazy: SUMO tools, only to read a network file
 
         net = sumolib.net.readNet(str(files.net))
         return {e.getID(): e.getLaneNumber() for e in net.getEdges()}
@@ -86,7 +86,7 @@ def _lane_counts(files: ScenarioFiles, tracks) -> dict[str, int]:
 def extract_samples(folder: str | Path, params: DemoParams = DemoParams()
                     ) -> tuple[list[dict[str, bool]], dict[str, list[bool]], dict[str, Any]]:
     """(predicate dicts, labels per demo head, info) from a converted scenario folder."""
-    import pandas as pd  # noqa: PLC0415
+    import pandas as pd  # noqa: PLC0415  # lazy: 0.25-0.45 s, only to read recorded tracks
 
     files = ScenarioFiles(Path(folder))
     if not files.tracks.is_file():

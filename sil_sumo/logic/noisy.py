@@ -22,7 +22,7 @@ class _LazyNumpy:
     """numpy on first use (0.15 s to import): exact learning and start-up never pay for it."""
 
     def __getattr__(self, name: str):
-        import numpy  # noqa: PLC0415  heavy third-party import, noisy mode only
+        import numpy  # noqa: PLC0415  # lazy: numpy takes 0.1-0.15 s; only noisy mode needs it
 
         globals()["np"] = numpy
         return getattr(numpy, name)

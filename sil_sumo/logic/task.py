@@ -646,7 +646,7 @@ class _AspWriter:
 
 def _clingo_eval(prog: Program, domain: list, consts: set, preds: list[str],
                  warn: list[str]) -> dict[str, int]:
-    import clingo  # imported here: only tasks that need it pay for it
+    import clingo  # noqa: PLC0415  # lazy: 0.02 s; only a BK our evaluator cannot handle needs it
 
     w = _AspWriter(prog.filename, warn)
     for c in prog.clauses:
@@ -743,7 +743,7 @@ def _load_relational(root: Path, bias: _Bias, bk: Program, exs: Program, warn: l
 def _clingo_facts(prog: Program, preds: dict[str, int], examples: list[tuple],
                   warn: list[str]) -> dict[str, list[tuple]]:
     """Ground the BK with clingo; the atoms of the body predicates as tuples."""
-    import clingo  # noqa: PLC0415
+    import clingo  # noqa: PLC0415  # lazy: 0.02 s; only relational BKs with rules need it
 
     w = _AspWriter(prog.filename, warn)
     for c in prog.clauses:
