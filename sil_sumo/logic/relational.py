@@ -41,44 +41,63 @@ class _Index:
         self.facts = facts
         self.idx: dict[tuple[str, tuple[int, ...]], dict[tuple, list[tuple]]] = {}
 
-    def lookup(self, pred: str, bound: tuple[int, ...], key: tuple) -> list[tuple]:
+    def table(self, pred: str, bound: tuple[int, ...]) -> dict[tuple, list[tuple]]:
+        """The facts of ``pred`` by the values at positions ``bound`` (built once)."""
         k = (pred, bound)
-        if k not in self.idx:
-            d: dict[tuple, list[tuple]] = {}
+        d = self.idx.get(k)
+        if d is None:
+            d = self.idx[k] = {}
             for f in self.facts.get(pred, ()):
                 d.setdefault(tuple(f[i] for i in bound), []).append(f)
-            self.idx[k] = d
-        return self.idx[k].get(key, [])
+        return d
+
+
+def _new_values(facts: list[tuple], args: tuple[int, ...], nv: int) -> list[tuple]:
+    """The values each fact gives the literal's new variables (>= nv, introduced in order; a
+    repeated new variable, ``p(A,C,C)``, must match), for facts matching the bound ones."""
+    out = []
+    for f in facts:
+        new: list = []
+        for i, a in enumerate(args):
+            if a < nv:
+                continue
+            k = a - nv
+            if k < len(new):
+                if new[k] != f[i]:
+                    break
+            else:
+                new.append(f[i])
+        else:
+            out.append(tuple(new))
+    return out
 
 
 def _extend(bindings: list[tuple[int, tuple]], lit: RelLiteral, nv: int, index: _Index,
             cap: int) -> list[tuple[int, tuple]] | None:
-    """Join: every binding extended by the facts matching ``lit`` (new variables >= nv).
-    None when the result would exceed ``cap`` bindings."""
-    bound = tuple(i for i, a in enumerate(lit.args) if a < nv)
+    """Join: every binding (example, values of variables 0..nv-1) extended by the facts
+    matching ``lit`` (new variables >= nv). None when the result would exceed ``cap``
+    bindings. The new values depend only on the bound ones, so they are computed once per
+    distinct lookup key."""
+    args = lit.args
+    bound = tuple(i for i, a in enumerate(args) if a < nv)
+    bvars = tuple(args[i] for i in bound)
+    table = index.table(lit.predicate, bound)
+    ext_of: dict[tuple, list[tuple]] = {}
     out: list[tuple[int, tuple]] = []
     seen: set[tuple[int, tuple]] = set()
+    one = bvars[0] if len(bvars) == 1 else None
     for ex, vals in bindings:
-        key = tuple(vals[lit.args[i]] for i in bound)
-        for f in index.lookup(lit.predicate, bound, key):
-            new = list(vals)
-            ok = True
-            for i, a in enumerate(lit.args):
-                if a < nv:
-                    continue
-                if a < len(new):  # a repeated new variable, p(A,C,C)
-                    if new[a] != f[i]:
-                        ok = False
-                        break
-                else:
-                    new.append(f[i])
-            if ok:
-                item = (ex, tuple(new))
-                if item not in seen:
-                    seen.add(item)
-                    out.append(item)
-                    if len(out) > cap:
-                        return None
+        key = (vals[one],) if one is not None else tuple([vals[a] for a in bvars])
+        ext = ext_of.get(key)
+        if ext is None:
+            ext = ext_of[key] = _new_values(table.get(key, ()), args, nv)
+        for e in ext:
+            item = (ex, vals + e)
+            if item not in seen:
+                seen.add(item)
+                out.append(item)
+                if len(out) > cap:
+                    return None
     return out
 
 
