@@ -130,9 +130,10 @@ def _read(path: Path) -> tuple[str, bytes]:
 
 _ASP_LINE = re.compile(r"^[ \t]*#.*$", re.MULTILINE)
 
-#: One ground unary fact alone on its line: ``p(c).`` (c an atom or an integer).
+#: One ground unary fact alone on its line: ``p(c).`` (c an atom or an integer; not a clause
+#: head the parser rejects, ``not(c).``).
 _FACT_LINE = re.compile(
-    r"^[ \t]*([a-z][A-Za-z0-9_]*)\([ \t]*([a-z][A-Za-z0-9_]*|[0-9]+)[ \t]*\)[ \t]*\.[ \t\r]*$",
+    r"^[ \t]*(?!not\()([a-z][A-Za-z0-9_]*)\([ \t]*([a-z][A-Za-z0-9_]*|[0-9]+)[ \t]*\)[ \t]*\.[ \t\r]*$",
     re.MULTILINE)
 
 
