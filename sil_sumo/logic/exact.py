@@ -251,7 +251,7 @@ def learn_exact(pos: int, neg: int, n_ex: int, masks: list[int], max_body: int,
         d_lists: dict[int, list[int]] = {}
         found: dict[tuple[int, ...], tuple[int, int, tuple[int, ...]]] = {}
 
-        def rec(chosen: tuple[int, ...], P: int, N: int, forbidden: int) -> None:
+        def rec(chosen: tuple[int, ...], N: int, forbidden: int) -> None:
             budget.nodes += 1
             if budget.nodes & 1023 == 0:
                 budget.check()
@@ -266,6 +266,9 @@ def learn_exact(pos: int, neg: int, n_ex: int, masks: list[int], max_body: int,
                             rest &= lnr[y]
                     if not rest:
                         return
+                P = pos
+                for y in chosen:
+                    P &= lp[y]
                 found[key] = (1 + len(key), P, key)
                 return
             if len(chosen) >= limit:
@@ -282,10 +285,10 @@ def learn_exact(pos: int, neg: int, n_ex: int, masks: list[int], max_body: int,
                 if last and N2:
                     forbidden |= 1 << x
                     continue
-                rec(chosen + (x,), P & lp[x], N2, forbidden)
+                rec(chosen + (x,), N2, forbidden)
                 forbidden |= 1 << x
 
-        rec((), pos, all_r, 0)
+        rec((), all_r, 0)
         out = sorted(found.values(), key=lambda c: (c[0], -c[1].bit_count(), c[2]))
         cache[e] = (limit, out)
         return out
