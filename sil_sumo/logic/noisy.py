@@ -1,8 +1,8 @@
 """Noisy monadic learning: the shortest two-part code (MDL, :class:`NoisyParams`).
 
 A clause pool grown level by level over body length with a beam (numpy, vectorised over the
-pool: tens of thousands of clauses), then greedy addition and add/remove/replace moves
-minimising the code length with a significance margin per clause. ``cost`` reports Popper's
+pool: tens of thousands of clauses), then a beam search over programs and local search by
+add/remove/replace moves, minimising the code length with a significance margin per clause. ``cost`` reports Popper's
 ``size + fp + fn`` for comparison; the code length is ``stats['mdl_bits']``. Status 'best'
 (not proved); the lower bound reported is only the trivial one.
 """
@@ -93,7 +93,8 @@ def learn_noisy(task: Task, lits: list[Literal], masks: list[int], max_body: int
                 pool_deadline: float | None = None, params: NoisyParams = NOISY_PARAMS):
     """MDL search (see :class:`NoisyParams`): a clause pool grown level by level over body
     length with numpy (beam-limited: the limit is reported in ``stats['limits']``), then
-    greedy addition and add/remove/replace moves minimising the code length. Returns the
+    a beam search over programs and add/remove/replace moves minimising the code length
+    (from the empty program, the best single clauses and the beam's best). Returns the
     program, Popper's cost size + fp + fn, whether that cost is proved minimal, and a lower
     bound on it (valid only when the pool is complete)."""
     pos, neg = task.pos, task.neg
