@@ -10,15 +10,18 @@ those facts, example by example.
 
 Exact mode enumerates every clause by body length (iterative deepening, pruning prefixes that
 cover no positive example; a consistent prefix is recorded and not extended) and picks the
-smallest program by exact set cover (``ilp._set_cover``): optimal within the bounds searched,
+smallest program by exact set cover (``cover.set_cover``): optimal within the bounds searched,
 which ``limited_by`` names. Noisy mode picks clauses from the same enumeration (consistent or
-not) by the MDL code of :class:`sil_sumo.logic.ilp.NoisyParams`.
+not) by the MDL code of :class:`sil_sumo.logic.cover.NoisyParams`.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from typing import Any
+
+from sil_sumo.logic.cover import NOISY_PARAMS, MdlCode, SearchTimeout, set_cover
+from sil_sumo.logic.result import LearnResult, RelHypothesis, RelLiteral
+from sil_sumo.logic.task import RelTask, TaskError
 
 __all__ = ["RelTask", "RelLiteral", "RelHypothesis", "learn_relational", "evaluate_relational",
            "DEFAULT_MAX_VARS", "DEFAULT_MAX_BODY_REL", "MAX_BINDINGS", "MAX_CLAUSE_NODES"]
@@ -31,77 +34,6 @@ DEFAULT_MAX_BODY_REL = 6
 MAX_BINDINGS = 200_000
 MAX_CLAUSE_NODES = 300_000
 
-_VARS = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
-
-
-@dataclass
-class RelTask:
-    """A Popper task with relations: examples as argument tuples, the BK as ground facts."""
-
-    path: str
-    head: str
-    head_arity: int
-    #: body predicate -> arity, in bias order
-    body: dict[str, int]
-    types: dict[str, tuple[str, ...]]
-    directions: dict[str, tuple[str, ...]]
-    examples: list[tuple]
-    pos: int
-    neg: int
-    facts: dict[str, list[tuple]]
-    max_vars: int | None = None
-    max_body: int | None = None
-    max_clauses: int | None = None
-    max_literals: int | None = None
-    engine: str = "python"
-    sha256: str = ""
-    warnings: list[str] = field(default_factory=list)
-    allow_singletons: bool = False
-    relational: bool = True
-
-    @property
-    def n_examples(self) -> int:
-        return len(self.examples)
-
-    @property
-    def all_mask(self) -> int:
-        return (1 << len(self.examples)) - 1
-
-    @property
-    def constants(self) -> list[tuple]:
-        return self.examples
-
-
-@dataclass(frozen=True, order=True)
-class RelLiteral:
-    """``predicate(args)`` over variable indices (0 = A, ...)."""
-
-    predicate: str
-    args: tuple[int, ...]
-
-    def text(self) -> str:
-        return f"{self.predicate}({','.join(_VARS[a] for a in self.args)})"
-
-
-@dataclass(frozen=True)
-class RelHypothesis:
-    """A relational program: each clause a tuple of body literals; head variables 0..n-1."""
-
-    head: str
-    head_arity: int
-    clauses: tuple[tuple[RelLiteral, ...], ...]
-
-    @property
-    def size(self) -> int:
-        """Popper's size: literals including one head per clause."""
-        return sum(1 + len(c) for c in self.clauses)
-
-    def to_prolog(self, var: str = "") -> str:
-        head = f"{self.head}({','.join(_VARS[i] for i in range(self.head_arity))})"
-        return "\n".join(head + (" :- " + ", ".join(l.text() for l in c) if c else "") + "."
-                         for c in self.clauses)
-
-
 class _Index:
     """Facts of each predicate indexed by the positions bound in a lookup."""
 
@@ -109,44 +41,63 @@ class _Index:
         self.facts = facts
         self.idx: dict[tuple[str, tuple[int, ...]], dict[tuple, list[tuple]]] = {}
 
-    def lookup(self, pred: str, bound: tuple[int, ...], key: tuple) -> list[tuple]:
+    def table(self, pred: str, bound: tuple[int, ...]) -> dict[tuple, list[tuple]]:
+        """The facts of ``pred`` by the values at positions ``bound`` (built once)."""
         k = (pred, bound)
-        if k not in self.idx:
-            d: dict[tuple, list[tuple]] = {}
+        d = self.idx.get(k)
+        if d is None:
+            d = self.idx[k] = {}
             for f in self.facts.get(pred, ()):
                 d.setdefault(tuple(f[i] for i in bound), []).append(f)
-            self.idx[k] = d
-        return self.idx[k].get(key, [])
+        return d
+
+
+def _new_values(facts: list[tuple], args: tuple[int, ...], nv: int) -> list[tuple]:
+    """The values each fact gives the literal's new variables (>= nv, introduced in order; a
+    repeated new variable, ``p(A,C,C)``, must match), for facts matching the bound ones."""
+    out = []
+    for f in facts:
+        new: list = []
+        for i, a in enumerate(args):
+            if a < nv:
+                continue
+            k = a - nv
+            if k < len(new):
+                if new[k] != f[i]:
+                    break
+            else:
+                new.append(f[i])
+        else:
+            out.append(tuple(new))
+    return out
 
 
 def _extend(bindings: list[tuple[int, tuple]], lit: RelLiteral, nv: int, index: _Index,
             cap: int) -> list[tuple[int, tuple]] | None:
-    """Join: every binding extended by the facts matching ``lit`` (new variables >= nv).
-    None when the result would exceed ``cap`` bindings."""
-    bound = tuple(i for i, a in enumerate(lit.args) if a < nv)
+    """Join: every binding (example, values of variables 0..nv-1) extended by the facts
+    matching ``lit`` (new variables >= nv). None when the result would exceed ``cap``
+    bindings. The new values depend only on the bound ones, so they are computed once per
+    distinct lookup key."""
+    args = lit.args
+    bound = tuple(i for i, a in enumerate(args) if a < nv)
+    bvars = tuple(args[i] for i in bound)
+    table = index.table(lit.predicate, bound)
+    ext_of: dict[tuple, list[tuple]] = {}
     out: list[tuple[int, tuple]] = []
     seen: set[tuple[int, tuple]] = set()
+    one = bvars[0] if len(bvars) == 1 else None
     for ex, vals in bindings:
-        key = tuple(vals[lit.args[i]] for i in bound)
-        for f in index.lookup(lit.predicate, bound, key):
-            new = list(vals)
-            ok = True
-            for i, a in enumerate(lit.args):
-                if a < nv:
-                    continue
-                if a < len(new):  # a repeated new variable, p(A,C,C)
-                    if new[a] != f[i]:
-                        ok = False
-                        break
-                else:
-                    new.append(f[i])
-            if ok:
-                item = (ex, tuple(new))
-                if item not in seen:
-                    seen.add(item)
-                    out.append(item)
-                    if len(out) > cap:
-                        return None
+        key = (vals[one],) if one is not None else tuple([vals[a] for a in bvars])
+        ext = ext_of.get(key)
+        if ext is None:
+            ext = ext_of[key] = _new_values(table.get(key, ()), args, nv)
+        for e in ext:
+            item = (ex, vals + e)
+            if item not in seen:
+                seen.add(item)
+                out.append(item)
+                if len(out) > cap:
+                    return None
     return out
 
 
@@ -286,9 +237,7 @@ def _safe(body: tuple[RelLiteral, ...], n_head: int) -> bool:
 
 def learn_relational(task: RelTask, *, noisy: bool = False, max_body: int | None = None,
                      max_clauses: int | None = None, timeout_s: float | None = None):
-    """Learn a relational program (see the module docstring); returns an ilp.LearnResult."""
-    from sil_sumo.logic.ilp import (  # noqa: PLC0415
-        NOISY_PARAMS, LearnResult, TaskError, _Code, _set_cover, _Timeout)
+    """Learn a relational program (see the module docstring); returns a LearnResult."""
 
     t0 = time.perf_counter()
     deadline = None if timeout_s is None else t0 + timeout_s
@@ -309,10 +258,10 @@ def learn_relational(task: RelTask, *, noisy: bool = False, max_body: int | None
 
     def check_time() -> None:
         if deadline is not None and time.perf_counter() > deadline:
-            raise _Timeout
+            raise SearchTimeout
 
     if noisy:
-        code = _Code(task.n_examples, n_pos, max(1, sum(task.body.values()) * mv), mb,
+        code = MdlCode(task.n_examples, n_pos, max(1, sum(task.body.values()) * mv), mb,
                      NOISY_PARAMS.significance_bits)
         for k, out in _enumerate(task, mb, mv, deadline, stats, limits, True):
             clauses.extend(out)
@@ -353,7 +302,7 @@ def learn_relational(task: RelTask, *, noisy: bool = False, max_body: int | None
                 k_done = k
                 clauses.extend(out)
                 if clauses:
-                    r = _set_cover(task.pos, [(s, P, b) for s, P, _, b in clauses],
+                    r = set_cover(task.pos, [(s, P, b) for s, P, _, b in clauses],
                                    best[0] + 1 if best else 10 ** 9, mc, task.max_literals,
                                    check_time)
                     if r is not None and (best is None or r[0] < best[0]):
@@ -361,7 +310,7 @@ def learn_relational(task: RelTask, *, noisy: bool = False, max_body: int | None
                 if best is not None and best[0] <= k + 2:
                     proved = True  # any clause longer than k alone is at least this large
                     break
-        except _Timeout:
+        except SearchTimeout:
             limits.append("timeout: set cover stopped")
             stats["timed_out"] = True
         if best is not None:
