@@ -29,7 +29,10 @@ LAYERS: tuple[tuple[int, tuple[str, ...]], ...] = (
 #: they cost 0.2-2 s to import (measured with ``python -X importtime``: torch 1.8 s, scipy.signal
 #: 2.1 s, matplotlib.pyplot 0.5 s, pandas 0.25-0.45 s, libsumo 0.3 s, traci 0.17 s) and the
 #: fast commands (``--help``, ``learn``, ``stats``, ``explain``) must not pay for them.
-LAZY: frozenset[str] = frozenset({"torch", "ray", "matplotlib", "scipy", "traci", "pandas", "libsumo"})
+#: numpy (0.1-0.15 s), clingo and sumolib (0.02-0.15 s) too: the rule learner's exact mode needs
+#: none of them, and ``learn --task`` must finish faster than Popper's whole process (0.29 s).
+LAZY: frozenset[str] = frozenset({"torch", "ray", "matplotlib", "scipy", "traci", "pandas", "libsumo",
+                                  "numpy", "clingo", "sumolib"})
 
 
 def _modules() -> dict[str, Path]:

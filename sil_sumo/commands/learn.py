@@ -15,10 +15,12 @@ import sys
 import tempfile
 from pathlib import Path
 
+from sil_sumo.cache import data_dir_from, ensure_converted
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.predicates import ALL_HEADS
+from sil_sumo.core.scenario import load_scenario
 from sil_sumo.logic.ilp import LearnResult, learn_task
 from sil_sumo.logic.knowledge import SPECS, make_dataset, write_all
-from sil_sumo.core.predicates import ALL_HEADS
 
 #: Header of the committed rule base.
 RULE_BASE_HEADER = """\
@@ -173,9 +175,6 @@ def _scenario_folder(arg: str) -> Path:
     path = Path(arg)
     if (path / "tracks.parquet").is_file():
         return path
-    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
-    from sil_sumo.cache import data_dir_from, ensure_converted  # noqa: PLC0415
-
     scenario = load_scenario(arg)
     return ensure_converted(scenario, data_dir_from(None)).root
 

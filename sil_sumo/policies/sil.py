@@ -51,6 +51,8 @@ from sil_sumo.core.params import LaneEndParams, LongitudinalParams, PerceptionPa
 from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, SAFETY_HEADS, SECTORS
 from sil_sumo.logic.prolog import Literal
 from sil_sumo.policies.longitudinal import phase_acceleration
+from sil_sumo.logic.prolog import parse_program
+from sil_sumo.logic.rulebase import rules_from_program
 
 #: The shipped rule base, produced by ``python -m sil_sumo learn --all`` (package data).
 DEFAULT_RULES = default_rules()
@@ -146,7 +148,6 @@ class RuleBase:
         path = Path(path)
         if not path.is_file():
             raise RuleFileError(f"{path}: rule base not found")
-        from sil_sumo.logic.prolog import parse_program  # noqa: PLC0415
 
         text = path.read_text(encoding="utf-8")
         try:
@@ -157,8 +158,6 @@ class RuleBase:
 
     @classmethod
     def from_program(cls, program: Any, path: Path) -> "RuleBase":
-        from sil_sumo.logic.rulebase import rules_from_program  # noqa: PLC0415
-
         try:
             hyps = rules_from_program(program)
         except SilSumoError as exc:
