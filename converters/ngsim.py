@@ -21,6 +21,7 @@ import pandas as pd
 from converters import us101
 from converters.errors import DatasetError
 from converters.scenario import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario
+from converters.synth_ngsim_params import PERIODS
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
 
 log = logging.getLogger(__name__)
@@ -66,12 +67,7 @@ LANE_IDS: tuple[int, ...] = (*MAIN_LANES, AUX_LANE, ON_RAMP_LANE, OFF_RAMP_LANE)
 #: v_Class -> the schema's vehicle class.
 VCLASSES: dict[int, str] = {1: "motorcycle", 2: "car", 3: "truck"}
 
-#: The three US-101 periods -> start time of day (local time, s after midnight).
-PERIODS: dict[str, int] = {
-    "0750am-0805am": (7 * 60 + 50) * 60,
-    "0805am-0820am": (8 * 60 + 5) * 60,
-    "0820am-0835am": (8 * 60 + 20) * 60,
-}
+#: The three US-101 periods (``PERIODS``: name -> start time of day) are in ``converters.synth_ngsim_params``.
 PERIOD_LENGTH_S = 15 * 60
 #: Global_Time is ms since the Unix epoch; US-101 was filmed on 2005-06-15 under Pacific
 #: Daylight Time (UTC-7), so local time of day = UTC time of day - 7 h.

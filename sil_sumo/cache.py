@@ -16,6 +16,7 @@ import os
 import sys
 from pathlib import Path
 
+from converters import synth_highd_params, synth_ngsim_params
 from sil_sumo.core import paths
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.core.errors import SilSumoError
@@ -58,16 +59,14 @@ def synthetic_source_key(scenario: Scenario) -> dict:
     scenario's meta.json, so a recording or conversion made by another generator is never reused."""
     congestion = scenario.data.synthetic_congestion
     if scenario.info.dataset == "highd":
-        from converters import synth_highd as gen  # lazy: pandas, libsumo (0.5 s)
-
+        gen = synth_highd_params
         digest = gen.params_digest(gen.params_for(congestion))
     elif scenario.info.dataset == "ngsim":
-        from converters import synth_ngsim as gen  # lazy: pandas, libsumo (0.5 s)
-
+        gen = synth_ngsim_params
         digest = gen.params_digest(gen.period_params(scenario.info.period, congestion))
     else:
         raise SilSumoError(f"unknown dataset {scenario.info.dataset!r}")
-    return {"generator": gen.__name__, "version": gen.GENERATOR_VERSION,
+    return {"generator": gen.GENERATOR, "version": gen.GENERATOR_VERSION,
             "seed": int(scenario.data.synthetic_seed), "duration_s": float(scenario.data.synthetic_duration_s),
             "congestion": congestion, "params_sha256": digest}
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from converters import synth_highd, synth_ngsim
+from converters import synth_highd_params, synth_ngsim_params
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo import cache
 from sil_sumo.core.errors import ScenarioError
@@ -22,14 +22,14 @@ def _with_congestion(name: str, level: str):
 
 def test_key_names_generator_version_and_congestion() -> None:
     h = cache.synthetic_source_key(load_scenario("highd_25"))
-    assert h == {"generator": "converters.synth_highd", "version": synth_highd.GENERATOR_VERSION,
+    assert h == {"generator": "converters.synth_highd", "version": synth_highd_params.GENERATOR_VERSION,
                  "seed": 25, "duration_s": 1020.0, "congestion": "none",
-                 "params_sha256": synth_highd.params_digest(synth_highd.SynthHighDParams())}
+                 "params_sha256": synth_highd_params.params_digest(synth_highd_params.SynthHighDParams())}
     n = cache.synthetic_source_key(load_scenario("ngsim_us101"))
-    assert n["version"] == synth_ngsim.GENERATOR_VERSION and n["congestion"] == "none"
+    assert n["version"] == synth_ngsim_params.GENERATOR_VERSION and n["congestion"] == "none"
     jam = cache.synthetic_source_key(_with_congestion("highd_25", "jam"))
     stems = {cache._synthetic_stem(k) for k in (h, jam)}
-    assert len(stems) == 2 and all(synth_highd.GENERATOR_VERSION in s for s in stems)
+    assert len(stems) == 2 and all(synth_highd_params.GENERATOR_VERSION in s for s in stems)
 
 
 #: A marker as the current generator writes it for highd_25 (the tests change one field).
@@ -79,7 +79,7 @@ def test_ensure_converted_regenerates_a_stale_conversion(tmp_path: Path, monkeyp
     files.meta.write_text(json.dumps(meta))
     again = cache.ensure_converted(sc, None, quiet=True)
     assert json.loads(again.meta.read_text())["source"]["synthetic_generator"]["version"] == \
-        synth_highd.GENERATOR_VERSION
-    digest = synth_highd.params_digest(synth_highd.SynthHighDParams())[:8]
+        synth_highd_params.GENERATOR_VERSION
+    digest = synth_highd_params.params_digest(synth_highd_params.SynthHighDParams())[:8]
     assert sorted(p.name for p in (tmp_path / "_synthetic").iterdir()) == \
-        [f"highd_25_seed25_20s_none_v{synth_highd.GENERATOR_VERSION}_{digest}"]
+        [f"highd_25_seed25_20s_none_v{synth_highd_params.GENERATOR_VERSION}_{digest}"]
