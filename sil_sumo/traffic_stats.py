@@ -49,11 +49,29 @@ def columns_of(tracks: Any) -> dict[str, np.ndarray]:
     """The ``COLUMNS`` of a track table (a DataFrame, a pyarrow Table or a mapping of arrays) as
     numpy arrays, sorted by vehicle then frame (stable)."""
     if hasattr(tracks, "column_names"):   # pyarrow Table: no pandas needed
-        cols = {c: tracks.column(c).to_numpy(zero_copy_only=False) for c in COLUMNS}
+        cols = {c: _arrow_to_numpy(tracks.column(c)) for c in COLUMNS}
     else:
         cols = {c: np.asarray(tracks[c]) for c in COLUMNS}
     order = np.lexsort((cols["frame"], cols["vehicle_id"].astype(str)))
     return {c: v[order] for c, v in cols.items()}
+
+
+#: pyarrow types read through DLPack (zero copy) when the column has no nulls.
+_DLPACK_TYPES = frozenset({"int8", "int16", "int32", "int64", "uint8", "uint16", "uint32", "uint64", "float", "double"})
+
+
+def _arrow_to_numpy(column: Any) -> np.ndarray:
+    """A pyarrow column as numpy, the values ``to_numpy(zero_copy_only=False)`` gives, without
+    pandas: pyarrow's ``to_numpy`` goes through its pandas conversion, which imports pandas (0.2-0.4 s
+    the ``stats`` command would pay). Strings (ids, classes, directions) decode through their dictionary."""
+    arr = column.combine_chunks()
+    kind = str(arr.type)
+    if arr.null_count == 0 and kind in _DLPACK_TYPES:
+        return np.from_dlpack(arr)
+    if arr.null_count == 0 and kind in ("string", "large_string"):
+        codes = arr.dictionary_encode()
+        return np.array(codes.dictionary.to_pylist(), dtype=object)[np.from_dlpack(codes.indices)]
+    return arr.to_numpy(zero_copy_only=False)
 
 
 def _groups(key: np.ndarray) -> list[tuple[Any, np.ndarray]]:

@@ -25,10 +25,11 @@ def test_every_module_registers_its_commands_with_the_tables_help() -> None:
         assert {n for n, c in COMMANDS.items() if c.module == module} == set(helps), module
 
 
-def _modules_after(command: str | None = None) -> set[str]:
-    """The modules loaded after building the parser for ``command`` in a fresh interpreter."""
+def _modules_after(command: str | None = None, then: str = "pass") -> set[str]:
+    """The modules loaded after building the parser for ``command`` (and running the statements
+    ``then``) in a fresh interpreter."""
     code = ("import sys, json; from sil_sumo.cli import build_parser; "
-            f"build_parser({command!r}); print(json.dumps(sorted(sys.modules)))")
+            f"build_parser({command!r}); {then}; print(json.dumps(sorted(sys.modules)))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return set(json.loads(out.stdout))
 
@@ -41,6 +42,24 @@ def test_help_imports_no_command_module_and_learn_no_simulation() -> None:
     learn = _modules_after("learn")
     assert "sil_sumo.commands.learn" in learn
     assert not learn & {"pandas", "libsumo", "torch", "scipy", "sil_sumo.commands.run"}
+
+
+#: Dependencies that take 0.2-2 s to import (tests/test_layers.py LAZY): the fast commands must not load them.
+HEAVY = {"pandas", "libsumo", "scipy", "torch", "traci", "matplotlib"}
+
+
+@pytest.mark.e2e
+def test_stats_and_explain_start_without_heavy_imports() -> None:
+    """Building the stats and explain parsers, and the synthetic cache key that stats checks on an
+    already-converted scenario, load no pandas/libsumo/scipy/torch (nor the generators)."""
+    key = ("from sil_sumo import cache; from sil_sumo.core.scenario import load_scenario; "
+           "[cache.synthetic_source_key(load_scenario(n)) for n in ('highd_25', 'ngsim_us101')]")
+    stats = _modules_after("stats", key)
+    assert {"sil_sumo.commands.stats", "sil_sumo.cache", "converters.synth_highd_params"} <= stats
+    assert not stats & (HEAVY | {"converters.synth_highd", "converters.synth_ngsim"})
+    explain = _modules_after("explain")
+    assert "sil_sumo.commands.explain" in explain
+    assert not explain & HEAVY
 
 
 def test_help_lists_every_command(capsys: pytest.CaptureFixture) -> None:

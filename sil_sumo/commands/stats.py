@@ -52,7 +52,9 @@ def _resolve(target: str, data_dir_arg: str | None) -> Path:
 def cmd_stats(args: argparse.Namespace) -> int:
     root = _resolve(args.target, args.data_dir)
     meta = json.loads((root / "meta.json").read_text())
-    tracks = pq.read_table(root / "tracks.parquet", columns=list(traffic_stats.COLUMNS))
+    # ParquetFile.read, not pq.read_table: the latter goes through pyarrow.dataset, which imports
+    # pandas (0.2-0.4 s) that the statistics never use
+    tracks = pq.ParquetFile(root / "tracks.parquet").read(columns=list(traffic_stats.COLUMNS))
     step = float(meta.get("step_length_s") or 0.0)
     if step <= 0:
         raise SilSumoError(f"{root / 'meta.json'}: no positive step_length_s")
