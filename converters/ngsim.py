@@ -20,7 +20,7 @@ import pandas as pd
 
 from converters import us101
 from converters.errors import DatasetError
-from converters.scenario import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario
+from converters.scenario_files import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario
 from converters.synth_ngsim_params import PERIODS
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from converters.scenario import read_tracks, write_tracks
+from converters.scenario_files import read_tracks, write_tracks
 from sil_sumo import cli
 from test_highd_data import write_small
 

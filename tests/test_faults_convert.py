@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from converters.scenario import MARKER_FILE
+from converters.scenario_files import MARKER_FILE
 from sil_sumo import cli
 from sil_sumo.core.errors import ScenarioError
 from sil_sumo.core.scenario import load_scenario
@@ -125,12 +125,12 @@ def test_full_disk_is_one_line_exit_1(data: Path, tmp_path: Path, capsys: pytest
                                       monkeypatch: pytest.MonkeyPatch) -> None:
     import errno
 
-    from converters import scenario
+    from converters import scenario_files
 
     def full(*_a, **_k):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp_path / "out" / "tracks.parquet"))
 
-    monkeypatch.setattr(scenario, "write_tracks", full)
+    monkeypatch.setattr(scenario_files, "write_tracks", full)
     assert convert(data, tmp_path / "out") == 1
     assert "No space left on device" in one_line_error(capsys)
     assert not (tmp_path / "out").exists() and not list(tmp_path.glob(".out.tmp-*"))

@@ -12,7 +12,7 @@ from lxml import etree
 
 from converters import highd, netbuild
 from converters.errors import DatasetError
-from converters.scenario import read_tracks
+from converters.scenario_files import read_tracks
 from sil_sumo.core.schema import ScenarioFiles
 from test_highd_data import LOWER, UPPER, write_small
 

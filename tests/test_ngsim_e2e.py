@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from converters import ngsim, synth_ngsim
-from converters.scenario import read_tracks
+from converters.scenario_files import read_tracks
 from sil_sumo.sim.replay import check_replay
 
 DURATION_S = 40.0

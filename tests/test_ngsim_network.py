@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from converters import netbuild, ngsim, us101
-from converters.scenario import lane_centre_check
+from converters.scenario_files import lane_centre_check
 from tests.test_ngsim_data import LANE_X_FT, small_rows, vehicle_rows, write_raw
 
 FT = 0.3048

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from converters import highd
-from converters.scenario import read_step_length, read_tracks
+from converters.scenario_files import read_step_length, read_tracks
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.sim.replay import (DEFAULT_LANE_CHANGE_MODE, DEFAULT_SPEED_MODE, ReplaySchedule,
                                  ReplayEngine, check_replay)
@@ -119,7 +119,7 @@ def test_check_replay_detects_wrong_positions(scenario: ScenarioFiles, tmp_path:
     shutil.copytree(scenario.root, bad)
     t = read_tracks(ScenarioFiles(bad).tracks)
     t["y_m"] = t["y_m"] + 0.2
-    from converters.scenario import write_tracks
+    from converters.scenario_files import write_tracks
 
     write_tracks(t, ScenarioFiles(bad).tracks)
     fig = check_replay(bad)

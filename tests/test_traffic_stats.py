@@ -84,7 +84,7 @@ def test_cli_errors(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
 
 def _synthetic_stats(congestion: str, duration_s: float) -> dict:
     from converters import highd, synth_highd
-    from converters.scenario import read_tracks
+    from converters.scenario_files import read_tracks
 
     with tempfile.TemporaryDirectory() as d:
         synth_highd.write_recording(Path(d) / "data", recording=25, seed=25, duration_s=duration_s,

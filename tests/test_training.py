@@ -105,7 +105,7 @@ def test_features_of_a_hand_made_frame_equal_perceive(small):
 
 def test_extraction_from_the_recording_is_stored_with_its_source_hash(small, pairs):
     import pyarrow.parquet as pq
-    from converters.scenario import read_tracks
+    from converters.scenario_files import read_tracks
     from sil_sumo.training.dataset import file_sha256
 
     sc, files = small

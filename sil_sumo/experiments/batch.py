@@ -37,7 +37,7 @@ import pandas as pd
 import pyarrow
 
 from converters.errors import DatasetError
-from converters.scenario import sha256_of
+from converters.scenario_files import sha256_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import SCENARIOS_DIR, Scenario
 from sil_sumo.core.spec import EpisodeSpec, spec_inputs

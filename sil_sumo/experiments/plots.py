@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from converters.scenario import read_tracks
+from converters.scenario_files import read_tracks
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.experiments.paper import STEPS_DIR, Manifest  # noqa: E402

@@ -293,7 +293,6 @@ def learn_relational(task: RelTask, *, noisy: bool = False, max_body: int | None
             cur, j = min(drops)
             sel = [x for x in sel if x != j]
         best = [clauses[j][3] for j in sel]
-        cov = 0
         stats["mdl_bits"] = round(cur, 3)
         status = "timeout" if stats.get("timed_out") else "best"
     else:

@@ -28,7 +28,7 @@ from lxml import etree
 
 # The replay vTypes' maxSpeed caps an entering vehicle's departSpeed (above it is fatal in SUMO).
 from converters.demand import REPLAY_MAX_SPEED_MPS
-from converters.scenario import read_step_length, read_tracks
+from converters.scenario_files import read_step_length, read_tracks
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.sim.session import Session
 

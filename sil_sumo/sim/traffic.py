@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from converters.scenario import read_step_length, read_tracks
+from converters.scenario_files import read_step_length, read_tracks
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import AV_ID, TRAFFIC_MODES
 from sil_sumo.core.schema import ScenarioFiles

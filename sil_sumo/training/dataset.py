@@ -26,7 +26,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from tqdm import tqdm
 
-from converters.scenario import read_step_length, read_tracks
+from converters.scenario_files import read_step_length, read_tracks
 from sil_sumo.core.decision import LANE_ACTIONS, LK, LLC, RLC
 from sil_sumo.core.params import PerceptionParams
 from sil_sumo.core.paths import models_root
