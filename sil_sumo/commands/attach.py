@@ -22,6 +22,7 @@ from sumolib import checkBinary
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.plugin.attach import drive
+from sil_sumo.plugin.controller import ControlStep
 from sil_sumo.policies.sil import RuleBase
 from sil_sumo.sim.session import import_libsumo
 
@@ -107,7 +108,7 @@ def cmd_attach(args: argparse.Namespace) -> int:
         raise
     try:
         with open(tmp_log, "w", encoding="utf-8") as log:
-            def on_step(step: Any) -> None:
+            def on_step(step: ControlStep) -> None:
                 log.write(json.dumps(step.as_dict(), ensure_ascii=False) + "\n")
 
             try:

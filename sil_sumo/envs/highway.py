@@ -31,7 +31,8 @@ from sil_sumo.core.decision import LANE_ACTIONS, Decision, EgoState, Policy
 from sil_sumo.core.names import TRAFFIC_MODES
 from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale, Perception
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.episode.episode import Episode, World
+from sil_sumo.episode.episode import Episode, Observation, World
+from sil_sumo.metrics import EpisodeResult
 from sil_sumo.policies.reference import paper_phase, phase_decision
 
 TERMINAL_ENDS = frozenset({"collision", "off_road", "track_length"})
@@ -96,12 +97,12 @@ class HighwayReplayEnv(gym.Env):
         self._v_ref = sc.longitudinal.desired_speed_mps * self.world.step_length_s
         self._seed = int(c.seed)
         self._episode_index = -1
-        self._episode: Any = None
-        self._obs: Any = None
+        self._episode: Episode | None = None
+        self._obs: Observation | None = None
         self._last = np.zeros(n, dtype=np.float32)
-        self.last_result: Any = None
+        self.last_result: EpisodeResult | None = None
 
-    def _features(self, obs: Any) -> np.ndarray:
+    def _features(self, obs: Observation) -> np.ndarray:
         return obs.perception.features(self.scale)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None

@@ -267,7 +267,6 @@ def learn_relational(task: RelTask, *, noisy: bool = False, max_body: int | None
             clauses.extend(out)
             k_done = k
         sel: list[int] = []
-        cov = 0
 
         def bits(sel: list[int]) -> float:
             c = 0

@@ -48,10 +48,11 @@ from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, LK, LLC, MATCH, R
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.paths import default_rules
 from sil_sumo.core.params import LaneEndParams, LongitudinalParams, PerceptionParams
+from sil_sumo.core.perception import Perception
 from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, SAFETY_HEADS, SECTORS
 from sil_sumo.logic.prolog import Literal
 from sil_sumo.policies.longitudinal import phase_acceleration
-from sil_sumo.logic.prolog import parse_program
+from sil_sumo.logic.prolog import Program, parse_program
 from sil_sumo.logic.rulebase import rules_from_program
 
 #: The shipped rule base, produced by ``python -m sil_sumo learn --all`` (package data).
@@ -157,7 +158,7 @@ class RuleBase:
         return cls.from_program(program, path)
 
     @classmethod
-    def from_program(cls, program: Any, path: Path) -> "RuleBase":
+    def from_program(cls, program: Program, path: Path) -> "RuleBase":
         try:
             hyps = rules_from_program(program)
         except SilSumoError as exc:
@@ -249,7 +250,7 @@ class SILPolicy(Policy):
     def from_scenario(cls, scenario: Any, rules: str | Path | None = None, **_: Any) -> "SILPolicy":
         return cls(RuleBase.load(rules or DEFAULT_RULES), scenario.perception, scenario.longitudinal)
 
-    def decide(self, perception: Any, ego: EgoState) -> Decision:
+    def decide(self, perception: Perception, ego: EgoState) -> Decision:
         p = perception.predicates
         truth = self.rules.evaluate(p.tolist())
         (rlc_fatal, llc_fatal, rlc_risky, llc_risky, lk_risky, llc_better, rlc_better,
