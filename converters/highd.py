@@ -24,7 +24,7 @@ import pandas as pd
 
 from converters.errors import DatasetError
 from converters.netbuild import EdgeSpec, LaneSpec, NetworkSpec, NodeSpec
-from converters.scenario_files import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario  # noqa: PLC0415
+from converters.scenario_files import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
 
 log = logging.getLogger(__name__)
