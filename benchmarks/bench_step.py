@@ -71,15 +71,14 @@ def main() -> None:
     from sil_sumo.cache import ensure_converted
 
     from sil_sumo.core.names import NEURAL_POLICIES
-    from sil_sumo.cache import scenario_dir
-    from sil_sumo.training.checkpoint import checkpoint_path
+    from sil_sumo.policies.neural import default_checkpoint
 
     figures = []
     for name in args.scenario:
         scenario = load_scenario(name)
         files = ensure_converted(scenario, None)
         for policy in args.policy:
-            if policy in NEURAL_POLICIES and not checkpoint_path(scenario_dir(scenario, None).name, policy).is_file():
+            if policy in NEURAL_POLICIES and not default_checkpoint(policy, scenario).is_file():
                 print(f"no {policy} checkpoint for {scenario.name}: left out (never trained here)")
                 continue
             figures.append(run_bench(scenario, files, policy, "replay", args.episodes))

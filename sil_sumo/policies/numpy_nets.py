@@ -104,7 +104,7 @@ class NumpyMDN:
 
 
 def _mlp_from_sequential(seq: object) -> NumpyMLP:
-    """Copy the Linear layers of a torch ``nn.Sequential`` of Linear/ReLU (``training.models.mlp``)."""
+    """Copy the Linear layers of a torch ``nn.Sequential`` of Linear/ReLU (``policies.networks.mlp``)."""
     linears = [m for m in seq if hasattr(m, "weight")]  # type: ignore[attr-defined]
     return NumpyMLP(tuple(_array(m.weight) for m in linears), tuple(_array(m.bias) for m in linears))
 
