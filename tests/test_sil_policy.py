@@ -309,3 +309,40 @@ def test_no_lane_change_a_follower_would_hit_before_it_completes(policy, shipped
     # The same follower 3 s away (gap 11.4 m) leaves time to escape.
     far = road([(15.53 + 4.5, 0, v - 0.1), (-(11.4 + 4.5), 0, v + 3.78), (41.75 + 4.5, -1, v + 0.32)], v=v)
     assert not far["backTtc_isShort"] and shipped.decide(far, ego(lane=1, v=v)).lane_action != LK
+
+
+def changing(origin, target, offset_m, v):
+    """The AV mid lane change, its centre ``offset_m`` from the origin lane's centre (+ = left)."""
+    return EgoState(speed_mps=v, lane_index=origin, n_lanes=4, changing_lanes=True, origin_lane=origin,
+                    target_lane=target, lateral_offset_m=offset_m, time_s=0.0)
+
+
+def test_no_abort_back_into_a_follower_or_past_the_point_of_no_return(shipped):
+    # ngsim_us101 replay s1/e87 at t = 177.3 s: LLC from lane 2 at 7.7 m/s; the backLeft car
+    # (11.1 m back, +0.9 m/s) makes the gap fatal by 0.2 m (h12), while n0750_381 closes in from
+    # behind in the origin lane (7.9 m, +7.4 m/s: h5 and h18). Aborting drove the AV back across
+    # the line into it (side-swipe); now the change goes on.
+    v = 7.66
+    rows = [(23.08 + 4.5, 0, v - 0.57), (-(7.88 + 4.5), 0, v + 7.36), (-(11.12 + 4.5), 1, v + 0.9),
+            (31.36 + 4.5, 1, v - 0.35)]
+    p = road(rows, v=v)
+    assert not p["backLeftGap_isSafe"] and p["backTtc_isShort"]
+    for offset in (0.3, 1.76):
+        d = shipped.decide(p, changing(2, 3, offset, v))
+        assert not d.abort and d.explanation.reason != "abort"
+    # The same fatal gap with a safe origin lane (no follower): abort while the AV can still stay
+    # in its lane (centre within AbortParams.max_offset_m = 1.0 m of the lane centre)...
+    safe_origin = road([r for r in rows if r[1] != 0 or r[0] > 0], v=v)
+    assert not safe_origin["backLeftGap_isSafe"] and not safe_origin["backTtc_isShort"]
+    assert shipped.decide(safe_origin, changing(2, 3, 0.3, v)).abort
+    # ...but not once it is 1.76 m across: the abort would carry it over the line and back.
+    assert not shipped.decide(safe_origin, changing(2, 3, 1.76, v)).abort
+
+
+def test_a_car_alongside_in_the_target_lane_always_aborts(shipped):
+    # h2 (left_isBusy): continuing means a side-swipe, whatever the origin lane or the offset.
+    v = 20.0
+    p = road([(0.0, 1, v), (-(6.0 + 4.5), 0, v + 6.0)], v=v)
+    assert p["left_isBusy"] and p["backTtc_isShort"]
+    d = shipped.decide(p, changing(1, 2, 1.5, v))
+    assert d.abort and d.explanation.removed[LLC] == ("llc_isFatal", "fatal")

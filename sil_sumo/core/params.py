@@ -70,6 +70,21 @@ class LaneEndParams:
 
 
 @dataclass(frozen=True)
+class AbortParams:
+    """When the SIL aggregation may abort a lane change in progress (ours, issue 12).
+
+    An abort steers back to the origin lane and keeps it, so it is a lane-keeping decision: it
+    needs the origin lane to be safe to stay in, and the AV to be still able to stay in it."""
+
+    #: An abort for a gap rule (h11/h12) or a risky rule is possible only while the AV's centre
+    #: is at most this far from its origin lane's centre, m: half a 3.5 m lane (1.75 m) minus the
+    #: lateral stopping distance at the lateral controller's bounds (1.5 m/s at 2 m/s^2: 0.56 m)
+    #: minus 0.2 m. Beyond it the centre crosses the line anyway, and the abort becomes a second
+    #: lane change back (side-swipes in ngsim_us101 s1/e87, s3/e9; off-road end s4/e6).
+    max_offset_m: float = 1.0
+
+
+@dataclass(frozen=True)
 class LongitudinalParams:
     """The three acceleration phases (paper Eq. 'accelerations') and the thrust PID."""
 

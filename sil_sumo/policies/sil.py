@@ -31,9 +31,11 @@ Lane-end fallback (ours, issue 12; ``LaneEndParams``), applied after the phase:
     the target lane's vehicle alongside or ahead (the nearest of the two), so it drops behind it.
 A lane change, once begun, is held by the simulation's manoeuvre executor until it completes;
 this policy aborts it (back to the origin lane) when, still in the origin lane, the safety rules
-now remove it: fatal (h1/h2/h11/h12: the target side; h18 is about the origin lane, and an
-abort drives back into it, so h18 never aborts), or risky while a safer action exists (not a
-mandatory one).
+now remove it: always when h1/h2 remove it (a car alongside in the target lane, or no lane);
+when a gap rule (h11/h12) or a risky rule (not of a mandatory change) removes it, only while
+the AV can still stay in its origin lane (centre within ``AbortParams.max_offset_m`` of the
+lane centre) and staying there is safe (h5, h17 and h18 do not hold: an abort drives back
+into the follower they fear, so h18 never aborts).
 """
 from __future__ import annotations
 
@@ -45,7 +47,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.core.params import LaneEndParams, LongitudinalParams, PerceptionParams
+from sil_sumo.core.params import AbortParams, LaneEndParams, LongitudinalParams, PerceptionParams
 from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, MATCH, LK, LLC, RLC, Decision, EgoState, Policy
 from sil_sumo.logic.prolog import Literal
 from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, SAFETY_HEADS, SECTORS
@@ -239,11 +241,13 @@ class SILPolicy(Policy):
     name = "sil"
 
     def __init__(self, rulebase: RuleBase, perception_params: PerceptionParams,
-                 longitudinal: LongitudinalParams, lane_end: LaneEndParams | None = None) -> None:
+                 longitudinal: LongitudinalParams, lane_end: LaneEndParams | None = None,
+                 abort: AbortParams | None = None) -> None:
         self.rules = rulebase
         self.pp = perception_params
         self.lon = longitudinal
         self.lane_end = lane_end or LaneEndParams()
+        self.abort = abort or AbortParams()
 
     @classmethod
     def from_scenario(cls, scenario: Any, rules: str | Path | None = None, **_: Any) -> "SILPolicy":
@@ -298,11 +302,18 @@ class SILPolicy(Policy):
         abort = False
         if ego.changing_lanes and ego.lane_index == ego.origin_lane:
             # Still in the origin lane: give the change up when the safety rules now remove it
-            # (fatal, or risky while a safer action exists and the change is not mandatory).
+            # (module docstring): always for h1/h2 (a car alongside, no lane); for a gap rule
+            # (h11/h12) or a risky rule (not of a mandatory change) only while the AV can still
+            # stay in the origin lane and staying there is safe (no h5, h17, h18).
             toward = LLC if ego.target_lane > ego.origin_lane else RLC
-            kind = removed.get(toward, (None, None))[1]
-            if kind == "fatal" or (kind == "risky" and safe and toward != mandatory):
-                abort, reason, winner = True, "abort", None
+            rule, kind = removed.get(toward, (None, None))
+            if rule == FATAL[toward]:
+                abort = True
+            elif kind is not None and abs(ego.lateral_offset_m) <= self.abort.max_offset_m \
+                    and not risky[LK] and not too_late:
+                abort = kind == "fatal" or toward != mandatory
+            if abort:
+                reason, winner = "abort", None
                 chosen = LK
         if brake:
             phase, phase_rule = BRAKE, "brake"
