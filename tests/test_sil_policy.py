@@ -346,3 +346,28 @@ def test_a_car_alongside_in_the_target_lane_always_aborts(shipped):
     assert p["left_isBusy"] and p["backTtc_isShort"]
     d = shipped.decide(p, changing(1, 2, 1.5, v))
     assert d.abort and d.explanation.removed[LLC] == ("llc_isFatal", "fatal")
+
+
+def test_a_closing_follower_stops_braking_the_leader_does_not_need(shipped):
+    # ngsim_us101 replay s4/e21 at t = 189.0 s: AV at 25.5 m/s keeps its lane (both changes
+    # removed by h18); n0750_445 1.5 m behind, +1.2 m/s; leader 23.1 m ahead, 0.8 m/s slower.
+    # The follow-up law (v_TV^2 - v^2) / (2 (D - C)) brakes at ~2.4 m/s^2 into the follower.
+    v, lon = 25.5, LongitudinalParams()
+    p = road([(23.1 + 4.5, 0, v - 0.8), (-(1.5 + 4.5), 0, v + 1.2)], v=v)
+    assert p["backTtc_isShort"] and p["frontDist_isSafe"]
+    d = shipped.decide(p, ego(v=v))
+    follow = ((v - 0.8) ** 2 - v ** 2) / (2 * (23.1 - lon.critical_distance_m))
+    g = PP.gap_min_m + PP.gap_headway_s * v      # the gap rules' gap for a rear vehicle: 18.75 m
+    assert d.lane_action == LK and follow < -2.0
+    assert d.accel_mps2 == pytest.approx(-(0.8 ** 2) / (2 * (23.1 - g)))
+    assert d.explanation.limit.startswith("follower closing in")
+    # A faster leader: escape forward (catch-up law); a leader closer than g: the phase stands.
+    d = shipped.decide(road([(30.0 + 4.5, 0, v + 1.0), (-(1.5 + 4.5), 0, v + 1.2)], v=v), ego(v=v))
+    assert d.accel_mps2 == pytest.approx((lon.desired_speed_mps - v) / lon.dt_s)
+    close = road([(12.0 + 4.5, 0, v - 0.8), (-(1.5 + 4.5), 0, v + 1.2)], v=v)
+    d = shipped.decide(close, ego(v=v))
+    alone = shipped.decide(road([(12.0 + 4.5, 0, v - 0.8)], v=v), ego(v=v))
+    assert d.accel_mps2 == pytest.approx(alone.accel_mps2) and alone.accel_mps2 < 0 and not d.explanation.limit
+    # No follower closing in: the paper's phase law is untouched.
+    d = shipped.decide(road([(23.1 + 4.5, 0, v - 0.8)], v=v), ego(v=v))
+    assert d.accel_mps2 == pytest.approx(follow) and not d.explanation.limit

@@ -22,7 +22,13 @@ Aggregation, in this fixed, documented order:
   5. otherwise lane keeping if it remains, else the remaining lane change (LLC before RLC).
 Longitudinal phase: brake (h10) before follow-up (h9) before catch-up (h8); none -> 'match'
 (match the leader's speed, never accelerating closer than C; see ``phase_acceleration``). a_x then follows the paper's equation (``sil_sumo.sim.controllers``).
-Lane-end fallback (ours, issue 12; ``LaneEndParams``), applied after the phase:
+Rear-threat fallback (ours, issue 12), applied after the phase: when the AV keeps its lane
+(not mid-change) while a vehicle behind closes in faster than its gap allows (h5, h17 or h18),
+a_x is raised to what the leader alone requires: -(v - v_TV)^2 / (2 (D - g)) with g the gap the
+gap rules demand of a rear vehicle (gap_min_m + gap_headway_s v), or the catch-up law when the
+leader is not slower or absent (never when closer than g). The paper's follow-up law brakes at
+~2.8 m/s^2 for a leader 0.9 m/s slower 23 m ahead (D - C = 8 m), straight into the follower.
+Lane-end fallback (ours, issue 12; ``LaneEndParams``), applied after that:
   * whenever the AV's lane ends ahead (``Perception.lane_remaining_m`` finite, D), a_x is capped
     by the catch-up law towards the lane-end speed profile v_end = sqrt(2 b max(D - m, 0)):
     a_x <= (v_end - v) / dt. The AV can always stop m before the end, so it never drives off it;
@@ -253,6 +259,21 @@ class SILPolicy(Policy):
     def from_scenario(cls, scenario: Any, rules: str | Path | None = None, **_: Any) -> "SILPolicy":
         return cls(RuleBase.load(rules or DEFAULT_RULES), scenario.perception, scenario.longitudinal)
 
+    def _escape_acceleration(self, perception: Any, v: float) -> float:
+        """a_x, m/s^2, that closes on the leader only down to the gap the gap rules demand of a
+        rear vehicle at speed v (gap_min_m + gap_headway_s v): -(v - v_TV)^2 / (2 (D - g)) when
+        closing in, the catch-up law when not (or nobody ahead); -inf when already closer than g."""
+        catch_up = (self.lon.desired_speed_mps - v) / self.lon.dt_s
+        if not perception.present[FRONT]:
+            return catch_up
+        v_tv = float(perception.speed_mps[FRONT])
+        room = float(perception.gap_m[FRONT]) - (self.pp.gap_min_m + self.pp.gap_headway_s * v)
+        if room <= 0.0:
+            return -math.inf
+        if v <= v_tv:
+            return catch_up
+        return -((v - v_tv) ** 2) / (2.0 * room)
+
     def decide(self, perception: Any, ego: EgoState) -> Decision:
         p = perception.predicates
         truth = self.rules.evaluate(p.tolist())
@@ -326,6 +347,11 @@ class SILPolicy(Policy):
         a_x = phase_acceleration(phase, ego.speed_mps, float(perception.speed_mps[FRONT]),
                                  float(perception.gap_m[FRONT]), self.lon)
         limit = ""
+        if chosen == LK and not ego.changing_lanes and (lk_risky or lk_gap or too_late):
+            # Rear-threat fallback (module docstring): brake no harder than the leader requires.
+            a_esc = self._escape_acceleration(perception, ego.speed_mps)
+            if a_esc > a_x:
+                a_x, limit = a_esc, "follower closing in: no braking the leader does not need"
         remaining = perception.lane_remaining_m
         if remaining != math.inf:
             # Lane-end fallback (module docstring): never faster than a stop before the end allows.
