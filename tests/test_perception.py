@@ -386,7 +386,7 @@ def test_back_gap_only_judges_a_follower_closing_in() -> None:
     # A tailgater at the AV's speed is not closing in: safe whatever its gap.
     p = perceive(ego, scene([(-6.0, 0.0, 0, 5.0, 4.5)]), pp)
     assert p["backGap_isSafe"] and not p["backTtc_isShort"]
-    # backTtc_isShort: gap / closing speed below lane_clear_time_s (1.5 s): 4 m at 3 m/s, not 5 m.
-    assert perceive(ego, scene([(-8.5, 0.0, 0, 8.0, 4.5)]), pp)["backTtc_isShort"]
-    assert not perceive(ego, scene([(-9.5, 0.0, 0, 8.0, 4.5)]), pp)["backTtc_isShort"]
+    # backTtc_isShort: gap / closing speed below lane_clear_time_s (2.0 s): 5.5 m at 3 m/s, not 6.5 m.
+    assert perceive(ego, scene([(-10.0, 0.0, 0, 8.0, 4.5)]), pp)["backTtc_isShort"]
+    assert not perceive(ego, scene([(-11.0, 0.0, 0, 8.0, 4.5)]), pp)["backTtc_isShort"]
     assert not perceive(ego, NB_EMPTY, pp)["backTtc_isShort"]

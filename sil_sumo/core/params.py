@@ -41,10 +41,13 @@ class PerceptionParams:
     #: Rate at which the closing speed is absorbed, m/s^2 (ours: the AV's max_accel; recorded
     #: vehicles in replay never brake, so the AV has to match them by accelerating).
     gap_closing_decel_mps2: float = 3.0
-    #: Time a lane change needs to take the AV's body out of its lane (half the two widths plus
-    #: a margin, ~2.2 m at 1.5 m/s lateral), s: a follower with a shorter time to collision
-    #: makes a lane change fatal (``backTtc_isShort``).
-    lane_clear_time_s: float = 1.5
+    #: Time a lane change needs to take the AV's body out of its follower's path, s: a follower
+    #: with a shorter time to collision makes a lane change fatal (``backTtc_isShort``). From
+    #: rest at the lateral controller's bounds (2 m/s^2 up to 1.5 m/s) the centre needs 1.64 s to
+    #: move one car width (1.9 m: the bodies no longer overlap), plus 0.36 s for the AV's own
+    #: braking for its leader during the change (ngsim_us101 s0/e39: a change begun at TTC 1.7 s
+    #: was hit 0.6 s later). Was 1.5 s (1.9 m at a constant 1.5 m/s, no ramp).
+    lane_clear_time_s: float = 2.0
     #: Vehicles in the adjacent lanes are judged up to this bumper gap, m (beyond the radar range
     #: of the sectors: a vehicle 25 m/s faster needs ~150 m).
     gap_range_m: float = 160.0

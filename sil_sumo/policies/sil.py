@@ -22,8 +22,8 @@ Aggregation, in this fixed, documented order:
   5. otherwise lane keeping if it remains, else the remaining lane change (LLC before RLC).
 Longitudinal phase: brake (h10) before follow-up (h9) before catch-up (h8); none -> 'match'
 (match the leader's speed, never accelerating closer than C; see ``phase_acceleration``). a_x then follows the paper's equation (``sil_sumo.sim.controllers``).
-Rear-threat fallback (ours, issue 12), applied after the phase: when the AV keeps its lane
-(not mid-change) while a vehicle behind closes in faster than its gap allows (h5, h17 or h18),
+Rear-threat fallback (ours, issue 12), applied after the phase: while a vehicle behind in the
+AV's lane closes in faster than its gap allows (h5, h17 or h18; keeping or changing lanes),
 a_x is raised to what the leader alone requires: -(v - v_TV)^2 / (2 (D - g)) with g the gap the
 gap rules demand of a rear vehicle (gap_min_m + gap_headway_s v), or the catch-up law when the
 leader is not slower or absent (never when closer than g). The paper's follow-up law brakes at
@@ -347,7 +347,7 @@ class SILPolicy(Policy):
         a_x = phase_acceleration(phase, ego.speed_mps, float(perception.speed_mps[FRONT]),
                                  float(perception.gap_m[FRONT]), self.lon)
         limit = ""
-        if chosen == LK and not ego.changing_lanes and (lk_risky or lk_gap or too_late):
+        if lk_risky or lk_gap or too_late:
             # Rear-threat fallback (module docstring): brake no harder than the leader requires.
             a_esc = self._escape_acceleration(perception, ego.speed_mps)
             if a_esc > a_x:
