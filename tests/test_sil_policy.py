@@ -360,7 +360,7 @@ def test_a_closing_follower_stops_braking_the_leader_does_not_need(shipped):
     g = PP.gap_min_m + PP.gap_headway_s * v      # the gap rules' gap for a rear vehicle: 18.75 m
     assert d.lane_action == LK and follow < -2.0
     assert d.accel_mps2 == pytest.approx(-(0.8 ** 2) / (2 * (23.1 - g)))
-    assert d.explanation.limit.startswith("follower closing in")
+    assert d.explanation.limit.startswith("follower behind")
     # A faster leader: escape forward (catch-up law); a leader closer than g: the phase stands.
     d = shipped.decide(road([(30.0 + 4.5, 0, v + 1.0), (-(1.5 + 4.5), 0, v + 1.2)], v=v), ego(v=v))
     assert d.accel_mps2 == pytest.approx((lon.desired_speed_mps - v) / lon.dt_s)
@@ -371,3 +371,20 @@ def test_a_closing_follower_stops_braking_the_leader_does_not_need(shipped):
     # No follower closing in: the paper's phase law is untouched.
     d = shipped.decide(road([(23.1 + 4.5, 0, v - 0.8)], v=v), ego(v=v))
     assert d.accel_mps2 == pytest.approx(follow) and not d.explanation.limit
+
+
+def test_a_tailgater_stops_braking_the_leader_does_not_need(shipped):
+    # ngsim_us101 replay s1/e95 at t = 221.9 s: a replayed car 0.4 m behind at the AV's speed
+    # (not closing in: h5, h17, h18 are false), the leader 15.8 m ahead, 3 m/s slower. The paper's
+    # follow-up law brakes at its bound ((v_TV^2 - v^2) / (2 (D - C)), D - C = 0.8 m) and the
+    # tailgater, which never brakes, hits the AV mid lane change.
+    v = 7.7
+    p = road([(15.8 + 4.5, 0, v - 3.0), (-(0.4 + 4.5), 0, v - 0.2)], v=v)
+    assert not (p["backTtc_isShort"] or not p["backGap_isSafe"])
+    d = shipped.decide(p, ego(v=v))
+    g = PP.gap_min_m + PP.gap_headway_s * v
+    assert d.accel_mps2 == pytest.approx(-(3.0 ** 2) / (2 * (15.8 - g)))
+    assert d.explanation.limit.startswith("follower behind")
+    # The same follower 20 m behind is outside its gap (6 + 0.5 * 7.5 m): the phase law stands.
+    far = shipped.decide(road([(15.8 + 4.5, 0, v - 3.0), (-(20.0 + 4.5), 0, v - 0.2)], v=v), ego(v=v))
+    assert far.accel_mps2 < -5.0 and not far.explanation.limit

@@ -23,7 +23,8 @@ Aggregation, in this fixed, documented order:
 Longitudinal phase: brake (h10) before follow-up (h9) before catch-up (h8); none -> 'match'
 (match the leader's speed, never accelerating closer than C; see ``phase_acceleration``). a_x then follows the paper's equation (``sil_sumo.sim.controllers``).
 Rear-threat fallback (ours, issue 12), applied after the phase: while a vehicle behind in the
-AV's lane closes in faster than its gap allows (h5, h17 or h18; keeping or changing lanes),
+AV's lane closes in faster than its gap allows (h5, h17 or h18) or follows inside the gap the
+gap rules demand of a rear vehicle (gap_min_m + gap_headway_s v_TV; keeping or changing lanes),
 a_x is raised to what the leader alone requires: -(v - v_TV)^2 / (2 (D - g)) with g the gap the
 gap rules demand of a rear vehicle (gap_min_m + gap_headway_s v), or the catch-up law when the
 leader is not slower or absent (never when closer than g). The paper's follow-up law brakes at
@@ -70,6 +71,7 @@ RISKY = {RLC: "rlc_isRisky", LLC: "llc_isRisky", LK: "lk_isRisky"}
 BETTER = ((LLC, "llc_isBetter"), (RLC, "rlc_isBetter"))
 PHASE_RULES = ((BRAKE, "brake"), (FOLLOW_UP, "reachFrontSpeed"), (CATCH_UP, "reachDesiredSpeed"))
 FRONT = 0
+BACK = SECTORS.index("back")
 _SECT = {name: i for i, name in enumerate(SECTORS)}
 #: Target-lane sectors a blocked mandatory change merges behind: (alongside, ahead) per action.
 _MERGE_BEHIND = {LLC: (_SECT["left"], _SECT["frontLeft"]), RLC: (_SECT["right"], _SECT["frontRight"])}
@@ -259,6 +261,14 @@ class SILPolicy(Policy):
     def from_scenario(cls, scenario: Any, rules: str | Path | None = None, **_: Any) -> "SILPolicy":
         return cls(RuleBase.load(rules or DEFAULT_RULES), scenario.perception, scenario.longitudinal)
 
+    def _tailgated(self, perception: Any) -> bool:
+        """A vehicle behind in the AV's lane is inside the gap the gap rules demand of a rear
+        vehicle (gap_min_m + gap_headway_s v_TV), closing in or not."""
+        if not perception.present[BACK]:
+            return False
+        v_tv = float(perception.speed_mps[BACK])
+        return float(perception.gap_m[BACK]) < self.pp.gap_min_m + self.pp.gap_headway_s * v_tv
+
     def _escape_acceleration(self, perception: Any, v: float) -> float:
         """a_x, m/s^2, that closes on the leader only down to the gap the gap rules demand of a
         rear vehicle at speed v (gap_min_m + gap_headway_s v): -(v - v_TV)^2 / (2 (D - g)) when
@@ -347,11 +357,11 @@ class SILPolicy(Policy):
         a_x = phase_acceleration(phase, ego.speed_mps, float(perception.speed_mps[FRONT]),
                                  float(perception.gap_m[FRONT]), self.lon)
         limit = ""
-        if lk_risky or lk_gap or too_late:
+        if lk_risky or lk_gap or too_late or self._tailgated(perception):
             # Rear-threat fallback (module docstring): brake no harder than the leader requires.
             a_esc = self._escape_acceleration(perception, ego.speed_mps)
             if a_esc > a_x:
-                a_x, limit = a_esc, "follower closing in: no braking the leader does not need"
+                a_x, limit = a_esc, "follower behind: no braking the leader does not need"
         remaining = perception.lane_remaining_m
         if remaining != math.inf:
             # Lane-end fallback (module docstring): never faster than a stop before the end allows.
