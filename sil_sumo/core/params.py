@@ -41,10 +41,13 @@ class PerceptionParams:
     #: Rate at which the closing speed is absorbed, m/s^2 (ours: the AV's max_accel; recorded
     #: vehicles in replay never brake, so the AV has to match them by accelerating).
     gap_closing_decel_mps2: float = 3.0
-    #: Time a lane change needs to take the AV's body out of its lane (half the two widths plus
-    #: a margin, ~2.2 m at 1.5 m/s lateral), s: a follower with a shorter time to collision
-    #: makes a lane change fatal (``backTtc_isShort``).
-    lane_clear_time_s: float = 1.5
+    #: Time a lane change needs to take the AV's body out of its follower's path, s: a follower
+    #: with a shorter time to collision makes a lane change fatal (``backTtc_isShort``). From
+    #: rest at the lateral controller's bounds (2 m/s^2 up to 1.5 m/s) the centre needs 1.64 s to
+    #: move one car width (1.9 m: the bodies no longer overlap), plus 0.36 s for the AV's own
+    #: braking for its leader during the change (ngsim_us101 s0/e39: a change begun at TTC 1.7 s
+    #: was hit 0.6 s later). Was 1.5 s (1.9 m at a constant 1.5 m/s, no ramp).
+    lane_clear_time_s: float = 2.0
     #: Vehicles in the adjacent lanes are judged up to this bumper gap, m (beyond the radar range
     #: of the sectors: a vehicle 25 m/s faster needs ~150 m).
     gap_range_m: float = 160.0
@@ -67,6 +70,21 @@ class LaneEndParams:
     decel_mps2: float = 2.5
     #: The AV stops this far before the lane's end, m.
     stop_margin_m: float = 4.0
+
+
+@dataclass(frozen=True)
+class AbortParams:
+    """When the SIL aggregation may abort a lane change in progress (ours, issue 12).
+
+    An abort steers back to the origin lane and keeps it, so it is a lane-keeping decision: it
+    needs the origin lane to be safe to stay in, and the AV to be still able to stay in it."""
+
+    #: An abort for a gap rule (h11/h12) or a risky rule is possible only while the AV's centre
+    #: is at most this far from its origin lane's centre, m: half a 3.5 m lane (1.75 m) minus the
+    #: lateral stopping distance at the lateral controller's bounds (1.5 m/s at 2 m/s^2: 0.56 m)
+    #: minus 0.2 m. Beyond it the centre crosses the line anyway, and the abort becomes a second
+    #: lane change back (side-swipes in ngsim_us101 s1/e87, s3/e9; off-road end s4/e6).
+    max_offset_m: float = 1.0
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,14 @@ Aggregation, in this fixed, documented order:
   5. otherwise lane keeping if it remains, else the remaining lane change (LLC before RLC).
 Longitudinal phase: brake (h10) before follow-up (h9) before catch-up (h8); none -> 'match'
 (match the leader's speed, never accelerating closer than C; see ``phase_acceleration``). a_x then follows the paper's equation (``sil_sumo.sim.controllers``).
-Lane-end fallback (ours, issue 12; ``LaneEndParams``), applied after the phase:
+Rear-threat fallback (ours, issue 12), applied after the phase: while a vehicle behind in the
+AV's lane closes in faster than its gap allows (h5, h17 or h18) or follows inside the gap the
+gap rules demand of a rear vehicle (gap_min_m + gap_headway_s v_TV; keeping or changing lanes),
+a_x is raised to what the leader alone requires: -(v - v_TV)^2 / (2 (D - g)) with g the gap the
+gap rules demand of a rear vehicle (gap_min_m + gap_headway_s v), or the catch-up law when the
+leader is not slower or absent (never when closer than g). The paper's follow-up law brakes at
+~2.8 m/s^2 for a leader 0.9 m/s slower 23 m ahead (D - C = 8 m), straight into the follower.
+Lane-end fallback (ours, issue 12; ``LaneEndParams``), applied after that:
   * whenever the AV's lane ends ahead (``Perception.lane_remaining_m`` finite, D), a_x is capped
     by the catch-up law towards the lane-end speed profile v_end = sqrt(2 b max(D - m, 0)):
     a_x <= (v_end - v) / dt. The AV can always stop m before the end, so it never drives off it;
@@ -31,9 +38,11 @@ Lane-end fallback (ours, issue 12; ``LaneEndParams``), applied after the phase:
     the target lane's vehicle alongside or ahead (the nearest of the two), so it drops behind it.
 A lane change, once begun, is held by the simulation's manoeuvre executor until it completes;
 this policy aborts it (back to the origin lane) when, still in the origin lane, the safety rules
-now remove it: fatal (h1/h2/h11/h12: the target side; h18 is about the origin lane, and an
-abort drives back into it, so h18 never aborts), or risky while a safer action exists (not a
-mandatory one).
+now remove it: always when h1/h2 remove it (a car alongside in the target lane, or no lane);
+when a gap rule (h11/h12) or a risky rule (not of a mandatory change) removes it, only while
+the AV can still stay in its origin lane (centre within ``AbortParams.max_offset_m`` of the
+lane centre) and staying there is safe (h5, h17 and h18 do not hold: an abort drives back
+into the follower they fear, so h18 never aborts).
 """
 from __future__ import annotations
 
@@ -47,7 +56,7 @@ import numpy as np
 from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, LK, LLC, MATCH, RLC, Decision, EgoState, Policy
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.paths import default_rules
-from sil_sumo.core.params import LaneEndParams, LongitudinalParams, PerceptionParams
+from sil_sumo.core.params import AbortParams, LaneEndParams, LongitudinalParams, PerceptionParams
 from sil_sumo.core.perception import Perception
 from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, SAFETY_HEADS, SECTORS
 from sil_sumo.logic.prolog import Literal
@@ -66,6 +75,7 @@ RISKY = {RLC: "rlc_isRisky", LLC: "llc_isRisky", LK: "lk_isRisky"}
 BETTER = ((LLC, "llc_isBetter"), (RLC, "rlc_isBetter"))
 PHASE_RULES = ((BRAKE, "brake"), (FOLLOW_UP, "reachFrontSpeed"), (CATCH_UP, "reachDesiredSpeed"))
 FRONT = 0
+BACK = SECTORS.index("back")
 _SECT = {name: i for i, name in enumerate(SECTORS)}
 #: Target-lane sectors a blocked mandatory change merges behind: (alongside, ahead) per action.
 _MERGE_BEHIND = {LLC: (_SECT["left"], _SECT["frontLeft"]), RLC: (_SECT["right"], _SECT["frontRight"])}
@@ -240,15 +250,40 @@ class SILPolicy(Policy):
     name = "sil"
 
     def __init__(self, rulebase: RuleBase, perception_params: PerceptionParams,
-                 longitudinal: LongitudinalParams, lane_end: LaneEndParams | None = None) -> None:
+                 longitudinal: LongitudinalParams, lane_end: LaneEndParams | None = None,
+                 abort: AbortParams | None = None) -> None:
         self.rules = rulebase
         self.pp = perception_params
         self.lon = longitudinal
         self.lane_end = lane_end or LaneEndParams()
+        self.abort = abort or AbortParams()
 
     @classmethod
     def from_scenario(cls, scenario: Any, rules: str | Path | None = None, **_: Any) -> "SILPolicy":
         return cls(RuleBase.load(rules or DEFAULT_RULES), scenario.perception, scenario.longitudinal)
+
+    def _tailgated(self, perception: Perception) -> bool:
+        """A vehicle behind in the AV's lane is inside the gap the gap rules demand of a rear
+        vehicle (gap_min_m + gap_headway_s v_TV), closing in or not."""
+        if not perception.present[BACK]:
+            return False
+        v_tv = float(perception.speed_mps[BACK])
+        return float(perception.gap_m[BACK]) < self.pp.gap_min_m + self.pp.gap_headway_s * v_tv
+
+    def _escape_acceleration(self, perception: Perception, v: float) -> float:
+        """a_x, m/s^2, that closes on the leader only down to the gap the gap rules demand of a
+        rear vehicle at speed v (gap_min_m + gap_headway_s v): -(v - v_TV)^2 / (2 (D - g)) when
+        closing in, the catch-up law when not (or nobody ahead); -inf when already closer than g."""
+        catch_up = (self.lon.desired_speed_mps - v) / self.lon.dt_s
+        if not perception.present[FRONT]:
+            return catch_up
+        v_tv = float(perception.speed_mps[FRONT])
+        room = float(perception.gap_m[FRONT]) - (self.pp.gap_min_m + self.pp.gap_headway_s * v)
+        if room <= 0.0:
+            return -math.inf
+        if v <= v_tv:
+            return catch_up
+        return -((v - v_tv) ** 2) / (2.0 * room)
 
     def decide(self, perception: Perception, ego: EgoState) -> Decision:
         p = perception.predicates
@@ -299,11 +334,18 @@ class SILPolicy(Policy):
         abort = False
         if ego.changing_lanes and ego.lane_index == ego.origin_lane:
             # Still in the origin lane: give the change up when the safety rules now remove it
-            # (fatal, or risky while a safer action exists and the change is not mandatory).
+            # (module docstring): always for h1/h2 (a car alongside, no lane); for a gap rule
+            # (h11/h12) or a risky rule (not of a mandatory change) only while the AV can still
+            # stay in the origin lane and staying there is safe (no h5, h17, h18).
             toward = LLC if ego.target_lane > ego.origin_lane else RLC
-            kind = removed.get(toward, (None, None))[1]
-            if kind == "fatal" or (kind == "risky" and safe and toward != mandatory):
-                abort, reason, winner = True, "abort", None
+            rule, kind = removed.get(toward, (None, None))
+            if rule == FATAL[toward]:
+                abort = True
+            elif kind is not None and abs(ego.lateral_offset_m) <= self.abort.max_offset_m \
+                    and not risky[LK] and not too_late:
+                abort = kind == "fatal" or toward != mandatory
+            if abort:
+                reason, winner = "abort", None
                 chosen = LK
         if brake:
             phase, phase_rule = BRAKE, "brake"
@@ -316,6 +358,11 @@ class SILPolicy(Policy):
         a_x = phase_acceleration(phase, ego.speed_mps, float(perception.speed_mps[FRONT]),
                                  float(perception.gap_m[FRONT]), self.lon)
         limit = ""
+        if lk_risky or lk_gap or too_late or self._tailgated(perception):
+            # Rear-threat fallback (module docstring): brake no harder than the leader requires.
+            a_esc = self._escape_acceleration(perception, ego.speed_mps)
+            if a_esc > a_x:
+                a_x, limit = a_esc, "follower behind: no braking the leader does not need"
         remaining = perception.lane_remaining_m
         if remaining != math.inf:
             # Lane-end fallback (module docstring): never faster than a stop before the end allows.
