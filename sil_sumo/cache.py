@@ -24,11 +24,6 @@ from sil_sumo.core.scenario import Scenario
 
 log = logging.getLogger("sil_sumo")
 
-
-def nets_root() -> Path:
-    """Where converted scenarios are cached (``$SIL_SUMO_NETS``, ...: sil_sumo.core.paths)."""
-    return paths.nets_root()
-
 DATA_ENV = "SIL_SUMO_DATA"
 
 
@@ -44,7 +39,7 @@ def data_dir_from(arg: str | Path | None) -> Path | None:
 
 
 def scenario_dir(scenario: Scenario, data_dir: Path | None) -> Path:
-    return nets_root() / (scenario.name if data_dir else f"{scenario.name}-synthetic")
+    return paths.nets_root() / (scenario.name if data_dir else f"{scenario.name}-synthetic")
 
 
 def _validate(files: ScenarioFiles) -> dict:
@@ -122,14 +117,14 @@ def ensure_converted(scenario: Scenario, data_dir: Path | None, quiet: bool = Fa
         if not why:
             return files
         _say(quiet, f"{out} was converted from another synthetic recording ({why}): reconverting")
-    nets_root().mkdir(parents=True, exist_ok=True)
+    paths.nets_root().mkdir(parents=True, exist_ok=True)
     if scenario.info.dataset == "highd":
         from converters import highd  # lazy: pandas, libsumo (0.5 s)
 
         if data_dir is None:
             from converters import synth_highd  # lazy: pandas, libsumo (0.5 s)
 
-            src = nets_root() / "_synthetic" / f"highd_{scenario.info.recording:02d}_{_synthetic_stem(key)}"
+            src = paths.nets_root() / "_synthetic" / f"highd_{scenario.info.recording:02d}_{_synthetic_stem(key)}"
             if not (src / f"{scenario.info.recording:02d}_tracks.csv").exists():
                 _say(quiet, f"no real HighD data configured (--data-dir or {DATA_ENV}): generating a "
                             f"SYNTHETIC recording {scenario.info.recording:02d} in HighD's format in {src} "
@@ -149,7 +144,7 @@ def ensure_converted(scenario: Scenario, data_dir: Path | None, quiet: bool = Fa
         if data_dir is None:
             from converters import synth_ngsim  # lazy: pandas, libsumo (0.5 s)
 
-            src = nets_root() / "_synthetic" / f"us101_{_synthetic_stem(key)}.txt"
+            src = paths.nets_root() / "_synthetic" / f"us101_{_synthetic_stem(key)}.txt"
             if not src.exists():
                 _say(quiet, f"no real NGSIM data configured (--data-dir or {DATA_ENV}): generating a "
                             f"SYNTHETIC US-101 recording in NGSIM's format at {src} "

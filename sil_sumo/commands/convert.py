@@ -22,10 +22,10 @@ from typing import Any
 
 from converters import highd, ngsim, synth_highd, synth_ngsim
 from sil_sumo.commands import help_of
+from sil_sumo.core import paths
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.sim.replay import check_replay, format_figures
-from sil_sumo.cache import nets_root
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -86,7 +86,7 @@ def _data_dir(arg: str | None) -> Path:
 
 
 def _default_out(name: str) -> Path:
-    return nets_root() / name
+    return paths.nets_root() / name
 
 
 def _validate(files: Any) -> dict[str, Any]:
