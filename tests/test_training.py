@@ -103,6 +103,31 @@ def test_features_of_a_hand_made_frame_equal_perceive(small):
     assert feats[FEATURE_NAMES.index("left_ds")] == 1.0 and feats[FEATURE_NAMES.index("back_ds")] == -1.0
 
 
+
+def test_a_vehicle_on_the_lane_line_is_perceived_in_both_lanes(small):
+    """As in the simulation (issue 12): 'c', centred in lane 1 but 0.5 m into lane 0, is both
+    behind 'a' in its lane and behind-left; with a larger overlap margin it is behind-left only."""
+    from dataclasses import replace
+
+    from sil_sumo.sim.road import read_carriageways
+
+    sc, files = small
+    roads = read_carriageways(files.net)
+    seg = roads["l2r"].segments[0]
+    y0 = float(seg.lane_centre_y_m[0])
+    line = y0 + float(seg.lane_width_m[0]) / 2
+    xm = (seg.x_start_m + seg.x_end_m) / 2
+    rows = [{"vehicle_id": vid, "frame": f, "x_m": x + f, "y_m": y, "speed_mps": 30.0, "length_m": 4.5,
+             "width_m": 1.8, "direction": "l2r"}
+            for f in range(15) for vid, x, y in (("a", xm, y0), ("c", xm - 20, line + 0.9 - 0.5))]
+    scale = FeatureScale()
+    for overlap, in_back in ((sc.perception.body_overlap_m, True), (0.6, False)):
+        got = extract_pairs(pd.DataFrame(rows), roads, 0.04, ExtractionParams(horizon_s=0.2),
+                            replace(sc.perception, body_overlap_m=overlap))
+        a = got[got.vehicle_id == "a"].set_index("frame")
+        assert a.loc[0, "backLeft_ds"] == pytest.approx(-20 / scale.distance_m)
+        assert a.loc[0, "back_ds"] == (pytest.approx(-20 / scale.distance_m) if in_back else -1.0)
+
 def test_extraction_from_the_recording_is_stored_with_its_source_hash(small, pairs):
     import pyarrow.parquet as pq
     from converters.scenario_files import read_tracks

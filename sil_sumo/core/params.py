@@ -57,6 +57,11 @@ class PerceptionParams:
     lane_end_time_s: float = 10.0
     #: Distance part of the lane-end threshold, m (ours: room to stop and still merge).
     lane_end_margin_m: float = 50.0
+    # --- ours (issue 12): vehicles on a lane line ---------------------------------------------
+    #: A vehicle counts in every lane its body reaches into by more than this, not only in the
+    #: lane of its centre (a car changing lanes, or a wide truck on the line), m. 0.3 m: about
+    #: the AV's lateral tracking error, so a car merely off-centre stays in one lane.
+    body_overlap_m: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -290,8 +295,9 @@ def problems(params: PerceptionParams | LongitudinalParams | LateralParams) -> l
         for key in ("velocity_threshold_mps", "safe_distance_m", "radar_range_m", "empty_distance_m"):
             if not getattr(params, key) > 0:
                 out.append((key, "must be > 0"))
-        if params.side_buffer_m < 0:
-            out.append(("side_buffer_m", "must be >= 0"))
+        for key in ("side_buffer_m", "body_overlap_m"):
+            if getattr(params, key) < 0:
+                out.append((key, "must be >= 0"))
         if params.radar_range_m > params.empty_distance_m:
             out.append(("radar_range_m", "must not exceed empty_distance_m"))
     elif isinstance(params, LongitudinalParams):

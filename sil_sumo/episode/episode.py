@@ -369,13 +369,20 @@ class Episode:
             self.policy.lon = lon
         n_lanes = seg.n_lanes
         if n_near:
-            nb = Neighbours.of_arrays(ds, dy, seg.relative_lanes(lane_now, nearby.y),
-                                      nearby.speed, nearby.length, nearby.width, nearby.ids)
+            # A vehicle on a lane line is in each lane its body reaches into (one row per lane).
+            rows, rel = seg.body_lanes(lane_now, nearby.y, nearby.width, sc.perception.body_overlap_m)
+            if rows is None:
+                nb = Neighbours.of_arrays(ds, dy, rel, nearby.speed, nearby.length, nearby.width, nearby.ids)
+            else:
+                ids = nearby.ids
+                nb = Neighbours.of_arrays(ds.take(rows), dy.take(rows), rel, nearby.speed.take(rows),
+                                          nearby.length.take(rows), nearby.width.take(rows),
+                                          tuple(ids[r] for r in rows.tolist()))
         else:
             nb = NO_NEIGHBOURS
         ego = Ego(av.speed, av_len, av_wid, *self._lanes_around(seg, lane_now, av.x))
         perc = perceive(ego, nb, sc.perception)
-        self.monitor.track_front(perc, nearby.ids, t)
+        self.monitor.track_front(perc, nb.ids, t)
         measure(res, perc, av.speed)
         traffic.observe(conn, av, self.road, nearby, av_len)
         if self.distance >= sc.episode.track_length_m:

@@ -73,6 +73,25 @@ class Segment:
             table = self._rel_tables[lane] = np.where(self._slot_lane >= 0, self._slot_lane - lane, 99)
         return table.take(self._edges.searchsorted(y, "right"))
 
+    def body_lanes(self, lane: int, y: np.ndarray, width_m: np.ndarray,
+                   overlap_m: float) -> tuple[np.ndarray | None, np.ndarray]:
+        """Every lane each body reaches into by more than ``overlap_m``, relative to ``lane``.
+
+        Returns ``(rows, rel)``: ``rel[k]`` is a lane (as ``relative_lanes``) that vehicle
+        ``rows[k]`` occupies; the first ``len(y)`` entries are each centre's lane, then one
+        entry per other lane a body edge reaches into (a car on a lane line is in both lanes).
+        ``rows`` is None when no body reaches beyond its centre's lane (the common case)."""
+        rel = self.relative_lanes(lane, y)
+        reach = np.maximum(0.5 * width_m - overlap_m, 0.0)
+        lo = self.relative_lanes(lane, y - reach)
+        hi = self.relative_lanes(lane, y + reach)
+        extra_lo = np.flatnonzero((lo != rel) & (lo != 99))
+        extra_hi = np.flatnonzero((hi != rel) & (hi != 99))
+        if not extra_lo.size and not extra_hi.size:
+            return None, rel
+        rows = np.concatenate([np.arange(len(rel)), extra_lo, extra_hi])
+        return rows, np.concatenate([rel, lo.take(extra_lo), hi.take(extra_hi)])
+
 
 @dataclass(frozen=True)
 class Carriageway:

@@ -36,7 +36,7 @@ from sil_sumo.sim.road import Carriageway, read_carriageways
 
 #: Integer code of each lane action in datasets and model outputs (LANE_ACTIONS order).
 ACTION_INDEX: dict[str, int] = {a: i for i, a in enumerate(LANE_ACTIONS)}
-DATASET_VERSION = 2
+DATASET_VERSION = 3   # 3: vehicles on a lane line are perceived in both lanes (issue 12)
 #: Neighbours considered per frame: within this longitudinal distance, m (> radar range + lengths).
 NEIGHBOUR_REACH_M = 150.0
 
@@ -131,11 +131,15 @@ def extract_pairs(tracks: pd.DataFrame, roads: dict[str, Carriageway], step_leng
         x = t["x_m"].to_numpy(np.float64)
         y = t["y_m"].to_numpy(np.float64)
         lane, n_lanes = road_lanes(road, x, y)
+        # The lanes the body edges reach into (a vehicle on a lane line is perceived in both).
+        reach = np.maximum(0.5 * t["width_m"].to_numpy(np.float64) - perception.body_overlap_m, 0.0)
+        body_lo = road_lanes(road, x, y - reach)[0]
+        body_hi = road_lanes(road, x, y + reach)[0]
         order = np.lexsort((frame, codes))
         action = np.empty(len(t), dtype=np.int64)
         action[order] = label_actions(codes[order], frame[order], lane[order], horizon)
         parts.append(_features_by_frame(
-            direction, road.sign, codes, uniq, frame, x, y, lane, n_lanes, action,
+            direction, road.sign, codes, uniq, frame, x, y, lane, body_lo, body_hi, n_lanes, action,
             t["speed_mps"].to_numpy(np.float64), t["length_m"].to_numpy(np.float64),
             t["width_m"].to_numpy(np.float64), params.frame_stride, perception, scale, progress))
     if not parts:
@@ -144,11 +148,15 @@ def extract_pairs(tracks: pd.DataFrame, roads: dict[str, Carriageway], step_leng
 
 
 def _features_by_frame(direction: str, sign: float, codes: np.ndarray, uniq: Any, frame: np.ndarray,
-                       x: np.ndarray, y: np.ndarray, lane: np.ndarray, n_lanes: np.ndarray,
+                       x: np.ndarray, y: np.ndarray, lane: np.ndarray, body_lo: np.ndarray,
+                       body_hi: np.ndarray, n_lanes: np.ndarray,
                        action: np.ndarray, speed: np.ndarray, length: np.ndarray, width: np.ndarray,
                        stride: int, perception: PerceptionParams, scale: FeatureScale,
                        progress: Callable[[int], None] | None) -> pd.DataFrame:
-    """Features of every labelled row: per frame one n x n offset matrix, then ``perceive`` per row."""
+    """Features of every labelled row: per frame one n x m offset matrix, then ``perceive`` per row.
+
+    The m columns are every vehicle in its centre's lane, then one more column per other lane a
+    body reaches into (``body_lo``/``body_hi``: lane of each body edge), as the simulation does."""
     by_frame = np.argsort(frame, kind="stable")
     f_sorted = frame[by_frame]
     bounds = np.flatnonzero(np.diff(f_sorted)) + 1
@@ -168,11 +176,16 @@ def _features_by_frame(direction: str, sign: float, codes: np.ndarray, uniq: Any
         want = action[rows] >= 0
         if want.any():
             fx, fy, fl = x[rows], y[rows], lane[rows]
-            ds_all = (fx[None, :] - fx[:, None]) * sign
-            dy_all = (fy[None, :] - fy[:, None]) * sign
-            rel_all = np.where(fl[None, :] >= 0, fl[None, :] - fl[:, None], 99)
-            np.fill_diagonal(rel_all, 99)  # the vehicle itself is ignored by perceive
-            sp, ln, wd = speed[rows], length[rows], width[rows]
+            flo, fhi = body_lo[rows], body_hi[rows]
+            lo_x = np.flatnonzero((flo != fl) & (flo >= 0))
+            hi_x = np.flatnonzero((fhi != fl) & (fhi >= 0))
+            cols = np.concatenate([np.arange(len(rows)), lo_x, hi_x])
+            col_lane = np.concatenate([fl, flo[lo_x], fhi[hi_x]])
+            ds_all = (fx[cols][None, :] - fx[:, None]) * sign
+            dy_all = (fy[cols][None, :] - fy[:, None]) * sign
+            rel_all = np.where(col_lane[None, :] >= 0, col_lane[None, :] - fl[:, None], 99)
+            rel_all[cols[None, :] == np.arange(len(rows))[:, None]] = 99  # perceive ignores the vehicle itself
+            sp, ln, wd = speed[rows][cols], length[rows][cols], width[rows][cols]
             for i in np.flatnonzero(want):
                 r = rows[i]
                 near = np.abs(ds_all[i]) <= NEIGHBOUR_REACH_M
