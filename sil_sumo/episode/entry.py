@@ -90,7 +90,9 @@ class Entry:
         C = self.sc.perception.safe_distance_m
         seg = self.road.segment_at(x0)
         if len(nearby.x):
-            m = seg.lanes_of(nearby.y) == lane
+            # Every vehicle whose body reaches into the lane, not only those centred in it.
+            rows, rel = seg.body_lanes(lane, nearby.y, nearby.width, self.sc.perception.body_overlap_m)
+            m = rel == 0 if rows is None else rows[rel == 0]
             s_other = nearby.x[m] * sign
             half = nearby.length[m] / 2.0
             v_other = nearby.speed[m]
