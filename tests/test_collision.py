@@ -214,3 +214,17 @@ def test_follower_in_the_origin_lane_of_an_escaping_av_is_a_rear_end():
                    other=(-4.4, -0.05, 90.0, 4.5, 1.9), other_speed_mps=28.0, other_lateral_speed_mps=0.0,
                    other_replayed=True)
     assert rec.kind == REAR_ENDED and not rec.at_fault
+
+
+@pytest.mark.parametrize("heading", [90.0, 270.0])
+def test_a_car_that_jumped_past_the_av_centre_in_one_step_came_from_its_side(heading: float) -> None:
+    """SUMO moved a car from 2.8 m left of the AV to 1.0 m right of it in one 0.1 s step (a lane
+    change with its lateral offset kept; ngsim_us101 reactive s0/e32): it cut in, from the left."""
+    ego = (0.0, 0.0, heading, 4.5, 1.9)
+    other = at(heading, 4.6, -1.04, length=5.3, width=1.8)
+    rec = classify(ego, 19.7, 0.0, False, None, other, 20.2, -38.3, False, step_s=0.1)
+    assert (rec.kind, rec.at_fault) == (OTHER_CUT_IN, False)
+    assert rec.other_lateral_toward_mps == pytest.approx(38.3)
+    # Judged by where it is now, it would be moving away, and the contact the AV's fault.
+    now = classify(ego, 19.7, 0.0, False, None, other, 20.2, -38.3, False)
+    assert (now.kind, now.at_fault) == (INTO_LEADER, True)

@@ -250,7 +250,7 @@ class Episode:
         self.entry = Entry(self.road, world.traffic_data, spec.direction, sc, self.paper)
         self.window = self.entry.window
         self.monitor = CollisionMonitor(sc.av, sc.perception.safe_distance_m, self.road.sign,
-                                        self.paper, self.window[0])
+                                        self.paper, self.window[0], dt)
         self.recorder = Recorder(spec, self.protocol, dt)
         #: Paper protocol: the policy's longitudinal parameters with V_d = the lane's maximum,
         #: per (lane, lanes of the segment).

@@ -36,8 +36,9 @@ class CollisionMonitor:
     """Per episode: who leads the AV since when, the collision check and its record."""
 
     def __init__(self, av_params: AVParams, safe_distance_m: float, sign: float,
-                 paper: PaperProtocolParams | None, window_start_x_m: float) -> None:
+                 paper: PaperProtocolParams | None, window_start_x_m: float, step_s: float) -> None:
         self.av_params = av_params
+        self.step_s = step_s   #: simulation step, s: a collision is found one step after its cause
         self.safe_distance_m = safe_distance_m
         self.sign = sign
         self.paper = paper
@@ -79,7 +80,7 @@ class CollisionMonitor:
             other=(float(nearby.x[i]), float(nearby.y[i]), float(nearby.heading[i]),
                    float(nearby.length[i]), float(nearby.width[i])),
             other_speed_mps=float(nearby.speed[i]), other_lateral_speed_mps=float(self.sign * nearby.lateral_speed[i]),
-            other_replayed=bool(nearby.replayed[i]))
+            other_replayed=bool(nearby.replayed[i]), step_s=self.step_s)
         res.collided = True
         res.at_fault = bool(rec.at_fault)
         res.collision_class = rec.kind

@@ -257,12 +257,15 @@ def classify(ego: BoxLike, ego_speed_mps: float, ego_lateral_speed_mps: float,
              other: BoxLike, other_speed_mps: float, other_lateral_speed_mps: float,
              other_replayed: bool, params: CollisionParams = _DEFAULT_PARAMS, *,
              ego_accel_mps2: float | None = None, other_id: str = "",
-             time_s: float = math.nan) -> CollisionRecord:
+             time_s: float = math.nan, step_s: float = 0.0) -> CollisionRecord:
     """Class and fault of one AV-vehicle collision (boxes as in ``overlaps``).
 
     Speeds are along each vehicle's heading (m/s); lateral speeds are road-frame, + = left of
     the driving direction (m/s); ``time_since_lane_change_s`` is since the AV's last lane change
-    ended (None or inf: never). Rules, in order, with thr = ``lateral_speed_threshold_mps``:
+    ended (None or inf: never); ``step_s``: the contact was found after a step of this length
+    (s), and the other's side is where it was at the step's start, by the lateral speeds (a car
+    that jumps a lane in one step, as SUMO's lane changes do, can land beyond the AV's centre).
+    Rules, in order, with thr = ``lateral_speed_threshold_mps``:
 
     1. contact is *lateral* if the bodies interpenetrate less across the AV's heading than along
        it, else *longitudinal*. "Toward" lateral speeds are the parts aimed at the other vehicle.
@@ -291,7 +294,8 @@ def classify(ego: BoxLike, ego_speed_mps: float, ego_lateral_speed_mps: float,
     lat_overlap = 0.5 * ew + 0.5 * (ol * s + ow * c) - abs(dy)
     v_e = float(ego_speed_mps)
     v_o = float(other_speed_mps) * math.cos(delta)
-    side = 1.0 if dy >= 0 else -1.0  # the other is left (+) or right (-) of the AV
+    dy_before = dy - (float(other_lateral_speed_mps) - float(ego_lateral_speed_mps)) * float(step_s)
+    side = 1.0 if dy_before >= 0 else -1.0  # the other is (was) left (+) or right (-) of the AV
     ego_toward = float(ego_lateral_speed_mps) * side
     other_toward = -float(other_lateral_speed_mps) * side
     t_lc = math.inf if time_since_lane_change_s is None else float(time_since_lane_change_s)

@@ -177,6 +177,10 @@ class ReplayTraffic:
         self._n_frames = s.n_frames
         self._last_step = s.last_step
         self._ones = np.ones(len(s.vehicle_ids) + 1, bool)   # 'replayed' flags (read-only views)
+        # Centre y of the SUMO-driven vehicles seen at frame _lat_frame, and at the frame before.
+        self._lat_frame = -1
+        self._lat_now: dict[str, float] = {}
+        self._lat_prev: dict[str, float] = {}
 
     # --- time ---------------------------------------------------------------------------
     def begin(self, conn: Any, t0_s: float) -> int:
@@ -225,8 +229,11 @@ class ReplayTraffic:
         not where the AV is (the context subscription only covers the AV's surroundings)."""
         rep = self._nearby_replayed(x, y, radius_m)
         if not self.replay.released:
+            if self.mode != "replay":
+                self._lateral_speed(rep)   # remember where they were: SUMO may take one over next
             return rep
-        return _concat(rep, self._nearby_sumo(conn, x, y, radius_m, self.replay.released, around_av))
+        return self._lateral_speed(_concat(rep, self._nearby_sumo(conn, x, y, radius_m, self.replay.released,
+                                                                  around_av)))
 
     def _nearby_replayed(self, x: float, y: float, radius_m: float) -> Nearby:
         s = self.data.schedule
@@ -295,6 +302,32 @@ class ReplayTraffic:
                       speed=spd[sel], lateral_speed=(spd * np.cos(h))[sel], length=L[sel], width=W[sel],
                       replayed=np.zeros(len(sel), bool))
 
+    def _lateral_speed(self, nb: Nearby) -> Nearby:
+        """``nb`` with the lateral speed (+y, m/s) of its SUMO-driven vehicles measured from their
+        centre's move over the last step where they were seen then (else kept: from the heading).
+
+        SUMO's lane changes (without ``--lanechange.duration``) and its take-over of a released
+        vehicle move a car sideways in one step with an unchanged heading: the move is its
+        lateral speed. Every vehicle's centre is remembered, replayed ones too (SUMO may take one
+        over before the next step)."""
+        f = self.frame
+        if f != self._lat_frame:
+            self._lat_prev = self._lat_now if self._lat_frame == f - 1 else {}
+            self._lat_now = {}
+            self._lat_frame = f
+        ids = nb.ids
+        ys = nb.y.tolist()
+        self._lat_now.update(zip(ids, ys))
+        prev = self._lat_prev
+        if prev:
+            inv_dt = 1.0 / self.data.step_length_s
+            lat = nb.lateral_speed
+            for k in np.flatnonzero(~nb.replayed).tolist():
+                p = prev.get(ids[k])
+                if p is not None:
+                    lat[k] = (ys[k] - p) * inv_dt
+        return nb
+
     @property
     def subscribed(self) -> bool:
         return self._subscribed
@@ -336,7 +369,7 @@ class ReactiveTraffic(ReplayTraffic):
 
     def nearby(self, conn: Any, x: float, y: float, radius_m: float, road: Any = None,
                around_av: bool = True) -> Nearby:
-        return self._nearby_sumo(conn, x, y, radius_m, None, around_av)
+        return self._lateral_speed(self._nearby_sumo(conn, x, y, radius_m, None, around_av))
 
 
 class HybridTraffic(ReplayTraffic):
