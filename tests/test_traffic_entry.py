@@ -121,3 +121,55 @@ def test_hybrid_handover_keeps_the_vehicle_s_speed(small_highd):
             break
     assert errors, "no handover happened"
     assert max(errors) < ENTRY_TOLERANCE_MPS
+
+
+def test_sumo_driven_lateral_speed_is_the_centre_s_move_over_the_step(small_highd):
+    """SUMO's lane changes move a car a lane sideways in one step with its heading unchanged:
+    the lateral speed of a SUMO-driven vehicle is that move over the step (issue 12: such a
+    car landing on the AV was the AV's fault with a heading-based lateral speed of 0)."""
+    world = World.get(str(small_highd))
+    dt = world.step_length_s
+    prev: dict[str, float] = {}
+    pairs: list[tuple[float, float]] = []
+
+    def check(ep, conn, traffic, av, first=False):
+        nb = traffic.nearby(conn, av.x, av.y, 200.0, ep.road)
+        now = {}
+        for vid, y, lat, rep in zip(nb.ids, nb.y.tolist(), nb.lateral_speed.tolist(), nb.replayed.tolist()):
+            now[vid] = y
+            if not rep and vid in prev:
+                pairs.append(((y - prev[vid]) / dt, lat))
+        prev.clear()
+        prev.update(now)
+
+    _drive(world, small_highd, "reactive", 0, check)
+    moved, reported = np.array(pairs).T
+    assert len(pairs) > 100
+    np.testing.assert_allclose(reported, moved, atol=1e-6)
+    jumps = np.abs(moved) > 1.0 / dt          # more than 1 m in one step: a lane change
+    assert jumps.any(), "no SUMO lane change in the episode"
+
+
+def test_the_entry_gap_counts_a_truck_whose_body_reaches_into_the_lane(small_highd):
+    """Issue 12 (highd_25 R2L s2/e50): a re-entry put the AV 0.08 m behind a truck centred in
+    the next lane whose body reached 0.4 m into the AV's lane; that truck now blocks the gap."""
+    from sil_sumo.episode.entry import Entry
+    from sil_sumo.sim.traffic import Nearby
+
+    world = World.get(str(small_highd))
+    road = world.carriageways["l2r"]
+    entry = Entry(road, world.traffic_data, "l2r", world.scenario, None)
+    seg = road.segment_at(entry.entry_front_x)
+    x0 = entry.entry_front_x - world.scenario.av.length_m / 2
+    line = float(seg.lane_centre_y_m[0] + seg.lane_width_m[0] / 2)
+    speed = 28.0
+
+    def truck(reach_m: float) -> Nearby:
+        # Its rear bumper 0.1 m ahead of the AV's front at x0; body 2.5 m wide.
+        x = x0 + world.scenario.av.length_m / 2 + 0.1 + 6.0
+        cols = (x, line + 1.25 - reach_m, 90.0, speed - 4.4, 0.0, 12.0, 2.5)
+        return Nearby(("truck",), *(np.array([v], float) for v in cols), np.zeros(1, bool))
+
+    assert entry.free_x(truck(0.1), 0, x0, speed) == pytest.approx(x0)   # on its own side of the line
+    placed = entry.free_x(truck(0.4), 0, x0, speed)
+    assert placed is None or (placed - x0) * road.sign > 12.0        # ahead of the truck, or no room
