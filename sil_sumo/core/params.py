@@ -112,6 +112,11 @@ class LongitudinalParams:
     max_jerk_mps3: float = 15.0
     #: Anti-windup bound on the PID integral term, m/s.
     integral_limit_mps: float = 2.0
+    #: Closer than C behind a leader that no phase rule brakes for (the 'match' filler: not
+    #: slower by eta_v), the AV drops back to C with this time constant, s (ours; the paper's
+    #: rules leave the case open, and holding the gap kept a 0.45 s headway for 15 s:
+    #: ngsim_us101 hybrid s3/e98). A gap 6 m short opens at -1.5 m/s^2 at first.
+    gap_recovery_time_s: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -301,9 +306,9 @@ def problems(params: PerceptionParams | LongitudinalParams | LateralParams) -> l
         if params.radar_range_m > params.empty_distance_m:
             out.append(("radar_range_m", "must not exceed empty_distance_m"))
     elif isinstance(params, LongitudinalParams):
-        for key in ("dt_s", "max_accel_mps2", "max_decel_mps2", "max_jerk_mps3"):
+        for key in ("dt_s", "max_accel_mps2", "max_decel_mps2", "max_jerk_mps3", "gap_recovery_time_s"):
             if not getattr(params, key) > 0:
-                out.append((key, "dt_s and the bounds must be > 0"))
+                out.append((key, "dt_s, the bounds and the gap recovery time must be > 0"))
     elif isinstance(params, LateralParams):
         for key in ("max_lateral_speed_mps", "max_lateral_accel_mps2"):
             if not getattr(params, key) > 0:

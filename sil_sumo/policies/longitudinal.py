@@ -19,9 +19,11 @@ def phase_acceleration(phase: str, speed_mps: float, front_speed_mps: float,
     """a_x of the paper's Eq. 'accelerations' for one phase, m/s^2 (unbounded).
 
     catch-up: (V_d - v) / dt; follow-up: (v_TV^2 - v^2) / (2 (D - C)); brake: -v^2 / (2 D);
-    match (no phase rule fired): follow-up when D > C, else min(0, (v_TV^2 - v^2) / (2 D)), i.e.
-    reach the leader's speed within the gap left and never accelerate while closer than C;
-    catch-up when nobody is ahead. D is the bumper gap to the front vehicle.
+    match (no phase rule fired): follow-up when D > C, else
+    min((v_TV^2 - v^2) / (2 D), (2 (v_TV - v) - (C - D) / T) / T), T = gap_recovery_time_s:
+    reach the leader's speed within the gap left and drop back to C, critically damped (the
+    gap opens without overshoot and the speed returns to the leader's as D nears C); catch-up
+    when nobody is ahead. D is the bumper gap to the front vehicle.
     """
     if phase == CATCH_UP:
         return (p.desired_speed_mps - speed_mps) / p.dt_s
@@ -36,5 +38,8 @@ def phase_acceleration(phase: str, speed_mps: float, front_speed_mps: float,
             return (p.desired_speed_mps - speed_mps) / p.dt_s   # nobody ahead: catch up
         if front_gap_m > p.critical_distance_m:
             return (front_speed_mps ** 2 - speed_mps ** 2) / (2.0 * (front_gap_m - p.critical_distance_m))
-        return min(0.0, (front_speed_mps ** 2 - speed_mps ** 2) / (2.0 * max(front_gap_m, MIN_DISTANCE_M)))
+        t = p.gap_recovery_time_s
+        # Critically damped: the gap error e = C - D obeys e'' + 2 e'/T + e/T^2 = 0 (no overshoot).
+        recover = (2.0 * (front_speed_mps - speed_mps) - (p.critical_distance_m - front_gap_m) / t) / t
+        return min((front_speed_mps ** 2 - speed_mps ** 2) / (2.0 * max(front_gap_m, MIN_DISTANCE_M)), recover)
     raise ValueError(f"unknown phase {phase!r}")
