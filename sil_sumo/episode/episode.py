@@ -249,7 +249,7 @@ class Episode:
         self.av_params = sc.av
         self.entry = Entry(self.road, world.traffic_data, spec.direction, sc, self.paper)
         self.window = self.entry.window
-        self.monitor = CollisionMonitor(sc.av, sc.perception.safe_distance_m, self.road.sign,
+        self.monitor = CollisionMonitor(sc.av, sc.perception.safe_distance_m, self.lon_params, self.road.sign,
                                         self.paper, self.window[0], dt)
         self.recorder = Recorder(spec, self.protocol, dt)
         #: Paper protocol: the policy's longitudinal parameters with V_d = the lane's maximum,

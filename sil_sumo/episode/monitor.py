@@ -2,8 +2,9 @@
 
 Each step the AV's box is tested against the boxes of the vehicles close enough to touch it
 (exact oriented-box overlap, ``sil_sumo.sim.collision``). The first overlap ends the episode and
-is classified (at fault or not, which kind); a leader that cut in from the side closer than C
-within ``CUT_IN_WINDOW_S`` is the other's fault. Under the paper protocol a collision counts only
+is classified (at fault or not, which kind); a leader that cut in from the side within
+``CUT_IN_WINDOW_S``, closer than C or closer than the AV could brake to its speed at the AV's
+limits (``unavoidable_gap_m``), is the other's fault. Under the paper protocol a collision counts only
 beyond ``collision_check_from_px`` of the lap. The minimum gap, time headway and time to
 collision to the front vehicle are kept for the row.
 """
@@ -13,7 +14,7 @@ import math
 
 import numpy as np
 
-from sil_sumo.core.params import AVParams, PaperProtocolParams
+from sil_sumo.core.params import AVParams, LongitudinalParams, PaperProtocolParams
 from sil_sumo.core.perception import Perception
 from sil_sumo.episode.manoeuvre import AVState
 from sil_sumo.metrics import EpisodeResult
@@ -21,8 +22,8 @@ from sil_sumo.sim import collision
 from sil_sumo.sim.controllers import heading_deg
 from sil_sumo.sim.traffic import Nearby
 
-#: A leader that cut in (from an adjacent sector) closer than C within this time, and is hit,
-#: is the other's fault: 'other_cut_in' (the classifier sees only the moment of contact), s.
+#: A leader that cut in (from an adjacent sector) too close (module docstring) within this
+#: time, and is hit, is the other's fault: 'other_cut_in' (the classifier sees only the moment of contact), s.
 CUT_IN_WINDOW_S = 3.0
 #: Lateral distance below which a vehicle's box is tested against the AV's, m.
 COLLISION_DY_M = 4.0
@@ -35,11 +36,12 @@ _SIDE_SECTORS = (1, 2, 6, 7)
 class CollisionMonitor:
     """Per episode: who leads the AV since when, the collision check and its record."""
 
-    def __init__(self, av_params: AVParams, safe_distance_m: float, sign: float,
+    def __init__(self, av_params: AVParams, safe_distance_m: float, lon: LongitudinalParams, sign: float,
                  paper: PaperProtocolParams | None, window_start_x_m: float, step_s: float) -> None:
         self.av_params = av_params
         self.step_s = step_s   #: simulation step, s: a collision is found one step after its cause
         self.safe_distance_m = safe_distance_m
+        self.lon = lon         #: the AV's braking limits, for what a cut-in left it
         self.sign = sign
         self.paper = paper
         self.window_start_x_m = window_start_x_m
@@ -99,10 +101,30 @@ class CollisionMonitor:
         fid = ids[i] if i >= 0 else None
         if fid != self._front_id:
             self._front_id = fid
-            self._front_cut_in = fid is not None and fid in self._side_ids and perc.gap_m[0] <= self.safe_distance_m
+            if fid is not None and fid in self._side_ids:
+                closing = -float(perc.rel_speed_mps[0])
+                need = unavoidable_gap_m(closing, self.lon, self.step_s)
+                self._front_cut_in = bool(perc.gap_m[0] <= max(self.safe_distance_m, need))
+            else:
+                self._front_cut_in = False
             self._front_since = t
         index = perc.index.tolist()
         self._side_ids = {ids[index[k]] for k in _SIDE_SECTORS if index[k] >= 0}
+
+
+def unavoidable_gap_m(closing_mps: float, lon: LongitudinalParams, step_s: float) -> float:
+    """Gap to a leader closing in at ``closing_mps`` below which the AV cannot avoid it, m: one
+    step before its command acts, then braking from a = 0 at ``max_jerk`` up to ``max_decel``
+    until the speeds are equal (0 when it is not closing in)."""
+    c = max(closing_mps, 0.0)
+    b, j = lon.max_decel_mps2, lon.max_jerk_mps3
+    ramp_loss = b * b / (2.0 * j)                 # speed shed while the braking builds up
+    if c <= ramp_loss:
+        t = math.sqrt(2.0 * c / j)
+        return c * step_s + c * t - j * t ** 3 / 6.0
+    t = b / j
+    rest = c - ramp_loss
+    return c * step_s + c * t - j * t ** 3 / 6.0 + rest * rest / (2.0 * b)
 
 
 def measure(res: EpisodeResult, perc: Perception, speed_mps: float) -> None:
