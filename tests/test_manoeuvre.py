@@ -47,3 +47,13 @@ def test_no_new_change_right_after_the_last_one():
     assert not av.changing
     _do(av, LLC, 1, t=11.5)
     assert av.changing and av.target_lane == 2
+
+
+def test_a_mandatory_change_is_not_held_off_by_the_cooldown():
+    """The lane ends: the merge begins at once (ngsim_us101 replay s0/e22 waited 2 s after an
+    abort while the lane-end profile slowed the AV from 15 to 8 m/s, then merged too slowly)."""
+    av = _av(1)
+    av.manoeuvre_end_time = 9.0
+    res = EpisodeResult("s", "l2r", "replay", "sil", 0, 0)
+    execute_manoeuvre(Decision(LLC, CATCH_UP, 0.0, mandatory=True), av, 1, 3, 10.0, res, 2.0)
+    assert av.changing and av.target_lane == 2

@@ -222,6 +222,7 @@ def test_mandatory_merge_leaves_an_ending_lane_over_a_risky_rule(shipped):
     d = shipped.decide(p, ego(lane=0, v=20.0))
     assert d.lane_action == LLC and d.explanation.reason == "mandatory"
     assert d.explanation.winner_rule == "llc_isMandatory"
+    assert d.mandatory    # the executor does not hold it off with the lane-change cooldown
     # A lane change toward it is not aborted for being risky.
     assert not shipped.decide(p, ego(lane=0, changing=True, origin=0, target=1, v=20.0)).abort
     # Far from the end (400 m) the lane is not 'ending' yet: nothing mandatory.

@@ -35,6 +35,9 @@ class Decision:
     accel_mps2: float
     #: Abort the lane change in progress and return to its origin lane (e.g. it became fatal).
     abort: bool = False
+    #: The lane change is forced by the road (the AV's lane ends): the lane-change cooldown,
+    #: which only keeps discretionary changes from flip-flopping, does not delay it.
+    mandatory: bool = False
     #: Policy-specific explanation (structured); the SIL policy fills it with the fired rules.
     explanation: Any = None
     #: Extra per-step data the policy wants logged (e.g. class probabilities).

@@ -44,7 +44,8 @@ def execute_manoeuvre(decision: Decision, av: AVState, lane_now: int, n_lanes: i
                       res: EpisodeResult, cooldown_s: float) -> None:
     """The manoeuvre executor: hold a begun lane change until it completes; an abort steers back
     to the origin lane; LLC/RLC start a change, but not within ``cooldown_s`` of the end of the
-    last one (completed or aborted), so the AV does not flip-flop between lanes."""
+    last one (completed or aborted), so the AV does not flip-flop between lanes; a mandatory
+    change (``Decision.mandatory``: the lane ends) is not delayed."""
     if av.changing:
         if decision.abort and not av.aborted:
             av.target_lane = av.origin_lane
@@ -53,7 +54,7 @@ def execute_manoeuvre(decision: Decision, av: AVState, lane_now: int, n_lanes: i
         return
     delta = _DELTA[decision.lane_action]
     target = lane_now + delta
-    if delta and 0 <= target < n_lanes and t - av.manoeuvre_end_time >= cooldown_s:
+    if delta and 0 <= target < n_lanes and (decision.mandatory or t - av.manoeuvre_end_time >= cooldown_s):
         av.origin_lane, av.target_lane, av.changing, av.aborted = lane_now, target, True, False
     else:
         av.target_lane = lane_now

@@ -21,7 +21,8 @@ Aggregation, in this fixed, documented order:
      if h7 ``rlc_isBetter`` holds (LLC first: the paper's priority);
   5. otherwise lane keeping if it remains, else the remaining lane change (LLC before RLC).
 Longitudinal phase: brake (h10) before follow-up (h9) before catch-up (h8); none -> 'match'
-(match the leader's speed, never accelerating closer than C; see ``phase_acceleration``). a_x then follows the paper's equation (``sil_sumo.sim.controllers``).
+(drop back to C behind the leader, critically damped, never faster than it while closer than
+C; see ``phase_acceleration``). a_x then follows the paper's equation (``sil_sumo.sim.controllers``).
 Rear-threat fallback (ours, issue 12), applied after the phase: while a vehicle behind in the
 AV's lane closes in faster than its gap allows (h5, h17 or h18) or follows inside the gap the
 gap rules demand of a rear vehicle (gap_min_m + gap_headway_s v_TV; keeping or changing lanes),
@@ -36,6 +37,8 @@ Lane-end fallback (ours, issue 12; ``LaneEndParams``), applied after that:
   * when a mandatory change (h15/h16) fired but is removed as fatal (h2/h12 or h1/h11), the AV
     keeps its lane and slows to merge behind the next gap: a_x <= (v_TV - eta_v - v) / dt for
     the target lane's vehicle alongside or ahead (the nearest of the two), so it drops behind it.
+A mandatory change is marked ``Decision.mandatory``: the executor's lane-change cooldown (against
+flip-flopping between lanes) does not delay a merge out of a lane that ends.
 A lane change, once begun, is held by the simulation's manoeuvre executor until it completes;
 this policy aborts it (back to the origin lane) when, still in the origin lane, the safety rules
 now remove it: always when h1/h2 remove it (a car alongside in the target lane, or no lane);
@@ -383,4 +386,5 @@ class SILPolicy(Policy):
         expl = Explanation(chosen=chosen, reason=reason, winner_rule=winner, removed=removed,
                            truth=truth, phase=phase, phase_rule=phase_rule, predicates=p,
                            rulebase=self.rules, limit=limit)
-        return Decision(lane_action=chosen, phase=phase, accel_mps2=a_x, abort=abort, explanation=expl)
+        return Decision(lane_action=chosen, phase=phase, accel_mps2=a_x, abort=abort, explanation=expl,
+                        mandatory=reason == "mandatory")
