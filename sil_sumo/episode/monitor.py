@@ -4,8 +4,8 @@ Each step the AV's box is tested against the boxes of the vehicles close enough 
 (exact oriented-box overlap, ``sil_sumo.sim.collision``). The first overlap ends the episode and
 is classified (at fault or not, which kind); a leader that cut in from the side within
 ``CUT_IN_WINDOW_S``, closer than C or closer than the AV could brake to its speed at the AV's
-limits (``unavoidable_gap_m``), is the other's fault. Under the paper protocol a collision counts only
-beyond ``collision_check_from_px`` of the lap. The minimum gap, time headway and time to
+limits (``unavoidable_gap_m``), is the other's fault. Under the paper protocol a collision
+counts only beyond ``collision_check_from_px`` of the lap. The minimum gap, time headway and time to
 collision to the front vehicle are kept for the row.
 """
 from __future__ import annotations
@@ -23,7 +23,8 @@ from sil_sumo.sim.controllers import heading_deg
 from sil_sumo.sim.traffic import Nearby
 
 #: A leader that cut in (from an adjacent sector) too close (module docstring) within this
-#: time, and is hit, is the other's fault: 'other_cut_in' (the classifier sees only the moment of contact), s.
+#: time, and is hit, is the other's fault: 'other_cut_in' (the classifier sees only the moment
+#: of contact), s.
 CUT_IN_WINDOW_S = 3.0
 #: Lateral distance below which a vehicle's box is tested against the AV's, m.
 COLLISION_DY_M = 4.0

@@ -177,7 +177,8 @@ class ReplayTraffic:
         self._n_frames = s.n_frames
         self._last_step = s.last_step
         self._ones = np.ones(len(s.vehicle_ids) + 1, bool)   # 'replayed' flags (read-only views)
-        # Centre y of the SUMO-driven vehicles seen at frame _lat_frame, and at the frame before.
+        # Centre y of the vehicles seen near the AV at frame _lat_frame, and at the frame before
+        # (for the lateral speed of SUMO-driven ones, ``_lateral_speed``).
         self._lat_frame = -1
         self._lat_now: dict[str, float] = {}
         self._lat_prev: dict[str, float] = {}
