@@ -81,15 +81,16 @@ class Segment:
         ``rows[k]`` occupies; the first ``len(y)`` entries are each centre's lane, then one
         entry per other lane a body edge reaches into (a car on a lane line is in both lanes).
         ``rows`` is None when no body reaches beyond its centre's lane (the common case)."""
-        rel = self.relative_lanes(lane, y)
+        # One border lookup for the centres and both body edges, shrunk by overlap_m (hot loop).
+        n = y.shape[0]
         reach = np.maximum(0.5 * width_m - overlap_m, 0.0)
-        lo = self.relative_lanes(lane, y - reach)
-        hi = self.relative_lanes(lane, y + reach)
+        slots = self._edges.searchsorted(np.concatenate((y, y - reach, y + reach)), "right")
+        if (slots[n:2 * n] == slots[2 * n:]).all():   # slots rise with y: all within one lane
+            return None, self.relative_lanes(lane, y)
+        rel, lo, hi = self.relative_lanes(lane, np.concatenate((y, y - reach, y + reach))).reshape(3, n)
         extra_lo = np.flatnonzero((lo != rel) & (lo != 99))
         extra_hi = np.flatnonzero((hi != rel) & (hi != 99))
-        if not extra_lo.size and not extra_hi.size:
-            return None, rel
-        rows = np.concatenate([np.arange(len(rel)), extra_lo, extra_hi])
+        rows = np.concatenate([np.arange(n), extra_lo, extra_hi])
         return rows, np.concatenate([rel, lo.take(extra_lo), hi.take(extra_hi)])
 
 
