@@ -49,8 +49,10 @@ def _make_venv(env_dir: Path) -> Path:
         purelib = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
                                  check=True, capture_output=True, text=True).stdout.strip()
         dirs = [d for d in site.getsitepackages() if Path(d).is_dir()]
+        # One plain statement per line: site.py runs a .pth line with exec() inside a function, where a
+        # comprehension cannot see the names that line imported (NameError on 'site' in Python 3.11).
         (Path(purelib) / "_outer_env.pth").write_text(
-            f"import site, sys; [site.addsitedir(d) for d in {dirs!r} if d not in sys.path]\n")
+            "".join(f"import site; site.addsitedir({d!r})\n" for d in dirs))
     return python
 
 

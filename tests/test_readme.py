@@ -1,0 +1,27 @@
+"""The README's set-up commands are what CI runs, and what the README points at exists."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _setup_commands() -> list[str]:
+    """The one-line commands of the README's fenced ``bash`` blocks under 'Set-up'."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Set-up", 1)[1].split("\n## ", 1)[0]
+    return [block.strip() for block in re.findall(r"```bash\n(.*?)```", section, flags=re.S)]
+
+
+def test_ci_runs_the_readmes_two_setup_commands_verbatim_in_a_venv() -> None:
+    commands = _setup_commands()
+    assert len(commands) == 2 and all("\n" not in c for c in commands), commands
+    assert "sil_sumo run" in commands[0] and "pytest" in commands[1]
+    ci_lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()]
+    for command in commands:
+        assert command in ci_lines, f".ci/run does not run the README command {command!r}"
+    # ... inside a fresh venv, created before the first command.
+    venv_at = next(i for i, line in enumerate(ci_lines) if "-m venv" in line and not line.startswith("#"))
+    assert venv_at < ci_lines.index(commands[0])
+    assert any(line.startswith(". ") and "bin/activate" in line for line in ci_lines[venv_at:ci_lines.index(commands[0])])
