@@ -1,4 +1,4 @@
-"""The README's "Plug SIL into your SUMO study" example runs exactly as written (own process:
+"""The plug-in page's example (docs/plugin.md) runs exactly as written (own process:
 libsumo is per process)."""
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _example() -> str:
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = text.split("## Plug SIL into your SUMO study", 1)[1].split("\n## ", 1)[0]
+    text = (ROOT / "docs" / "plugin.md").read_text(encoding="utf-8")
+    section = text.split("# Plug SIL into your SUMO study", 1)[1].split("\n## ", 1)[0]
     blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
     assert len(blocks) == 1
     return blocks[0]
