@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import sys
 from pathlib import Path
 
 from converters import synth_highd_params, synth_ngsim_params
@@ -162,9 +161,8 @@ def ensure_converted(scenario: Scenario, data_dir: Path | None, quiet: bool = Fa
 
 
 def _say(quiet: bool, msg: str) -> None:
-    log.info(msg)
-    if not quiet:
-        print(msg, file=sys.stderr)
+    """A conversion step, logged (the CLI's handler prints INFO on stderr; ``quiet``: DEBUG)."""
+    log.log(logging.DEBUG if quiet else logging.INFO, msg)
 
 
 def find_converted(scenario: Scenario, data_dir: Path | None) -> ScenarioFiles:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 from typing import Sequence
 
@@ -17,6 +18,27 @@ from sil_sumo.core.errors import SilSumoError
 
 #: Errors reported as one line on stderr with exit code 2.
 USER_ERRORS: tuple[type[BaseException], ...] = (SilSumoError, DatasetError)
+#: The library's loggers and their level by verbosity (-1 ``--quiet``, 0 default, 1 ``-v``):
+#: by default the commands' own steps (``sil_sumo``: "converting ...") show and the converters'
+#: reading details (``converters``: files read, vehicles kept) only with ``-v``; warnings always.
+LOG_LEVELS: dict[str, tuple[int, int, int]] = {
+    "sil_sumo": (logging.WARNING, logging.INFO, logging.DEBUG),
+    "converters": (logging.WARNING, logging.WARNING, logging.DEBUG),
+}
+
+
+def install_log_handler(verbosity: int) -> None:
+    """One stderr handler for the library's loggers, at the levels ``LOG_LEVELS`` gives."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    handler.set_name("sil_sumo.cli")
+    for name, levels in LOG_LEVELS.items():
+        logger = logging.getLogger(name)
+        for old in [h for h in logger.handlers if h.get_name() == "sil_sumo.cli"]:
+            logger.removeHandler(old)
+        logger.addHandler(handler)
+        logger.setLevel(levels[max(-1, min(1, verbosity)) + 1])
+        logger.propagate = False
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -25,6 +47,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m sil_sumo",
         description="SUMO co-simulation of Symbolic Imitation Learning driving policies.")
+    talk = parser.add_mutually_exclusive_group()
+    talk.add_argument("-v", "--verbose", action="store_const", const=1, default=0, dest="verbosity",
+                      help="log debug messages of the library too")
+    talk.add_argument("-q", "--quiet", action="store_const", const=-1, dest="verbosity",
+                      help="log warnings and errors only")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     if command in COMMANDS:
         importlib.import_module(COMMANDS[command].module).register(sub)
@@ -36,8 +63,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(argv[0] if argv else None)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(command)
     args = parser.parse_args(argv)
+    install_log_handler(args.verbosity)
     try:
         return int(args.func(args) or 0)
     except USER_ERRORS as exc:

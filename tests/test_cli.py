@@ -67,3 +67,31 @@ def test_help_lists_every_command(capsys: pytest.CaptureFixture) -> None:
         build_parser().parse_args(["--help"])
     out = capsys.readouterr().out
     assert all(name in out for name in COMMANDS)
+
+
+def test_the_library_logs_through_one_stderr_handler_that_quiet_and_verbose_set(capsys) -> None:
+    import logging
+
+    from sil_sumo.cli import LOG_LEVELS, install_log_handler
+
+    log = logging.getLogger("converters.highd")
+    try:
+        install_log_handler(0)          # the commands' steps show, the converters' details not
+        logging.getLogger("sil_sumo.cache").info("converting X")
+        log.info("wrote scenario X")
+        log.debug("detail")
+        assert capsys.readouterr().err == "converting X\n"
+        install_log_handler(-1)          # --quiet: warnings only, and still one handler
+        log.info("wrote scenario X")
+        log.warning("SYNTHETIC")
+        assert capsys.readouterr().err == "SYNTHETIC\n"
+        install_log_handler(1)           # -v
+        log.debug("detail")
+        assert capsys.readouterr().err == "detail\n"
+        assert len(logging.getLogger("converters").handlers) == 1
+    finally:
+        for name in LOG_LEVELS:
+            logger = logging.getLogger(name)
+            logger.handlers.clear()
+            logger.setLevel(logging.NOTSET)
+            logger.propagate = True
