@@ -283,8 +283,8 @@ def describe() -> str:
     """A readable listing of every parameter with its default value."""
     lines = []
     for group in fields(Config):
-        obj = group.default_factory()  # type: ignore[misc]
-        lines.append(f"[{group.name}]  {type(obj).__doc__.strip()}")
+        obj = group.default_factory()  # type: ignore[misc,operator]
+        lines.append(f"[{group.name}]  {(type(obj).__doc__ or '').strip()}")
         for f in fields(obj):
             lines.append(f"  {f.name} = {getattr(obj, f.name)!r}")
     return "\n".join(lines)

@@ -30,7 +30,7 @@ from lxml import etree
 from converters.demand import REPLAY_MAX_SPEED_MPS
 from converters.scenario_files import read_step_length, read_tracks
 from sil_sumo.core.schema import ScenarioFiles
-from sil_sumo.sim.session import Session
+from sil_sumo.sim.session import Session, SumoConnection
 
 #: SUMO 1.28's default speed mode and lane-change mode (measured), restored on ``release``.
 DEFAULT_SPEED_MODE = 31
@@ -149,7 +149,7 @@ def _read_routes(path: Path) -> dict[str, tuple[str, str, dict[str, str]]]:
 class ReplayEngine:
     """Moves the recorded vehicles each step; ``release`` hands one over to SUMO's models."""
 
-    def __init__(self, conn: Any, schedule: ReplaySchedule) -> None:
+    def __init__(self, conn: SumoConnection, schedule: ReplaySchedule) -> None:
         self.conn = conn
         self.schedule = schedule
         self.released: set[str] = set()
@@ -301,7 +301,7 @@ class ReplayEngine:
         return vehicle_id not in self._skip and vehicle_id in self._ids
 
 
-def vehicle_calls(conn: Any, *names: str) -> tuple[Callable[..., Any], ...]:
+def vehicle_calls(conn: SumoConnection, *names: str) -> tuple[Callable[..., Any], ...]:
     """``conn.vehicle.<name>`` for each name; for libsumo the C functions behind them (its
     Python methods only forward their arguments, which costs ~0.2 µs per call, two calls per
     replayed vehicle per step), for a traci connection its own methods."""
@@ -309,7 +309,7 @@ def vehicle_calls(conn: Any, *names: str) -> tuple[Callable[..., Any], ...]:
     return tuple(getattr(c, f"vehicle_{n}", None) or getattr(conn.vehicle, n) for n in names)
 
 
-def _traci_exception(conn: Any) -> tuple[type[BaseException], ...]:
+def _traci_exception(conn: SumoConnection) -> tuple[type[BaseException], ...]:
     """The exception classes a TraCI error can arrive as on ``conn``.
 
     Importing libsumo replaces ``traci.exceptions.TraCIException`` with its own class, while a

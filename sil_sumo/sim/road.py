@@ -9,7 +9,7 @@ not part of a carriageway.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +29,16 @@ class Segment:
     lane_centre_y_m: np.ndarray   #: centre y of lane i (SUMO lane index i), m
     lane_width_m: np.ndarray
     lane_ids: tuple[str, ...]
+    # Lookup tables derived in __post_init__ (not arguments; not compared).
+    _order: np.ndarray = field(init=False, repr=False, compare=False)
+    _lo: np.ndarray = field(init=False, repr=False, compare=False)
+    _hi: np.ndarray = field(init=False, repr=False, compare=False)
+    _bounds: list[tuple[float, float, int]] = field(init=False, repr=False, compare=False)
+    _edges: np.ndarray = field(init=False, repr=False, compare=False)
+    _slot_lane: np.ndarray = field(init=False, repr=False, compare=False)
+    _rel_tables: dict[int, np.ndarray] = field(init=False, repr=False, compare=False)
+    _x_lo: float = field(init=False, repr=False, compare=False)
+    _x_hi: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         order = np.argsort(self.lane_centre_y_m)
@@ -101,6 +111,8 @@ class Carriageway:
     direction: str
     sign: float                #: +1 for 'l2r' (driving +x), -1 for 'r2l'
     segments: tuple[Segment, ...]   #: in driving order
+    #: x where each lane of each segment ends, by edge id (derived in __post_init__).
+    _lane_end_x: dict[str, np.ndarray] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         # Where each lane of each segment ends (x of the last segment that still has a lane at

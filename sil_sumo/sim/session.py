@@ -18,7 +18,7 @@ import os
 import warnings
 import weakref
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Protocol, Sequence
 
 import libsumo
 from sumolib import checkBinary
@@ -45,11 +45,32 @@ def sumo_args(sumocfg: str | Path | None, step_length_s: float, seed: int,
             "--seed", str(int(seed)), *BASE_OPTIONS, *extra]
 
 
-def import_libsumo() -> Any:
+def import_libsumo() -> SumoConnection:
     """Import libsumo quietly (it warns about pyarrow builds it was not compiled against)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
     return libsumo
+
+
+class SumoConnection(Protocol):
+    """A running SUMO as the project calls it: the libsumo module or a traci ``Connection``.
+
+    Both expose the same TraCI API. The project's calls go through the domains below
+    (``conn.vehicle.moveToXY``, ``conn.simulation.getTime`` ...); their methods are SUMO's own
+    and untyped here (neither libsumo nor traci ships type stubs).
+    """
+
+    vehicle: Any        #: vehicles: add, remove, moveToXY, setSpeed, modes, getters, context subscriptions
+    vehicletype: Any    #: vTypes: copy and size/colour setters (one template per size group)
+    simulation: Any     #: time, step length, arrived / teleported / collision lists, save/load state
+    lane: Any           #: lane speed limits and shapes
+    edge: Any           #: edge lists
+    route: Any          #: routes added for inserted vehicles
+
+    def start(self, cmd: list[str]) -> Any: ...
+    def load(self, args: list[str]) -> Any: ...
+    def simulationStep(self, step: float = 0.0) -> Any: ...
+    def close(self) -> Any: ...
 
 
 #: Open sessions of this process (closed at exit, and by ``close_outputs``).
@@ -112,7 +133,7 @@ class Session:
             binary = checkBinary(os.environ.get("SIL_SUMO_GUI_BINARY", "sumo-gui"))
             extra_gui = ["--start", "true", "--quit-on-end", "true"] if "gui" in Path(binary).name else []
             traci.start([binary, *self.args, *extra_gui], label=label)
-            self.conn: Any = traci.getConnection(label)
+            self.conn: SumoConnection = traci.getConnection(label)
         else:
             self.conn = import_libsumo()
             self.conn.start(["sumo", *self.args])

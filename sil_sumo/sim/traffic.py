@@ -19,6 +19,7 @@ SUMO-driven vehicles they are read from SUMO.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,6 +31,7 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import AV_ID, TRAFFIC_MODES
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.sim.replay import ReplayEngine, ReplaySchedule
+from sil_sumo.sim.session import SumoConnection
 
 #: SUMO's IDM defaults (SUMO 1.28 vType defaults for passenger cars): used for s* in hybrid mode.
 IDM_MIN_GAP_M = 2.5
@@ -44,7 +46,7 @@ NEARBY_LATERAL_M = 20.0
 class Nearby:
     """Vehicles around a point: one array entry per vehicle."""
 
-    ids: tuple[str, ...]
+    ids: Sequence[str]
     x: np.ndarray
     y: np.ndarray
     heading: np.ndarray
@@ -158,7 +160,7 @@ class ReplayTraffic:
     def load_data(files: ScenarioFiles) -> TrafficData:
         return TrafficData.load(files)
 
-    def __init__(self, data: TrafficData, conn: Any, dropped: frozenset[str] = frozenset()) -> None:
+    def __init__(self, data: TrafficData, conn: SumoConnection, dropped: frozenset[str] = frozenset()) -> None:
         self.data = data
         self.conn = conn
         self.replay = ReplayEngine(conn, data.schedule)
@@ -184,7 +186,7 @@ class ReplayTraffic:
         self._lat_prev: dict[str, float] = {}
 
     # --- time ---------------------------------------------------------------------------
-    def begin(self, conn: Any, t0_s: float) -> int:
+    def begin(self, conn: SumoConnection, t0_s: float) -> int:
         """Start at recording time t0 (SUMO started with ``--begin t0`` and no vehicles); returns
         its frame. The vehicles already on the road at t0 are entered now; the replay's next
         ``advance`` puts them at their recorded place."""
@@ -200,15 +202,15 @@ class ReplayTraffic:
     def has_frame(self, frame: int) -> bool:
         return frame <= self._last_step
 
-    def advance(self, conn: Any, step: int) -> None:
+    def advance(self, conn: SumoConnection, step: int) -> None:
         """Before the simulation step ``step -> step + 1``."""
         self.replay.advance(step)
         self.frame = step + 1
 
-    def after_first_step(self, conn: Any) -> None:
+    def after_first_step(self, conn: SumoConnection) -> None:
         """Called once, after the step that put the traffic of the start frame into SUMO."""
 
-    def release(self, conn: Any, vehicle_id: str) -> None:
+    def release(self, conn: SumoConnection, vehicle_id: str) -> None:
         """Hand a recorded vehicle to SUMO's IDM + LC2013 with its desired speed."""
         self.replay.release(vehicle_id)
         i = self.data.index.get(vehicle_id)
@@ -220,11 +222,11 @@ class ReplayTraffic:
         except Exception:  # noqa: BLE001 - not in the simulation (yet / any more)
             pass
 
-    def observe(self, conn: Any, av: Any, road: Any, nearby: Nearby, av_length_m: float) -> None:
+    def observe(self, conn: SumoConnection, av: Any, road: Any, nearby: Nearby, av_length_m: float) -> None:
         """Per-step hook after the AV's surroundings were read (hybrid handovers)."""
 
     # --- neighbours ---------------------------------------------------------------------
-    def nearby(self, conn: Any, x: float, y: float, radius_m: float, road: Any = None,
+    def nearby(self, conn: SumoConnection, x: float, y: float, radius_m: float, road: Any = None,
                around_av: bool = True) -> Nearby:
         """Vehicles within radius_m (longitudinally) of (x, y); ``around_av=False`` when (x, y) is
         not where the AV is (the context subscription only covers the AV's surroundings)."""
@@ -257,7 +259,7 @@ class ReplayTraffic:
         return Nearby(ids=[row_id[i] for i in idx.tolist()], x=t[0], y=t[1], heading=t[2], speed=t[3],
                       lateral_speed=t[4], length=t[5], width=t[6], replayed=self._ones[:idx.shape[0]])
 
-    def _nearby_sumo(self, conn: Any, x: float, y: float, radius_m: float,
+    def _nearby_sumo(self, conn: SumoConnection, x: float, y: float, radius_m: float,
                      among: set[str] | None = None, around_av: bool = True) -> Nearby:
         """SUMO-driven vehicles near (x, y), read from SUMO (context subscription on the AV)."""
         v = conn.vehicle
@@ -337,7 +339,7 @@ class ReplayTraffic:
         """The AV left SUMO (re-inserted): its context subscription is gone."""
         self._subscribed = False
 
-    def subscribe(self, conn: Any, radius_m: float) -> None:
+    def subscribe(self, conn: SumoConnection, radius_m: float) -> None:
         """Context subscription around the AV for reading SUMO-driven neighbours cheaply."""
         from traci import constants as tc  # lazy: traci: only sumo-gui / --traci runs use it
 
@@ -351,12 +353,12 @@ class ReactiveTraffic(ReplayTraffic):
 
     mode = "reactive"
 
-    def begin(self, conn: Any, t0_s: float) -> int:
+    def begin(self, conn: SumoConnection, t0_s: float) -> int:
         self._placed: list[str] = []
         self._k0 = super().begin(conn, t0_s)
         return self._k0
 
-    def advance(self, conn: Any, step: int) -> None:
+    def advance(self, conn: SumoConnection, step: int) -> None:
         # Vehicles placed at their recorded entry state by the previous step now drive themselves.
         for vid in self._placed:
             self.release(conn, vid)
@@ -368,7 +370,7 @@ class ReactiveTraffic(ReplayTraffic):
         self.replay.advance(step)
         self.frame = step + 1
 
-    def nearby(self, conn: Any, x: float, y: float, radius_m: float, road: Any = None,
+    def nearby(self, conn: SumoConnection, x: float, y: float, radius_m: float, road: Any = None,
                around_av: bool = True) -> Nearby:
         return self._lateral_speed(self._nearby_sumo(conn, x, y, radius_m, None, around_av))
 
@@ -389,7 +391,7 @@ class HybridTraffic(ReplayTraffic):
     #: handed over too (it would cut in right in front of the AV), m.
     AHEAD_M = 10.0
 
-    def observe(self, conn: Any, av: Any, road: Any, nearby: Nearby, av_length_m: float) -> None:
+    def observe(self, conn: SumoConnection, av: Any, road: Any, nearby: Nearby, av_length_m: float) -> None:
         if not len(nearby.x):
             return
         sign = road.sign
@@ -464,7 +466,7 @@ def thinned(data: TrafficData, fraction: float, seed: int) -> frozenset[str]:
     return frozenset(v for v, k in zip(ids, keep) if not k)
 
 
-def make_traffic(mode: str, data: TrafficData, conn: Any, dropped: frozenset[str] = frozenset()) -> ReplayTraffic:
+def make_traffic(mode: str, data: TrafficData, conn: SumoConnection, dropped: frozenset[str] = frozenset()) -> ReplayTraffic:
     if mode not in MODES:
         raise SilSumoError(f"unknown traffic mode {mode!r} (known: {', '.join(TRAFFIC_MODES)})")
     return MODES[mode](data, conn, dropped)
