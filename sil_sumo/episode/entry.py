@@ -22,6 +22,7 @@ from sil_sumo.core.params import AVParams, PaperProtocolParams, RegimeParams
 from sil_sumo.core.scenario import EpisodeParams, Scenario
 from sil_sumo.episode.manoeuvre import AVState
 from sil_sumo.sim.road import Carriageway
+from sil_sumo.sim.session import NO_CHECKS_MODE
 from sil_sumo.sim.traffic import Nearby, ReplayTraffic, TrafficData
 
 #: SUMO vehicle type of the AV (a copy of DEFAULT_VEHTYPE with the AV's size).
@@ -200,8 +201,8 @@ def insert_av(conn: Any, road: Carriageway, av: AVState, p: AVParams, sumo_drive
     conn.vehicle.add(AV_ID, route, typeID=AV_TYPE, depart="now",
                      departLane=str(lane), departPos=f"{pos:.3f}", departSpeed=f"{av.speed:.3f}")
     if not sumo_driven:
-        conn.vehicle.setSpeedMode(AV_ID, 0)
-        conn.vehicle.setLaneChangeMode(AV_ID, 0)
+        conn.vehicle.setSpeedMode(AV_ID, NO_CHECKS_MODE)
+        conn.vehicle.setLaneChangeMode(AV_ID, NO_CHECKS_MODE)
 
 
 def reinsert_av(conn: Any, road: Carriageway, av: AVState, p: AVParams, sumo_driven: bool,

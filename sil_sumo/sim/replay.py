@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,11 +29,15 @@ from lxml import etree
 from converters.demand import REPLAY_MAX_SPEED_MPS
 from converters.scenario_files import read_step_length, read_tracks
 from sil_sumo.core.schema import ScenarioFiles
-from sil_sumo.sim.session import Session, SumoConnection
-
-#: SUMO 1.28's default speed mode and lane-change mode (measured), restored on ``release``.
-DEFAULT_SPEED_MODE = 31
-DEFAULT_LANE_CHANGE_MODE = 1621
+from sil_sumo.sim.session import (
+    DEFAULT_LANE_CHANGE_MODE,
+    DEFAULT_SPEED_MODE,
+    KEEP_ROUTE_FREE,
+    NO_CHECKS_MODE,
+    Session,
+    SumoConnection,
+    traci_errors,
+)
 
 #: Replay-fidelity bounds per dataset: max centre error (m); lane agreement fraction.
 REPLAY_BOUNDS_M: dict[str, float] = {"highd": 0.05, "ngsim": 0.10}
@@ -43,9 +46,6 @@ LANE_AGREEMENT_MIN = 0.999
 #: The track-table columns a schedule needs (read only these from tracks.parquet).
 SCHEDULE_COLUMNS: tuple[str, ...] = ("vehicle_id", "frame", "edge_id", "lane_index", "front_x_m",
                                      "front_y_m", "heading_deg", "speed_mps", "x_m", "y_m")
-
-#: moveToXY keepRoute=2: place the vehicle exactly at x, y (off its route if need be).
-_KEEP_ROUTE_FREE = 2
 
 
 @dataclass
@@ -164,7 +164,7 @@ class ReplayEngine:
         self._last_step: int | None = None
         self._ids = frozenset(schedule.vehicle_ids)
         self._entered: set[str] = set()      #: vehicles whose SUMO models were switched off
-        self._exc = _traci_exception(conn)
+        self._exc = traci_errors(conn)
         self._move, self._set_speed = vehicle_calls(conn, "moveToXY", "setSpeed")
         #: Called with a vType id before a vehicle of that type is added (types made on demand).
         self.type_maker: Callable[[str], None] | None = None
@@ -215,13 +215,13 @@ class ReplayEngine:
             try:
                 if fst:
                     self._enter(vid, sp)
-                mv(vid, e, ln, x, y, a, _KEEP_ROUTE_FREE)
+                mv(vid, e, ln, x, y, a, KEEP_ROUTE_FREE)
                 ss(vid, sp)
             except exc:
                 if vid not in self._entered:      # first seen mid-track (a start mid-recording)
                     try:
                         self._enter(vid, sp)
-                        mv(vid, e, ln, x, y, a, _KEEP_ROUTE_FREE)
+                        mv(vid, e, ln, x, y, a, KEEP_ROUTE_FREE)
                         ss(vid, sp)
                         continue
                     except exc:
@@ -253,7 +253,7 @@ class ReplayEngine:
         """First frame of a vehicle: make sure SUMO knows it, switch its own models off."""
         v = self.conn.vehicle
         try:
-            v.setSpeedMode(vid, 0)
+            v.setSpeedMode(vid, NO_CHECKS_MODE)
         except self._exc:
             route = self.schedule.routes.get(vid)
             if route is None:
@@ -270,8 +270,8 @@ class ReplayEngine:
                   departSpeed=f"{depart:.3f}")
             if route[2].get("speedFactor"):
                 v.setSpeedFactor(vid, float(route[2]["speedFactor"]))
-            v.setSpeedMode(vid, 0)
-        v.setLaneChangeMode(vid, 0)
+            v.setSpeedMode(vid, NO_CHECKS_MODE)
+        v.setLaneChangeMode(vid, NO_CHECKS_MODE)
         self._entered.add(vid)
 
     def release(self, vehicle_id: str) -> None:
@@ -307,24 +307,6 @@ def vehicle_calls(conn: SumoConnection, *names: str) -> tuple[Callable[..., Any]
     replayed vehicle per step), for a traci connection its own methods."""
     c = getattr(getattr(conn, "libsumo", None), "_libsumo", None)
     return tuple(getattr(c, f"vehicle_{n}", None) or getattr(conn.vehicle, n) for n in names)
-
-
-def _traci_exception(conn: SumoConnection) -> tuple[type[BaseException], ...]:
-    """The exception classes a TraCI error can arrive as on ``conn``.
-
-    Importing libsumo replaces ``traci.exceptions.TraCIException`` with its own class, while a
-    traci connection opened earlier or later still raises traci's original one (measured, SUMO
-    1.28), so every variant present is caught.
-    """
-    found = [getattr(conn, "TraCIException", None)]
-    for name in ("traci.connection", "traci.exceptions", "traci.domain", "libsumo"):
-        mod = sys.modules.get(name)
-        found.append(getattr(mod, "TraCIException", None) if mod else None)
-    if not any(found):
-        from traci.exceptions import TraCIException  # lazy: traci: only sumo-gui / --traci runs use it
-
-        found.append(TraCIException)
-    return tuple(dict.fromkeys(e for e in found if isinstance(e, type)))
 
 
 def check_replay(scenario_dir: Path, position_bound_m: float | None = None,

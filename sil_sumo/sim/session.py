@@ -15,6 +15,7 @@ from __future__ import annotations
 import atexit
 import multiprocessing.util
 import os
+import sys
 import warnings
 import weakref
 from pathlib import Path
@@ -32,6 +33,17 @@ BASE_OPTIONS: tuple[str, ...] = (
     "--no-warnings", "true",
     "--duration-log.disable", "true",
 )
+
+
+#: SUMO 1.28's default speed mode and lane-change mode (measured): what a vehicle handed back
+#: to SUMO's own models gets (``ReplayEngine.release``, the plug-in's ``release``).
+DEFAULT_SPEED_MODE = 31
+DEFAULT_LANE_CHANGE_MODE = 1621
+#: Speed / lane-change mode 0: no safety checks and no lane changes of SUMO's own, for vehicles
+#: the project moves itself (replayed vehicles, the AV).
+NO_CHECKS_MODE = 0
+#: moveToXY keepRoute=2: place the vehicle exactly at x, y (off its route if need be).
+KEEP_ROUTE_FREE = 2
 
 
 def sumo_args(sumocfg: str | Path | None, step_length_s: float, seed: int,
@@ -71,6 +83,25 @@ class SumoConnection(Protocol):
     def load(self, args: list[str]) -> Any: ...
     def simulationStep(self, step: float = 0.0) -> Any: ...
     def close(self) -> Any: ...
+
+
+def traci_errors(conn: SumoConnection) -> tuple[type[BaseException], ...]:
+    """The exception classes a TraCI error can arrive as on ``conn``.
+
+    Importing libsumo replaces ``traci.exceptions.TraCIException`` with its own class, while a
+    traci connection opened earlier or later still raises traci's original one (measured, SUMO
+    1.28), so every variant present is caught.
+    """
+    found = [getattr(conn, "TraCIException", None)]
+    for name in ("traci.connection", "traci.exceptions", "traci.domain", "libsumo"):
+        mod = sys.modules.get(name)
+        found.append(getattr(mod, "TraCIException", None) if mod else None)
+    if not any(found):
+        from traci.exceptions import TraCIException  # lazy: traci: only sumo-gui / --traci runs use it
+
+        found.append(TraCIException)
+    return tuple(dict.fromkeys(e for e in found if isinstance(e, type)))
+
 
 
 #: Open sessions of this process (closed at exit, and by ``close_outputs``).
