@@ -22,7 +22,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from sil_sumo.core.params import SafetyParams
+from sil_sumo.core.params import KMH, SafetyParams
 
 #: Student-t 97.5 % quantiles for small numbers of seeds (df = n - 1); normal beyond the table.
 _T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
@@ -149,7 +149,7 @@ def cell_metrics(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
         SR_c=(1.0 - n_c / n) * 100.0,
         SR_d=float(dist.mean()) / L * 100.0,
         T_s=float(times.mean()),
-        V_kmh=float(dist.mean() / times.mean() * 3.6) if times.mean() > 0 else 0.0,
+        V_kmh=float(dist.mean() / times.mean() / KMH) if times.mean() > 0 else 0.0,
         N_LC=float(sum(r["lane_changes"] for r in ok)),
         LC_per_episode=float(np.mean([r["lane_changes"] for r in ok])),
         collisions=float(n_c),

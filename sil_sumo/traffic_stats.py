@@ -13,8 +13,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-#: m/s -> km/h.
-KMH_PER_MPS = 3.6
+from sil_sumo.core.params import KMH
 
 
 @dataclass(frozen=True)
@@ -119,7 +118,7 @@ def compute(tracks: Any, step_length_s: float, params: StatsParams | None = None
     frame = t["frame"].astype(np.int64)
     n_frames = int(frame.max() - frame.min()) + 1
     duration_s = n_frames * step_length_s
-    speed_kmh = t["speed_mps"].astype(float) * KMH_PER_MPS
+    speed_kmh = t["speed_mps"].astype(float) / KMH
     vid = t["vehicle_id"]
     first = np.r_[True, vid[1:] != vid[:-1]]
     n_veh = int(first.sum())
@@ -153,13 +152,13 @@ def compute(tracks: Any, step_length_s: float, params: StatsParams | None = None
         h = np.concatenate(heads) if heads else np.zeros(0)
         lanes = {}
         for ln, r in _groups(sub["dataset_lane"]):
-            v = sub["speed_mps"][r].astype(float) * KMH_PER_MPS
+            v = sub["speed_mps"][r].astype(float) / KMH
             lanes[str(int(ln))] = {
                 "lane_index": _mode(sub["lane_index"][r]),
                 "vehicle_frames": int(len(r)),
                 "speed_mean_kmh": _mean(v), "speed_p5_kmh": _pct(v, 5), "speed_p95_kmh": _pct(v, 95),
                 "truck_share_of_frames": round(float((sub["vclass"][r] == "truck").mean()), 4)}
-        sv = sub["speed_mps"].astype(float) * KMH_PER_MPS
+        sv = sub["speed_mps"].astype(float) / KMH
         out["directions"][str(d)] = {
             "vehicles": int(len(np.unique(sub["vehicle_id"]))),
             "section_x_m": round(x_sec, 2),

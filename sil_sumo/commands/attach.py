@@ -21,6 +21,7 @@ from sumolib import checkBinary
 
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.params import KMH
 from sil_sumo.plugin.attach import drive
 from sil_sumo.plugin.controller import ControlStep
 from sil_sumo.policies.sil import RuleBase
@@ -129,6 +130,6 @@ def cmd_attach(args: argparse.Namespace) -> int:
     metrics = {"sumocfg": str(cfg), **res.as_dict()}
     _write_atomic(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     print(f"{args.vehicle}: {res.end_reason} after {res.time_s:.1f} s, {res.distance_m / 1000:.2f} km, "
-          f"{res.mean_speed_mps * 3.6:.1f} km/h, {res.lane_changes} lane changes, "
+          f"{res.mean_speed_mps / KMH:.1f} km/h, {res.lane_changes} lane changes, "
           f"{len(res.collisions)} SUMO collisions, {len(res.overlaps)} overlaps -> {out}", file=sys.stdout)
     return 0

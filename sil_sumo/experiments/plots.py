@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from converters.scenario_files import read_tracks
+from sil_sumo.core.params import KMH
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.experiments.paper import STEPS_DIR, Manifest  # noqa: E402
@@ -120,7 +121,7 @@ def profiles(steps: dict[str, pd.DataFrame], mode: str, path: Path) -> Path | No
         for k, (policy, df) in enumerate(sorted(by[key][ep])):
             t = df["t"].to_numpy() - df["t"].iloc[0]
             kw = dict(color=_colour(policy), label=policy, lw=2.6 - 0.5 * (k % 4), ls=styles[k % 4])
-            axes[0, j].plot(t, df["speed_mps"].to_numpy() * 3.6, **kw)
+            axes[0, j].plot(t, df["speed_mps"].to_numpy() / KMH, **kw)
             axes[1, j].step(t, df["lane"].to_numpy(), where="post", **kw)
             lanes_seen |= set(df["lane"].astype(int).tolist())
         axes[0, j].set_title(f"{key[0]} {key[1].upper()} (sample episode {ep}, first seed)", fontsize=10)
