@@ -25,7 +25,6 @@ import pandas as pd
 from converters.errors import DatasetError
 from converters.netbuild import EdgeSpec, LaneSpec, NetworkSpec, NodeSpec
 from converters.scenario_files import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario
-from sil_sumo.core.params import KMH
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
 
 log = logging.getLogger(__name__)
@@ -51,7 +50,7 @@ _INT_COLUMNS = {"frame", "id", "precedingId", "followingId", "leftPrecedingId", 
 
 #: Edge speed when recordingMeta has speedLimit = -1 (no limit): 130 km/h, Germany's advisory
 #: motorway speed (Richtgeschwindigkeit), m/s.
-DEFAULT_SPEED_LIMIT_MPS: float = 130.0 * KMH
+DEFAULT_SPEED_LIMIT_MPS: float = 130.0 / 3.6  # 130 km/h; / 3.6, not * KMH: bit-exact in the generator's digest
 
 #: The edges extend this far beyond the recorded x-range at both ends, m.
 EDGE_MARGIN_M: float = 50.0

@@ -11,8 +11,6 @@ import json
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
-from sil_sumo.core.params import KMH
-
 #: The module that generates the recording: the ``generator`` field of its marker and cache key.
 GENERATOR = "converters.synth_highd"
 
@@ -42,7 +40,7 @@ class SynthHighDParams:
     exit_m: float = 700.0               #: simulated road after the window (bottleneck lives here)
     frame_rate_hz: float = 25.0
     warmup_s: float = 60.0              #: simulated before frame 1 so the window is already filled
-    edge_speed_mps: float = 130.0 * KMH  #: SUMO edge speed; desired speeds are speedFactor x this
+    edge_speed_mps: float = 130.0 / 3.6  # 130 km/h; / 3.6, not * KMH: bit-exact in the generator's digest  #: SUMO edge speed; desired speeds are speedFactor x this
     #: Share of trucks among the vehicles. No published highD or location-1 figure was found
     #: (docs/traffic_data.md); cars are "the large majority", so this is our choice.
     truck_share: float = 0.18
