@@ -325,11 +325,8 @@ RUNNER: Callable[[EpisodeSpec], EpisodeResult] = _run_episode
 def failure_cause(exc: BaseException) -> str:
     """``CAUSE_INPUT`` for failures outside the policy (files, cache, I/O, bad input, memory),
     else ``CAUSE_EPISODE``."""
-    outside: tuple[type[BaseException], ...] = (OSError, MemoryError, ImportError, SilSumoError, DatasetError)
-    try:
-        outside += (pyarrow.ArrowException,)
-    except ImportError:  # pragma: no cover
-        pass
+    outside: tuple[type[BaseException], ...] = (OSError, MemoryError, ImportError, SilSumoError, DatasetError,
+                                                pyarrow.ArrowException)
     return CAUSE_INPUT if isinstance(exc, outside) else CAUSE_EPISODE
 
 

@@ -128,10 +128,6 @@ class Program(NamedTuple):
                         out.add((spec.args[0], spec.args[1]))
         return out
 
-    def clauses_of(self, predicate: str, arity: int | None = None) -> list[Clause]:
-        return [c for c in self.clauses if c.head.predicate == predicate
-                and (arity is None or c.head.arity == arity)]
-
 
 def _flatten_commas(t: Term) -> list[Term]:
     if isinstance(t, Struct) and t.functor in (",", "()"):

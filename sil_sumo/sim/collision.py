@@ -34,8 +34,6 @@ OTHER = "other"                               # none of the above explains the g
 #: Every collision class ``classify`` returns.
 KINDS: tuple[str, ...] = (REAR_ENDED, INTO_LEADER, SIDE_SWIPE_AV_LC, SIDE_SWIPE_OTHER_LC, CUT_IN,
                           OTHER_CUT_IN, OTHER)
-#: Classes that are the AV's fault (``rear_ended`` and ``other`` can be, see ``classify``).
-AT_FAULT_KINDS: frozenset[str] = frozenset({INTO_LEADER, SIDE_SWIPE_AV_LC, CUT_IN})
 
 
 @dataclass(frozen=True)

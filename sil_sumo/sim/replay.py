@@ -162,7 +162,6 @@ class ReplayEngine:
         self._index = schedule.index
         self._frame = 0
         self._last_step: int | None = None
-        self._ids = frozenset(schedule.vehicle_ids)
         self._entered: set[str] = set()      #: vehicles whose SUMO models were switched off
         self._exc = traci_errors(conn)
         self._move, self._set_speed = vehicle_calls(conn, "moveToXY", "setSpeed")
@@ -295,10 +294,6 @@ class ReplayEngine:
         """Vehicles replayed at the current frame (recorded, not released, not gone)."""
         skip = self._skip
         return [vid for vid in self.schedule.ids_at(self._frame) if vid not in skip]
-
-    def is_replayed(self, vehicle_id: str) -> bool:
-        """True for a recorded vehicle that is neither released nor gone."""
-        return vehicle_id not in self._skip and vehicle_id in self._ids
 
 
 def vehicle_calls(conn: SumoConnection, *names: str) -> tuple[Callable[..., Any], ...]:

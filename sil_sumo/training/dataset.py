@@ -98,13 +98,6 @@ def label_actions(vehicle: np.ndarray, frame: np.ndarray, lane: np.ndarray,
     code = np.where(d > 0, ACTION_INDEX[LLC], np.where(d < 0, ACTION_INDEX[RLC], ACTION_INDEX[LK]))
     out[ok] = code[ok]
     return out
-    j = np.arange(horizon_frames, n)
-    i = j - horizon_frames
-    ok = (vehicle[i] == vehicle[j]) & (frame[j] - frame[i] == horizon_frames) & (lane[i] >= 0) & (lane[j] >= 0)
-    d = lane[j] - lane[i]
-    code = np.where(d > 0, ACTION_INDEX[LLC], np.where(d < 0, ACTION_INDEX[RLC], ACTION_INDEX[LK]))
-    out[i[ok]] = code[ok]
-    return out
 
 
 def extract_pairs(tracks: pd.DataFrame, roads: dict[str, Carriageway], step_length_s: float,
