@@ -125,6 +125,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     info = render_report(args.dir, figures=not args.no_figures)
     print((args.dir / "table.md").read_text())
     print(f"report: {args.dir / 'report.md'} ({info['rows']} rows, {len(info['figures'])} figures)", file=sys.stderr)
+    print("\n".join(line for line in info["code"] if line), file=sys.stderr)
+    for w in info["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
     for n in info["notes"]:
         print(f"note: {n}", file=sys.stderr)
     return 0

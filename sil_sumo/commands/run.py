@@ -13,6 +13,7 @@ from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES, PROTOCOLS, TRAFFIC_MODES
+from sil_sumo.core.provenance import compared
 from sil_sumo.core.paths import results_root
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.schema import DIRECTIONS, ScenarioFiles
@@ -195,7 +196,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                 bar.close()
     # The table: this policy, mode and protocol, made from this command's inputs (rows of other
     # inputs can only be other episodes: ResultStore.check_inputs refuses a mix).
-    want = {k: v for k, v in spec_inputs(specs[0]).items() if k != "scenario_sha256"}
+    want = {k: v for k, v in compared(spec_inputs(specs[0])).items() if k != "scenario_sha256"}
     rows = [r for r in store.all_rows()
             if (r["policy"], r["mode"], r.get("protocol", "strict")) == (args.policy, args.mode, args.protocol)
             and all(row_inputs(r).get(k) == v for k, v in want.items())]

@@ -15,6 +15,10 @@ TRAFFIC_MODES: tuple[str, ...] = ("replay", "reactive", "hybrid")
 #: Evaluation protocols (docs/protocols.md): 'strict' (ours, the default) or 'paper' (the authors' loop).
 PROTOCOLS: tuple[str, ...] = ("strict", "paper")
 
+#: The paper protocol's R2L lateral sign (issue 22, point 7): 'fixed' (the default: R2L lane
+#: changes converge as L2R ones do) or 'as-coded' (the authors' code: R2L lane changes diverge).
+PAPER_R2L_SIGNS: tuple[str, ...] = ("fixed", "as-coded")
+
 #: Neural imitation baselines; each needs a trained checkpoint (``python -m sil_sumo train``).
 NEURAL_POLICIES: tuple[str, ...] = ("dnnil", "bcmdn", "gail")
 

@@ -31,11 +31,16 @@ class EpisodeSpec:
     protocol: str = "strict"
     #: What the rows are made from besides the key, as sorted (name, value) pairs (``run_inputs``).
     inputs: tuple[tuple[str, Any], ...] = ()
+    #: Paper protocol only: the R2L lateral sign, 'fixed' or 'as-coded' (``names.PAPER_R2L_SIGNS``).
+    paper_r2l_sign: str = "fixed"
 
     def key(self) -> tuple:
         return (self.scenario, self.direction, self.mode, self.protocol, self.policy, self.seed, self.episode)
 
 
 def spec_inputs(spec: EpisodeSpec) -> dict[str, Any]:
-    """The inputs a row of ``spec`` records (and a rerun must match): ``spec.inputs`` + protocol."""
-    return {"protocol": getattr(spec, "protocol", "strict"), **dict(spec.inputs)}
+    """The inputs a row of ``spec`` records (and a rerun must match): ``spec.inputs`` + protocol
+    (+ the R2L sign under the paper protocol: it changes R2L rows without changing their key)."""
+    protocol = getattr(spec, "protocol", "strict")
+    extra = {"paper_r2l_sign": spec.paper_r2l_sign} if protocol == "paper" else {}
+    return {"protocol": protocol, **extra, **dict(spec.inputs)}

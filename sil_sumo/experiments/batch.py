@@ -39,6 +39,7 @@ import pyarrow
 from converters.errors import DatasetError
 from converters.scenario_files import sha256_of
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.provenance import code_provenance, compared
 from sil_sumo.core.scenario import SCENARIOS_DIR, Scenario
 from sil_sumo.core.spec import EpisodeSpec, spec_inputs
 from sil_sumo.episode.episode import run_episode
@@ -105,8 +106,9 @@ def run_inputs(scenario: Scenario, meta: dict[str, Any], policy: str,
     (every parameter that changes behaviour lives in it), the data source ('synthetic' with
     the generator's seed, or the real folder) and a hash of the source files used (their sha256
     recorded in meta.json at conversion), the converter version, the replay check's outcome,
-    the rules file's hash (SIL) or the checkpoint's (neural), and the other policy options."""
-    inputs: dict[str, Any] = {}
+    the rules file's hash (SIL) or the checkpoint's (neural), the other policy options, and the
+    code that runs them (``core.provenance.code_provenance``: version, source hash, git state)."""
+    inputs: dict[str, Any] = dict(code_provenance())
     if scenario.source is not None:
         inputs["scenario_sha256"] = file_hash(scenario.source)
     synthetic = bool(meta.get("synthetic"))
@@ -248,21 +250,24 @@ class ResultStore:
 
     def check_inputs(self, specs: Iterable[EpisodeSpec]) -> None:
         """Refuse (``SilSumoError``, one line) when a stored row of one of ``specs`` was made from
-        other inputs (data, rules, checkpoint, scenario file, protocol...): naming what differs."""
+        other inputs (data, rules, checkpoint, scenario file, protocol, code...): naming what
+        differs. The git commit and dirty flag are recorded, not compared (``provenance.compared``)."""
         diff: set[str] = set()
         n = 0
         for spec in specs:
             row = self.rows.get(spec.key())
             if row is None:
                 continue
-            have, want = row_inputs(row), spec_inputs(spec)
+            have, want = compared(row_inputs(row)), compared(spec_inputs(spec))
             if have != want:
                 n += 1
                 diff |= {k for k in set(have) | set(want) if have.get(k) != want.get(k)}
         if n:
+            code = " (made by other code: python -m sil_sumo verify tells whether it reproduces)" \
+                if "code_sha256" in diff else ""
             raise SilSumoError(
                 f"{self.path}: {n} stored episode(s) were made from other inputs (differs: "
-                f"{', '.join(sorted(diff))}); use another --out, or move {EPISODES_FILE} away to rerun")
+                f"{', '.join(sorted(diff))}){code}; use another --out, or move {EPISODES_FILE} away to rerun")
 
     def drop_failed(self, specs: Iterable[EpisodeSpec]) -> int:
         """Forget the failed rows of ``specs`` (rewriting the file atomically) so they run again;

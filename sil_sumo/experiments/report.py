@@ -21,6 +21,7 @@ from typing import Any, Sequence
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.experiments.batch import EPISODES_FILE, ResultStore
 from sil_sumo.core.names import PAPER_POLICIES
+from sil_sumo.core.provenance import UNKNOWN, code_provenance, describe_code
 from sil_sumo.experiments.paper import Manifest, config_from_dict
 from sil_sumo.experiments.plots import make_figures
 from sil_sumo.metrics import PAPER_RESULTS, aggregate, section_key
@@ -231,6 +232,49 @@ def render_table_csv(rows: Sequence[dict[str, Any]], manifest: Manifest | None =
     return buf.getvalue()
 
 
+def _cell_of(r: dict[str, Any]) -> tuple[str, ...]:
+    return (r["mode"], r.get("protocol", "strict"), Path(r["scenario"]).stem, r["direction"], r["policy"])
+
+
+def code_cells(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, ...], dict[str, int]]:
+    """Per cell (mode, protocol, scenario, direction, policy): how many rows each code made,
+    by code hash ('' for rows from before code hashes were recorded)."""
+    out: dict[tuple[str, ...], dict[str, int]] = {}
+    for r in rows:
+        h = str((r.get("inputs") or {}).get("code_sha256") or "")
+        by = out.setdefault(_cell_of(r), {})
+        by[h] = by.get(h, 0) + 1
+    return out
+
+
+def code_lines(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[str]]:
+    """Markdown saying which code made each cell, and the warnings (one line each) for cells
+    not made by the installed code (``core.provenance.code_provenance``)."""
+    mine = code_provenance()
+    label = {str((r.get("inputs") or {}).get("code_sha256") or ""): describe_code(r.get("inputs") or {})
+             for r in rows}
+    cells = code_cells(rows)
+    warn: list[str] = []
+    lines = ["## Code that made the rows", "",
+             f"Installed code: {describe_code(mine)}, package {mine['package_version']}.", "",
+             "| mode | protocol | scenario | dir | policy | rows by code | installed code? |",
+             "|---|---|---|---|---|---|---|"]
+    for cell, by in sorted(cells.items()):
+        same = set(by) == {mine["code_sha256"]}
+        made = "; ".join(f"{label[h]}: {n}" for h, n in sorted(by.items()))
+        lines.append(f"| {' | '.join(cell)} | {made} | {'yes' if same else '**no**'} |")
+        if not same:
+            warn.append(f"{' '.join(cell)}: rows made by {made}, not by the installed code")
+    lines.append("")
+    if warn:
+        old = all(set(by) == {""} for by in cells.values())
+        what = f"made before code hashes were recorded ({UNKNOWN})" if old else "not made by the installed code"
+        lines += [f"**Warning: {len(warn)} of {len(cells)} cells were {what}.** Their figures may not be "
+                  f"what the installed code gives: `python -m sil_sumo verify DIR --sample 40` reruns a "
+                  f"sample of stored keys and says per field whether they reproduce.", ""]
+    return lines, warn
+
+
 def _write(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text, encoding="utf-8")
@@ -254,8 +298,10 @@ def render_report(out: str | Path, figures: bool = True) -> dict[str, Any]:
     elif (out / "figures").is_dir():
         # Table only: keep linking the figures rendered before (they may predate these rows).
         figs = [(f"{p.stem} (rendered earlier)", p) for p in sorted((out / "figures").glob("*.png"))]
-    _write(out / "report.md", _report_md(out, rows, manifest, table_md, figs, fig_notes))
-    return {"rows": len(rows), "figures": [str(p) for _, p in figs], "notes": fig_notes}
+    code_md, code_warn = code_lines(rows)
+    _write(out / "report.md", _report_md(out, rows, manifest, table_md, figs, fig_notes, code_md))
+    return {"rows": len(rows), "figures": [str(p) for _, p in figs], "notes": fig_notes,
+            "code": code_md, "warnings": code_warn}
 
 
 def compact_store(out: str | Path, keep_steps: int = 1) -> int:
@@ -275,8 +321,9 @@ def compact_store(out: str | Path, keep_steps: int = 1) -> int:
 
 
 def _report_md(out: Path, rows: Sequence[dict[str, Any]], manifest: Manifest | None, table_md: str,
-               figs: Sequence[tuple[str, Path]], notes: Sequence[str]) -> str:
+               figs: Sequence[tuple[str, Path]], notes: Sequence[str], code_md: Sequence[str] = ()) -> str:
     lines = ["# The paper's experiment in SUMO — report", ""]
+    lines += list(code_md)
     if manifest:
         cfg = manifest.config
         cmds = [r["command"] for r in manifest.runs if r.get("command")]
@@ -367,4 +414,4 @@ def incident_lines(rows: Sequence[dict[str, Any]], listed_policy: str = "sil") -
 
 
 __all__ = ["Column", "ROWS", "incident_lines", "columns", "table_data", "render_table_md", "render_table_csv",
-           "render_report", "compact_store", "load_rows", "footnotes", "header_lines"]
+           "render_report", "compact_store", "load_rows", "footnotes", "header_lines", "code_cells", "code_lines"]
