@@ -11,7 +11,7 @@ from tqdm import tqdm
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.paths import results_root
-from sil_sumo.core.names import PAPER_POLICIES, PROTOCOLS, TRAFFIC_MODES
+from sil_sumo.core.names import PAPER_POLICIES, PAPER_R2L_SIGNS, PROTOCOLS, TRAFFIC_MODES
 from sil_sumo.experiments.paper import Manifest, PaperConfig, run_experiment
 from sil_sumo.experiments.report import compact_store, render_report
 
@@ -35,6 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--protocol", nargs="+", choices=PROTOCOLS, default=["strict"], dest="protocols",
                    help="evaluation protocol(s), each a section of the table: strict (ours) and/or paper (the "
                         "authors' loop); e.g. --protocol strict paper (docs/protocols.md)")
+    p.add_argument("--paper-r2l-sign", choices=PAPER_R2L_SIGNS, default=PAPER_R2L_SIGNS[0],
+                   help="paper protocol: R2L lateral sign, fixed (ours) or as-coded (the authors': R2L lane "
+                        "changes diverge and leave the road); docs/protocols.md point 7")
     p.add_argument("--highd", default="highd_25", help="HighD scenario (name or .toml path)")
     p.add_argument("--ngsim", default="ngsim_us101", help="NGSIM scenario (name or .toml path); 'none' = skip")
     p.add_argument("--workers", type=int, default=1, help="worker processes / Ray tasks in flight")
@@ -74,6 +77,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
         per.append((name, int(n)))
     cfg = PaperConfig(policy_episodes=tuple(per), episodes=args.episodes, seeds=tuple(range(args.seeds)), policies=tuple(args.policies),
                       modes=tuple(args.modes), protocols=tuple(dict.fromkeys(args.protocols)), highd=args.highd,
+                      paper_r2l_sign=args.paper_r2l_sign,
                       ngsim="" if args.ngsim.lower() == "none" else args.ngsim,
                       data_dir=args.data_dir or "", sample_episodes=args.samples, train=not args.no_train)
     command = "python -m sil_sumo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["experiment"] \

@@ -12,7 +12,7 @@ from tqdm import tqdm
 from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.core.names import NEURAL_POLICIES, PROTOCOLS, TRAFFIC_MODES
+from sil_sumo.core.names import NEURAL_POLICIES, PAPER_R2L_SIGNS, PROTOCOLS, TRAFFIC_MODES
 from sil_sumo.core.provenance import compared
 from sil_sumo.core.paths import results_root
 from sil_sumo.core.scenario import Scenario, load_scenario
@@ -54,6 +54,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="evaluation protocol: strict (ours: random start time, free-gap entry, every collision "
                         "counts) or paper (the authors' loop: frame 1, blind laps, no check in the first "
                         "200 px); see docs/protocols.md")
+    p.add_argument("--paper-r2l-sign", choices=PAPER_R2L_SIGNS, default=PAPER_R2L_SIGNS[0],
+                   help="paper protocol: R2L lateral sign, fixed (ours) or as-coded (the authors': R2L lane "
+                        "changes diverge and leave the road); docs/protocols.md point 7")
     p.add_argument("--workers", type=int, default=1, help="worker processes (one simulation each)")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--ray-address", default=None, help="Ray cluster address for --backend ray")
@@ -139,6 +142,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_scenario_use(args, scenario, files, meta)
     directions = list(scenario.episode.directions) if args.direction == "both" else [args.direction]
     suffix = "" if args.protocol == "strict" else f"_{args.protocol}"
+    if args.protocol == "paper" and args.paper_r2l_sign != PAPER_R2L_SIGNS[0]:
+        suffix += f"_r2l_{args.paper_r2l_sign}"
     out = args.out or results_root() / "runs" / f"{scenario.name}_{args.policy}_{args.mode}{suffix}"
     options: dict[str, Any] = {}
     if args.rules:
@@ -158,7 +163,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                  data_dir=str(Path(args.data_dir).resolve()) if args.data_dir else "",
                  record_dir=str(out.resolve()) if (args.fcd or args.explain) else "",
                  fcd=args.fcd, explain=args.explain, protocol=args.protocol,
-                 inputs=tuple(sorted(inputs.items())))
+                 inputs=tuple(sorted(inputs.items())), paper_r2l_sign=args.paper_r2l_sign)
     note = start_window_note(scenario, float(meta.get("duration_s", float("inf"))), args.protocol)
     if note:
         print(f"note: {note}", file=sys.stderr)

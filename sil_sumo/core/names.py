@@ -22,8 +22,9 @@ PAPER_R2L_SIGNS: tuple[str, ...] = ("fixed", "as-coded")
 #: Neural imitation baselines; each needs a trained checkpoint (``python -m sil_sumo train``).
 NEURAL_POLICIES: tuple[str, ...] = ("dnnil", "bcmdn", "gail")
 
-#: Every policy name ``--policy`` accepts: references, SIL, the neural baselines.
-POLICY_NAMES: tuple[str, ...] = ("keep", "idm", "sil") + NEURAL_POLICIES
+#: Every policy name ``--policy`` accepts: references, SIL, the neural baselines, and the
+#: authors' loop's own hand-written logic ('authors', docs/protocols.md point 8).
+POLICY_NAMES: tuple[str, ...] = ("keep", "idm", "sil") + NEURAL_POLICIES + ("authors",)
 
 #: The policies of the paper's comparison (Table of results).
 PAPER_POLICIES: tuple[str, ...] = ("sil",) + NEURAL_POLICIES

@@ -136,6 +136,9 @@ class LateralParams:
     #: No new lane change begins this soon after the last one ended or was aborted (ours:
     #: against flip-flopping between lanes), s.
     lane_change_cooldown_s: float = 2.0
+    #: Drop the integral once settled on the centre (ours, against oscillating around it; the
+    #: authors' PI keeps it: ``PaperProtocolParams``).
+    settle_resets_integral: bool = True
 
 
 @dataclass(frozen=True)
@@ -176,18 +179,40 @@ class PaperProtocolParams:
     #: AV box: length along x and width across, px.
     av_length_px: float = 15.0
     av_width_px: float = 8.0
-    #: Neighbours count (the sectors reach) within this distance along x, px.
+    #: Point 3 (sight): a vehicle is seen when the Euclidean distance from the AV's centre to its
+    #: bounding box's top-left corner in the video frame (x left, y up the image: the rear of an
+    #: L2R vehicle, the front of an R2L one) is below this, px; own-carriageway lanes only. Only
+    #: seen vehicles are perceived (sectors and gap rules) and tested for collisions.
     neighbour_range_px: float = 70.0
     #: Collisions are checked only when the AV's centre is beyond this x, px from the upstream end.
     collision_check_from_px: float = 200.0
-    #: Recording frame every episode starts at (the authors' frame 1).
+    #: Point 5 (starts): recording frame the first episode of a run (episode 0) starts at ...
     start_frame: int = 1
+    #: ... and every later episode (the authors' loop starts again at frame 2).
+    later_start_frame: int = 2
     #: The authors' code has no acceleration limits; the AV in SUMO is bounded at 1 g (about the
     #: tyre-road friction limit; SUMO's own emergencyDecel default is 9 m/s^2), m/s^2.
     max_accel_mps2: float = 9.81
     max_decel_mps2: float = 9.81
     #: ... and no jerk limit (ours: high enough never to bind at 25 Hz), m/s^3.
     max_jerk_mps3: float = 1000.0
+    #: Point 1 (lateral control): their PI on the lateral offset to the target lane centre, output
+    #: a lateral speed, with no speed, acceleration or integral bound and no cooldown (gains).
+    lateral_kp: float = 4.0
+    lateral_ki: float = 2.0
+    #: Point 2 (lane-keeping lock-out): more than ``lockout_max_non_lk_steps`` steps with a lane
+    #: change among the last ``lockout_window_steps`` force lane keeping (~7.8 s after a change).
+    lockout_window_steps: int = 199
+    lockout_max_non_lk_steps: int = 5
+    #: Point 4 (laps): the distance they log is laps x the frame's width + x, px (420 m per lap).
+    frame_width_px: float = 1366.0
+    #: Point 8 (``--policy authors``): a lane change only when the leader is closer than C + this, px.
+    authors_change_margin_px: float = 5.0
+    #: ... a right change only when the AV is also slower than this, px/s.
+    authors_right_below_px_s: float = 100.0
+    #: ... and the commanded speed is clamped to this range, px/s.
+    authors_speed_min_px_s: float = 20.0
+    authors_speed_max_px_s: float = 120.0
 
     def x_m(self, px: float) -> float:
         """A distance along the road, px -> m."""
@@ -224,6 +249,14 @@ class PaperProtocolParams:
     @property
     def collision_check_from_m(self) -> float:
         return self.x_m(self.collision_check_from_px)
+
+    @property
+    def frame_width_m(self) -> float:
+        return self.x_m(self.frame_width_px)
+
+    def start_frame_of(self, episode: int) -> int:
+        """Point 5: the recording frame episode ``episode`` of a run starts at."""
+        return self.start_frame if episode == 0 else self.later_start_frame
 
     def lane_speed_index(self, lane: int, n_lanes: int) -> int:
         """Which entry of the per-lane tuples lane ``lane`` (0 = rightmost) of ``n_lanes`` gets:

@@ -20,9 +20,13 @@ Two evaluation protocols (``spec.protocol``, docs/protocols.md, ``protocol``): `
 above: a random start time, entry at a free gap, every collision counts) and ``paper``, the
 authors' own loop (``PaperProtocolParams``): every episode starts at the recording's frame 1,
 the AV enters 15 px from the road's upstream end with no gap check, in a random lane at that
-lane's speed, drives with V_d = the lane's maximum, C = 15 px, a 15 x 8 px box and neighbours
-within 70 px, re-enters blindly (same lane, same speed) after each ~411 m lap for 5 laps, and a
-collision counts only beyond 200 px from the upstream end of the lap.
+lane's speed, drives with V_d = the lane's maximum, C = 15 px, a 15 x 8 px box, sees only the vehicles
+whose top-left corner is within 70 px (``protocol.seen``), steers with their unbounded PI
+(4, 2), is held in its lane by their lock-out after a change, re-enters blindly (same lane, same
+speed, integrators reset) after each ~411 m lap for 5 laps, and a collision (any overlap of the
+axis-aligned boxes of seen vehicles) counts only beyond 200 px from the upstream end of the lap.
+Episode 0 starts at frame 1, later ones at frame 2. The R2L lateral sign is ours ('fixed') or
+theirs ('as-coded': R2L lane changes diverge). docs/protocols.md lists each point.
 """
 from __future__ import annotations
 
@@ -39,7 +43,7 @@ import numpy as np
 from lxml import etree
 
 from sil_sumo.cache import data_dir_from, find_converted
-from sil_sumo.core.decision import Decision, EgoState
+from sil_sumo.core.decision import LK, Decision, EgoState
 from sil_sumo.core.names import AV_ID
 from sil_sumo.core.params import LongitudinalParams, PaperProtocolParams
 from sil_sumo.core.perception import Ego, Neighbours, Perception, perceive
@@ -51,13 +55,14 @@ from sil_sumo.episode.entry import Entry, add_av, reinsert_av, start_regime, sta
 from sil_sumo.episode.manoeuvre import (
     LANE_END_LOOKAHEAD_M,
     AVState,
+    LaneKeepLockout,
     arrive,
     execute_manoeuvre,
     lane_continues,
     renumber,
 )
 from sil_sumo.episode.monitor import CollisionMonitor, measure
-from sil_sumo.episode.protocol import protocol_scenario
+from sil_sumo.episode.protocol import protocol_scenario, seen, subset
 from sil_sumo.episode.recorder import Recorder, fcd_args
 from sil_sumo.metrics import EpisodeResult
 from sil_sumo.policies import Policy, make_policy
@@ -239,6 +244,12 @@ class Episode:
         self.protocol = spec.protocol
         #: The authors' loop, or None under the strict protocol.
         self.paper: PaperProtocolParams | None = PaperProtocolParams() if self.protocol == "paper" else None
+        #: Paper protocol: the lane-keeping lock-out (point 2), and whether R2L lateral commands
+        #: take the authors' sign (point 7: they diverge).
+        self.lockout = (LaneKeepLockout(self.paper.lockout_window_steps, self.paper.lockout_max_non_lk_steps)
+                        if self.paper is not None else None)
+        self._flip_lateral = (self.paper is not None and spec.direction == "r2l"
+                              and spec.paper_r2l_sign == "as-coded")
         sc = protocol_scenario(world.scenario, self.protocol)
         self.dt = dt = world.step_length_s
         self.sc = sc
@@ -290,8 +301,9 @@ class Episode:
             lane0 = int(rng.integers(0, n0))
             v0 = float(rng.uniform(*sc.episode.start_speed_mps))
         else:
-            # The authors' start: frame 1 (SUMO begins one step before it), a random lane, its speed.
-            t0 = (paper.start_frame - 1) * self.dt
+            # The authors' start: frame 1 for the first episode, 2 for later ones (SUMO begins one
+            # step before it), a random lane, its speed.
+            t0 = (paper.start_frame_of(spec.episode) - 1) * self.dt
             lane0 = int(rng.integers(0, n0))
             v0 = paper.start_speed_mps(lane0, n0)
         extra: list[str] = []
@@ -323,7 +335,8 @@ class Episode:
         self.t_start = conn.simulation.getTime()
         self.prev_accel = 0.0
         self.end = ""
-        self._reach = max(sc.perception.radar_range_m, sc.perception.gap_range_m) + NEARBY_MARGIN_M
+        self._reach = (paper.neighbour_range_m if paper is not None
+                       else max(sc.perception.radar_range_m, sc.perception.gap_range_m)) + NEARBY_MARGIN_M
         return self.observe()
 
     @property
@@ -338,7 +351,9 @@ class Episode:
             self._read_back(conn, av)
         sign = self.road.sign
         seg = self.road.segments[0] if self._one_segment else self.road.segment_at(av.x)
-        nearby = traffic.nearby(conn, av.x, av.y, self._reach, self.road)
+        nearby = around = traffic.nearby(conn, av.x, av.y, self._reach, self.road)
+        if self.paper is not None and len(nearby.x):
+            nearby = subset(nearby, seen(self.paper, av.x, av.y, nearby, seg))   # point 3: sight
         av_len, av_wid = self.av_params.length_m, self.av_params.width_m
         n_near = len(nearby.x)
         if n_near:
@@ -384,7 +399,7 @@ class Episode:
         perc = perceive(ego, nb, sc.perception)
         self.monitor.track_front(perc, nb.ids, t)
         measure(res, perc, av.speed)
-        traffic.observe(conn, av, self.road, nearby, av_len)
+        traffic.observe(conn, av, self.road, around, av_len)
         if self.distance >= sc.episode.track_length_m:
             self.end = "track_length"
         elif t - self.t_start >= sc.episode.time_limit_s:
@@ -407,11 +422,18 @@ class Episode:
         if decision is not None:
             obs = self._obs
             seg, t, lane_now, n_lanes = obs.segment, obs.time_s, obs.ego.lane_index, obs.ego.n_lanes
+            lockout = self.lockout
+            if lockout is not None and lockout.locked and decision.lane_action != LK:
+                decision = replace(decision, lane_action=LK, mandatory=False)   # point 2
             execute_manoeuvre(decision, av, lane_now, n_lanes, t, res, sc.lateral.lane_change_cooldown_s)
+            if lockout is not None:
+                lockout.record(av.changing)
             self.recorder.keep(t, decision, obs.perception, av)
             a = self.lon.step(decision.accel_mps2, av.speed, dt)
             target_y = float(seg.lane_centre_y_m[min(max(av.target_lane, 0), n_lanes - 1)])
             v_lat = self.lat.step(self.road.lateral(target_y) - self.road.lateral(av.y), dt)
+            if self._flip_lateral:
+                v_lat = -v_lat   # point 7, as coded: error in image y, output times the direction
             av.speed = max(av.speed + a * dt, 0.0)
             av.accel = a
             av.v_lat = v_lat
@@ -447,6 +469,10 @@ class Episode:
         res.time_s = self.conn.simulation.getTime() - self.t_start
         res.mean_speed_mps = res.distance_m / res.time_s if res.time_s > 0 else 0.0
         res.handovers = self.traffic.handovers
+        if self.paper is not None:
+            # Point 4: the distance the authors log, laps x frame width + x (beside the driven one).
+            x = (self.av.x - self.window[0]) * self.road.sign
+            res.extra["logged_distance_m"] = res.extra.get("wraps", 0) * self.paper.frame_width_m + x
         res.wall_s = _time.perf_counter() - self._wall0
         self.recorder.write()
         return res
@@ -489,6 +515,9 @@ class Episode:
         if what == entry_mod.PLACED_WRAP:
             self._seg = self.road.segments[0]
             self.lat.reset()
+        elif what == entry_mod.BLIND_WRAP:
+            self.lon.reset_integral()   # point 4: both integrators restart at each lap
+            self.lat.reset_integral()
         self._jumped = True
         self.res.extra["wraps"] = self.res.extra.get("wraps", 0) + 1
 

@@ -8,6 +8,7 @@ Lane indices are per road segment: crossing into the next segment renumbers them
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +59,28 @@ def execute_manoeuvre(decision: Decision, av: AVState, lane_now: int, n_lanes: i
         av.origin_lane, av.target_lane, av.changing, av.aborted = lane_now, target, True, False
     else:
         av.target_lane = lane_now
+
+
+class LaneKeepLockout:
+    """The paper protocol's lane-keeping lock-out (point 2): more than ``max_non_lk`` steps with
+    a lane change in progress among the last ``window_steps`` force lane keeping."""
+
+    def __init__(self, window_steps: int, max_non_lk: int) -> None:
+        self.max_non_lk = max_non_lk
+        self._steps: deque[bool] = deque(maxlen=window_steps)
+        self._count = 0
+
+    @property
+    def locked(self) -> bool:
+        """Lane keeping is forced this step."""
+        return self._count > self.max_non_lk
+
+    def record(self, changing: bool) -> None:
+        """One step done: whether a lane change was in progress in it."""
+        if len(self._steps) == self._steps.maxlen:
+            self._count -= self._steps[0]
+        self._steps.append(changing)
+        self._count += changing
 
 
 def arrive(av: AVState, t: float, res: EpisodeResult) -> None:

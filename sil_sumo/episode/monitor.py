@@ -5,7 +5,9 @@ Each step the AV's box is tested against the boxes of the vehicles close enough 
 is classified (at fault or not, which kind); a leader that cut in from the side within
 ``CUT_IN_WINDOW_S``, closer than C or closer than the AV could brake to its speed at the AV's
 limits (``unavoidable_gap_m``), is the other's fault. Under the paper protocol a collision
-counts only beyond ``collision_check_from_px`` of the lap. The minimum gap, time headway and time to
+counts only beyond ``collision_check_from_px`` of the lap, and it is the authors' test (point
+6): any overlap of the axis-aligned rectangles (positive width and height), among the vehicles
+the AV sees (the episode passes only those). The minimum gap, time headway and time to
 collision to the front vehicle are kept for the row.
 """
 from __future__ import annotations
@@ -69,6 +71,11 @@ class CollisionMonitor:
         if not idx.shape[0] or not self.checked(av):
             return -1, math.nan
         heading = heading_deg(self.sign, av.speed, av.v_lat)
+        if self.paper is not None:
+            # The authors' Rect.clip: the axis-aligned rectangles overlap with width and height > 0.
+            hit = ((np.abs(ds[idx]) < (av_len + nearby.length[idx]) * 0.5)
+                   & (np.abs(dy[idx]) < (av_wid + nearby.width[idx]) * 0.5))
+            return (int(idx[np.flatnonzero(hit)[0]]) if hit.any() else -1), heading
         hit = collision.overlaps((av.x, av.y, heading, av_len, av_wid), nearby.x[idx], nearby.y[idx],
                                  nearby.heading[idx], nearby.length[idx], nearby.width[idx])
         return (int(idx[np.flatnonzero(hit)[0]]) if hit.any() else -1), heading

@@ -52,6 +52,8 @@ class PaperConfig:
     policy_episodes: tuple[tuple[str, int], ...] = ()
     #: Evaluation protocols, each a section of the report: 'strict' (ours), 'paper' (the authors').
     protocols: tuple[str, ...] = ("strict",)
+    #: Paper protocol: the R2L lateral sign, 'fixed' or the authors' 'as-coded' (``PAPER_R2L_SIGNS``).
+    paper_r2l_sign: str = "fixed"
 
     def episodes_for(self, policy: str) -> int:
         """Episodes per seed and cell of ``policy``."""
@@ -94,7 +96,7 @@ def experiment_plan(cfg: PaperConfig, out: Path, policies: Sequence[str] | None 
                         specs.append(EpisodeSpec(scenario, direction, mode, policy, int(seed), e,
                                                  policy_options=options, data_dir=data_dir,
                                                  record_dir=rec, explain=explain, protocol=protocol,
-                                                 inputs=cell))
+                                                 inputs=cell, paper_r2l_sign=cfg.paper_r2l_sign))
     return specs
 
 

@@ -37,6 +37,10 @@ class LongitudinalController:
         self.prev_error = 0.0
         self.accel = 0.0
 
+    def reset_integral(self) -> None:
+        """Forget the integral term only (the paper protocol's lap, point 4)."""
+        self.integral = 0.0
+
     def step(self, a_x: float, speed_mps: float, dt_s: float) -> float:
         p = self.p
         a_ff = min(max(a_x, -p.max_decel_mps2), p.max_accel_mps2)
@@ -67,6 +71,10 @@ class LateralController:
         self.prev_error = 0.0
         self.v_lat = 0.0
 
+    def reset_integral(self) -> None:
+        """Forget the integral term only (the paper protocol's lap, point 4)."""
+        self.integral = 0.0
+
     def step(self, target_offset_m: float, dt_s: float) -> float:
         """``target_offset_m``: target lane centre minus current lateral position (+ = left)."""
         p = self.p
@@ -78,7 +86,7 @@ class LateralController:
         v = min(max(v, -p.max_lateral_speed_mps), p.max_lateral_speed_mps)
         dv = p.max_lateral_accel_mps2 * dt_s
         v = min(max(v, self.v_lat - dv), self.v_lat + dv)
-        if abs(error) < p.arrive_tolerance_m and abs(v) < 0.2:
+        if p.settle_resets_integral and abs(error) < p.arrive_tolerance_m and abs(v) < 0.2:
             # Settle on the centre: drop the integral so the AV does not oscillate around it.
             self.integral = 0.0
         self.v_lat = v
