@@ -144,7 +144,10 @@ def spec_of(row: dict[str, Any], inputs_now: Callable[[dict[str, Any]], dict[str
     now = inputs_now(row)
     for k in ("rules_sha256", "checkpoint_sha256"):
         if k in have and have[k] != now.get(k):
-            return None, f"{k.split('_')[0]} file differs from the installed one ({str(have[k])[:12]} stored)"
+            what = k.split("_")[0]
+            if now.get(k) == "missing":
+                return None, f"no {what} file here (sha256 {str(have[k])[:12]} stored)"
+            return None, f"{what} file differs from the installed one ({str(have[k])[:12]} stored)"
     now = {k: v for k, v in now.items() if k not in ("protocol", "paper_r2l_sign")}
     return replace(spec, inputs=tuple(sorted(now.items()))), ""
 
