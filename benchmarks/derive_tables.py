@@ -137,13 +137,17 @@ def paper_figures() -> list[Figure]:
     return figs
 
 
+def _rel(p: Path) -> str:
+    return str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(p)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="exit 1 when results/safety.md does not say a figure")
     args = ap.parse_args(argv)
     text = " ".join(SAFETY_MD.read_text(encoding="utf-8").split())
     missing = 0
-    print(f"## {SAFETY_MD.relative_to(ROOT)}")
+    print(f"## {_rel(SAFETY_MD)}")
     for f in safety_figures():
         said = " ".join(f.text.split()) in text
         missing += not said
@@ -152,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     for f in paper_figures():
         print(f"{f.text}\n        from {f.source}")
     if args.check and missing:
-        print(f"\n{missing} figure(s) not in {SAFETY_MD.relative_to(ROOT)}", file=sys.stderr)
+        print(f"\n{missing} figure(s) not in {_rel(SAFETY_MD)}", file=sys.stderr)
         return 1
     return 0
 

@@ -31,6 +31,5 @@ def test_a_changed_figure_is_caught(tmp_path: Path, monkeypatch, capsys) -> None
     bad = tmp_path / "safety.md"
     bad.write_text(wrong, encoding="utf-8")
     monkeypatch.setattr(mod, "SAFETY_MD", bad)
-    monkeypatch.setattr(mod, "ROOT", tmp_path)
     assert mod.main(["--check"]) == 1
     assert "MISSING highd replay from" in capsys.readouterr().out
