@@ -95,6 +95,12 @@ def test_verify_finds_identical_and_tampered_rows(small_highd: Path, tmp_path: P
     ok = subprocess.run(verify, capture_output=True, text=True, env=env, timeout=600)
     assert ok.returncode == 0, ok.stdout + ok.stderr
     assert "2 of 2 rerun rows identical" in ok.stdout
+    write = subprocess.run(verify + ["--write"], capture_output=True, text=True, env=env, timeout=600)
+    assert write.returncode == 0 and "2 of 2 rerun rows identical" in (out / "verify.md").read_text()
+    rep = subprocess.run([sys.executable, "-m", "sil_sumo", "report", str(out), "--no-figures"],
+                         capture_output=True, text=True, env=env, timeout=600)
+    assert rep.returncode == 0, rep.stderr
+    assert "verify.md" in (out / "report.md").read_text() and "Code that made the rows" in rep.stderr
     rows[1]["distance_m"] += 1.0
     (out / "episodes.jsonl").write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
     bad = subprocess.run(verify, capture_output=True, text=True, env=env, timeout=600)

@@ -9,7 +9,7 @@ from tqdm import tqdm
 
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.experiments.verify import DEFAULT_SAMPLE, verify_store
+from sil_sumo.experiments.verify import DEFAULT_SAMPLE, VERIFY_FILE, verify_store, write_verification
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,6 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sample", type=int, default=DEFAULT_SAMPLE, help=f"keys to rerun (default {DEFAULT_SAMPLE})")
     p.add_argument("--workers", type=int, default=1, help="worker processes (one simulation each)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--write", action="store_true",
+                   help=f"also write the output to STORE/{VERIFY_FILE} (the report links it)")
     p.set_defaults(func=cmd_verify)
 
 
@@ -37,6 +39,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    print(f"verify {args.store}")
-    print("\n".join(v.lines()))
+    text = "\n".join([f"verify {args.store} --sample {args.sample}", *v.lines()])
+    print(text)
+    if args.write:
+        print(f"wrote {write_verification(args.store, text)}", file=sys.stderr)
     return 0 if v.ok else 1

@@ -299,6 +299,11 @@ def render_report(out: str | Path, figures: bool = True) -> dict[str, Any]:
         # Table only: keep linking the figures rendered before (they may predate these rows).
         figs = [(f"{p.stem} (rendered earlier)", p) for p in sorted((out / "figures").glob("*.png"))]
     code_md, code_warn = code_lines(rows)
+    verified = out / "verify.md"
+    if verified.is_file():
+        body = verified.read_text(encoding="utf-8")
+        last = [ln for ln in body.splitlines() if "rerun rows identical" in ln]
+        code_md = code_md + [f"Last verification ([verify.md](verify.md)): {last[-1] if last else 'see the file'}.", ""]
     _write(out / "report.md", _report_md(out, rows, manifest, table_md, figs, fig_notes, code_md))
     return {"rows": len(rows), "figures": [str(p) for _, p in figs], "notes": fig_notes,
             "code": code_md, "warnings": code_warn}

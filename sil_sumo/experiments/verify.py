@@ -30,6 +30,8 @@ VOLATILE: tuple[str, ...] = ("wall_s", "inputs")
 TRACE_KEYS: tuple[str, ...] = ("trace", "trace_shortened_from")
 #: Sample size when none is given.
 DEFAULT_SAMPLE = 20
+#: Where ``verify --write`` keeps its output in the store (``report`` links it).
+VERIFY_FILE = "verify.md"
 
 
 def cell_of(row: dict[str, Any]) -> tuple[str, ...]:
@@ -108,8 +110,8 @@ class Verification:
             out.append(f"  {f:<{width}}  {'identical' if not diff else 'DIFFERENT'}  ({same} identical, {diff} different)")
             for key, a, b in self.examples.get(f, []):
                 out.append(f"      {'/'.join(map(str, key))}: stored {_short(a)} -> now {_short(b)}")
-        out.append(f"{self.identical_rows} of {self.rerun} rerun rows identical in every field"
-                   + ("" if self.ok else " -> DIFFERENT" if self.rerun else " -> nothing verified"))
+        out.append(f"{self.identical_rows} of {self.rerun} rerun rows identical in every field, with "
+                   f"{describe_code(mine)}" + ("" if self.ok else " -> DIFFERENT" if self.rerun else " -> nothing verified"))
         return out
 
 
@@ -239,4 +241,14 @@ def verify_store(store_dir: str | Path, sample: int = DEFAULT_SAMPLE, workers: i
     return v
 
 
-__all__ = ["DEFAULT_SAMPLE", "Verification", "cell_of", "comparable", "sample_rows", "spec_of", "verify_store"]
+def write_verification(store_dir: str | Path, text: str) -> Path:
+    """Keep ``verify``'s output as STORE/verify.md (a code block; temporary file, then rename)."""
+    path = Path(store_dir) / VERIFY_FILE
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("# Verification of the stored rows against the installed code\n\n"
+                   "Made by `python -m sil_sumo verify ... --write`.\n\n```\n" + text + "\n```\n", encoding="utf-8")
+    tmp.replace(path)
+    return path
+
+
+__all__ = ["VERIFY_FILE", "write_verification", "DEFAULT_SAMPLE", "Verification", "cell_of", "comparable", "sample_rows", "spec_of", "verify_store"]
