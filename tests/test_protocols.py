@@ -253,9 +253,8 @@ def test_point2_lane_keeping_lock_out_after_a_change(small_highd):
     for protocol in ("paper", "strict"):
         ep = Episode(world, _spec(small_highd, 0, protocol=protocol), Changer(lambda k: True))
         trace = _drive(ep, 400)
-        ch = [s["changing"] for s in trace]
-        starts = [i for i in range(1, len(ch)) if ch[i] and not ch[i - 1]] if not ch[0] else \
-            [0] + [i for i in range(1, len(ch)) if ch[i] and not ch[i - 1]]
+        ch = [False] + [s["changing"] for s in trace]          # step i + 1 of the trace is ch[i + 1]
+        starts = [i for i in range(1, len(ch)) if ch[i] and not ch[i - 1]]
         end1 = next(i for i in range(starts[0], len(ch)) if not ch[i])
         gaps[protocol] = (starts[1] - end1, end1 - starts[0])
     wait, n_change = gaps["paper"]
@@ -330,8 +329,15 @@ def test_point4_laps_reset_both_integrators_and_log_the_authors_distance(small_h
 
     ep.entry.wrap = wrap
     resets = []
-    ep.lon.reset_integral, lon_reset = (lambda: (resets.append("lon"), lon_reset())), ep.lon.reset_integral
-    ep.lat.reset_integral, lat_reset = (lambda: (resets.append("lat"), lat_reset())), ep.lat.reset_integral
+
+    def counting(name, reset):
+        def call():
+            resets.append(name)
+            reset()
+        return call
+
+    ep.lon.reset_integral = counting("lon", ep.lon.reset_integral)
+    ep.lat.reset_integral = counting("lat", ep.lat.reset_integral)
     res = ep.run()
     assert res.end_reason == "track_length" and res.extra["wraps"] == len(at_wrap) == 5
     assert any(abs(b[0]) > 0 or abs(b[1]) > 0 for b, _ in at_wrap)       # something to reset
