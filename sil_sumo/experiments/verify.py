@@ -88,6 +88,8 @@ class Verification:
     #: Non-code inputs that differ between the stored rows and the installed setup.
     input_diffs: dict[str, int] = field(default_factory=dict)
     stored_code: dict[str, int] = field(default_factory=dict)
+    #: cell (``cell_of``) -> [identical rows, rerun rows]
+    cells: dict[tuple[str, ...], list[int]] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -110,6 +112,10 @@ class Verification:
             out.append(f"  {f:<{width}}  {'identical' if not diff else 'DIFFERENT'}  ({same} identical, {diff} different)")
             for key, a, b in self.examples.get(f, []):
                 out.append(f"      {'/'.join(map(str, key))}: stored {_short(a)} -> now {_short(b)}")
+        if self.cells:
+            out.append("rows identical per cell (mode, protocol, scenario, direction, policy):")
+            for c, (same, n) in sorted(self.cells.items()):
+                out.append(f"  {' '.join(c)}: {same} of {n}")
         out.append(f"{self.identical_rows} of {self.rerun} rerun rows identical in every field, with "
                    f"{describe_code(mine)}" + ("" if self.ok else " -> DIFFERENT" if self.rerun else " -> nothing verified"))
         return out
@@ -238,6 +244,9 @@ def verify_store(store_dir: str | Path, sample: int = DEFAULT_SAMPLE, workers: i
                             name = f
                         ex.append((spec.key(), a.get(name), b.get(name)))
             v.identical_rows += int(same_all)
+            counts = v.cells.setdefault(cell_of(stored[spec.key()]), [0, 0])
+            counts[0] += int(same_all)
+            counts[1] += 1
     return v
 
 
