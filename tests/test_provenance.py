@@ -106,3 +106,21 @@ def test_verify_finds_identical_and_tampered_rows(small_highd: Path, tmp_path: P
     bad = subprocess.run(verify, capture_output=True, text=True, env=env, timeout=600)
     assert bad.returncode == 1
     assert "distance_m" in bad.stdout and "DIFFERENT" in bad.stdout and "1 of 2 rerun rows identical" in bad.stdout
+
+
+@pytest.mark.e2e
+def test_paper_r2l_sign_is_an_input_of_the_rows(small_highd: Path, tmp_path: Path) -> None:
+    """--paper-r2l-sign as-coded is recorded in the rows; a rerun with the other sign into the
+    same store is refused in one line (the key is the same, the rows would not be)."""
+    out = tmp_path / "signs"
+    env = os.environ.copy()
+    base = [sys.executable, "-m", "sil_sumo", "run", "--scenario", str(small_highd), "--policy", "authors",
+            "--protocol", "paper", "--episodes", "1", "--direction", "r2l", "--out", str(out), "--quiet"]
+    first = subprocess.run(base + ["--paper-r2l-sign", "as-coded"], capture_output=True, text=True, env=env, timeout=600)
+    assert first.returncode == 0, first.stderr
+    row = json.loads((out / "episodes.jsonl").read_text().splitlines()[0])
+    assert row["inputs"]["paper_r2l_sign"] == "as-coded" and row["policy"] == "authors"
+    again = subprocess.run(base + ["--paper-r2l-sign", "fixed"], capture_output=True, text=True, env=env, timeout=600)
+    assert again.returncode == 2
+    err = again.stderr.strip().splitlines()[-1]
+    assert "paper_r2l_sign" in err and "other inputs" in err
