@@ -152,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         said = " ".join(f.text.split()) in text
         missing += not said
         print(f"{'ok ' if said else 'MISSING'} {f.text}\n        from {f.source}")
-    print(f"\n## README.md (results/paper; printed, not checked)")
+    print("\n## README.md (results/paper; printed, not checked)")
     for f in paper_figures():
         print(f"{f.text}\n        from {f.source}")
     if args.check and missing:
