@@ -76,6 +76,24 @@ class EpisodeResult:
     steps: int = 0
     wall_s: float = 0.0
     track_length_m: float = 2100.0
+    # --- what the AV does to others (issue 21; sil_sumo.episode.observers, docs/rss.md) ----------
+    # None = not measured (surrogate measures: on where SUMO drives traffic; RSS: with --rss).
+    tet_s: float | None = None               #: time exposed to TTC <= TTC* (1.5 s), AV's pairs, s
+    tit_s2: float | None = None              #: time-integrated TTC below TTC*, s^2
+    tet_s_per_km: float | None = None
+    tit_s2_per_km: float | None = None
+    induced_hard_brakes: int | None = None   #: SUMO-driven follower braking > 3 m/s^2 after an AV action
+    induced_severe_brakes: int | None = None  #: ... > 4.5 m/s^2
+    induced_hard_brakes_per_km: float | None = None
+    induced_severe_brakes_per_km: float | None = None
+    max_induced_decel_mps2: float | None = None
+    rss_checked_steps: int | None = None     #: steps with at least one neighbour checked by RSS
+    rss_dangerous_steps: int | None = None   #: ... of which RSS-dangerous against someone
+    rss_created: int | None = None           #: safe -> dangerous transitions the AV's own action caused
+    rss_created_per_km: float | None = None
+    rss_other_created: int | None = None     #: ... that the other's action caused
+    rss_violations: int | None = None        #: steps the AV's acceleration left the proper response
+    rss_violations_per_km: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     def key(self) -> tuple:

@@ -263,6 +263,64 @@ class SafetyParams:
     critical_headway_s: float = 0.5
 
 
+
+@dataclass(frozen=True)
+class SurrogateParams:
+    """What the AV does to others (issue 21): time-exposed / time-integrated TTC (TET / TIT,
+    Minderhoud & Bovy 2001, as in FHWA's SSAM) and the decelerations it induces in SUMO-driven
+    followers (``sil_sumo.episode.observers.SurrogateObserver``)."""
+
+    #: TTC*: a pair whose time to collision is at or below it is exposed (SSAM's default 1.5 s), s.
+    ttc_threshold_s: float = 1.5
+    #: An induced deceleration is counted within this time after an AV lane change or AV brake, s.
+    induced_window_s: float = 5.0
+    #: A follower's deceleration above it is a hard induced brake (issue 21: 3 m/s^2), m/s^2.
+    induced_decel_mps2: float = 3.0
+    #: ... and above it a severe one (issue 21: 4.5 m/s^2), m/s^2.
+    induced_severe_decel_mps2: float = 4.5
+    #: The AV 'brakes' when its acceleration is at or below minus this (ours: well beyond the
+    #: speed controller's ripple, a clear brake light), m/s^2.
+    av_brake_mps2: float = 1.0
+    #: The AV's follower is the nearest vehicle behind it in its lane within this bumper gap, m.
+    follower_range_m: float = 100.0
+
+
+@dataclass(frozen=True)
+class RSSParams:
+    """Responsibility-Sensitive Safety (Shalev-Shwartz et al. 2017) through the ad-rss library
+    (``sil_sumo.episode.rss``). Values: CARLA's RSS sensor defaults for the ego and other
+    vehicles (docs/rss.md cites them); accelerations are magnitudes here, the library's sign
+    convention (brakes negative) is applied where they are handed over."""
+
+    #: rho: response time of the AV, s.
+    ego_response_time_s: float = 1.0
+    #: rho of the other vehicles, s (CARLA: 2 s for others, a human's slower reaction).
+    other_response_time_s: float = 2.0
+    #: a_max,accel: longitudinal acceleration during the response time, m/s^2.
+    accel_max_mps2: float = 3.5
+    #: b_max: the strongest braking anyone may apply (the front vehicle's), m/s^2.
+    brake_max_mps2: float = 8.0
+    #: b_min: the braking the rear vehicle is sure to apply after its response time, m/s^2.
+    brake_min_mps2: float = 4.0
+    #: b_min,correct: braking of a vehicle on its correct lane in opposite-direction cases, m/s^2.
+    brake_min_correct_mps2: float = 3.0
+    #: Lateral acceleration during the response time, m/s^2.
+    lat_accel_max_mps2: float = 0.2
+    #: Lateral braking after it, m/s^2.
+    lat_brake_min_mps2: float = 0.8
+    #: mu: lateral fluctuation margin, m.
+    lateral_fluctuation_margin_m: float = 0.1
+    #: Neighbours farther than this bumper gap (along the road) are not checked, m (ours: beyond
+    #: any RSS distance at 130 km/h with these values: ~210 m for a stopped leader).
+    range_m: float = 250.0
+    #: Only neighbours within this many lanes of the AV's are checked (ours: the AV's own lane
+    #: and the adjacent ones are the only ones its own actions can make dangerous).
+    lanes_around: int = 1
+    #: Tolerance on the AV's acceleration against the proper response's range (numerical noise
+    #: of the speed integration), m/s^2.
+    accel_tolerance_mps2: float = 0.05
+
+
 @dataclass(frozen=True)
 class Config:
     """Everything together, as ``default_config()`` returns it."""

@@ -31,6 +31,8 @@ class EpisodeSpec:
     protocol: str = "strict"
     #: What the rows are made from besides the key, as sorted (name, value) pairs (``run_inputs``).
     inputs: tuple[tuple[str, Any], ...] = ()
+    #: Judge every step with RSS (ad-rss; sil_sumo.episode.rss): the row gets the rss_* fields.
+    rss: bool = False
 
     def key(self) -> tuple:
         return (self.scenario, self.direction, self.mode, self.protocol, self.policy, self.seed, self.episode)
@@ -38,4 +40,7 @@ class EpisodeSpec:
 
 def spec_inputs(spec: EpisodeSpec) -> dict[str, Any]:
     """The inputs a row of ``spec`` records (and a rerun must match): ``spec.inputs`` + protocol."""
-    return {"protocol": getattr(spec, "protocol", "strict"), **dict(spec.inputs)}
+    out = {"protocol": getattr(spec, "protocol", "strict"), **dict(spec.inputs)}
+    if getattr(spec, "rss", False):
+        out["rss"] = True       # rows with and without the RSS judge do not mix in one store
+    return out
