@@ -31,8 +31,9 @@ LAYERS: tuple[tuple[int, tuple[str, ...]], ...] = (
 #: fast commands (``--help``, ``learn``, ``stats``, ``explain``) must not pay for them.
 #: numpy (0.1-0.15 s), clingo and sumolib (0.02-0.15 s) too: the rule learner's exact mode needs
 #: none of them, and ``learn --task`` must finish faster than Popper's whole process (0.29 s).
+#: ad_rss (0.11 s, a C++ library and its boost converters): the RSS judge is opt-in (--rss).
 LAZY: frozenset[str] = frozenset({"torch", "ray", "matplotlib", "scipy", "traci", "pandas", "libsumo",
-                                  "numpy", "clingo", "sumolib"})
+                                  "numpy", "clingo", "sumolib", "ad_rss"})
 
 
 def _modules() -> dict[str, Path]:

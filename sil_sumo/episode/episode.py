@@ -59,6 +59,7 @@ from sil_sumo.episode.manoeuvre import (
 from sil_sumo.episode.monitor import CollisionMonitor, measure
 from sil_sumo.episode.protocol import protocol_scenario
 from sil_sumo.episode.recorder import Recorder, fcd_args
+from sil_sumo.episode.safety import SafetyFeed
 from sil_sumo.metrics import EpisodeResult
 from sil_sumo.policies import Policy, make_policy
 from sil_sumo.sim.controllers import (
@@ -252,6 +253,8 @@ class Episode:
         self.monitor = CollisionMonitor(sc.av, sc.perception.safe_distance_m, self.lon_params, self.road.sign,
                                         self.paper, self.window[0], dt)
         self.recorder = Recorder(spec, self.protocol, dt)
+        #: The per-step safety observers (surrogate measures, RSS), or None (``safety``).
+        self.safety = SafetyFeed.for_spec(spec, dt, self.road.sign, sc.av.length_m, sc.av.width_m)
         #: Paper protocol: the policy's longitudinal parameters with V_d = the lane's maximum,
         #: per (lane, lanes of the segment).
         self._lane_lon: dict[tuple[int, int], LongitudinalParams] = {}
@@ -341,6 +344,8 @@ class Episode:
         nearby = traffic.nearby(conn, av.x, av.y, self._reach, self.road)
         av_len, av_wid = self.av_params.length_m, self.av_params.width_m
         n_near = len(nearby.x)
+        if self.safety is not None:
+            self.safety.feed(t, seg, av, nearby, None if self.policy.sumo_driven else av.changing)
         if n_near:
             ds = (nearby.x - av.x) * sign
             dy = (nearby.y - av.y) * sign
@@ -447,6 +452,8 @@ class Episode:
         res.time_s = self.conn.simulation.getTime() - self.t_start
         res.mean_speed_mps = res.distance_m / res.time_s if res.time_s > 0 else 0.0
         res.handovers = self.traffic.handovers
+        if self.safety is not None:
+            self.safety.finish(res, res.distance_m)
         res.wall_s = _time.perf_counter() - self._wall0
         self.recorder.write()
         return res
@@ -490,6 +497,8 @@ class Episode:
             self._seg = self.road.segments[0]
             self.lat.reset()
         self._jumped = True
+        if self.safety is not None:
+            self.safety.jumped()
         self.res.extra["wraps"] = self.res.extra.get("wraps", 0) + 1
 
     def _push(self, conn: Any, av: AVState) -> None:
