@@ -190,6 +190,30 @@ def cell_metrics(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
         fin = _finite(v)
         out[f"min_{name}_median_s"] = float(np.median(np.where(inf, np.inf, [0.0 if x is None else float(x) for x in v])))
         out[f"share_{name}_below"] = float(np.sum(fin < limit)) / n * 100.0
+    out.update(others_metrics(ok))
+    return out
+
+
+#: What the AV does to others (issue 21): (cell metric stem, row field). Per km = the cell's sum
+#: over its summed distance; per episode = the mean over its episodes; only over the rows that
+#: measured it (the field is None elsewhere: no SUMO-driven traffic, or no --rss).
+OTHERS_FIELDS: tuple[tuple[str, str], ...] = (
+    ("TET", "tet_s"), ("TIT", "tit_s2"), ("induced_hard", "induced_hard_brakes"),
+    ("induced_severe", "induced_severe_brakes"), ("RSS_created", "rss_created"),
+    ("RSS_violations", "rss_violations"))
+
+
+def others_metrics(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
+    """``<stem>_per_km`` and ``<stem>_per_episode`` of each ``OTHERS_FIELDS`` entry measured in ``rows``."""
+    out: dict[str, float] = {}
+    for stem, col in OTHERS_FIELDS:
+        rs = [r for r in rows if r.get(col) is not None]
+        if not rs:
+            continue
+        total = float(sum(r[col] for r in rs))
+        km = sum(float(r["distance_m"]) for r in rs) / 1000.0
+        out[f"{stem}_per_km"] = total / km if km > 0 else math.nan
+        out[f"{stem}_per_episode"] = total / len(rs)
     return out
 
 
@@ -211,7 +235,8 @@ def mean_ci(values: Sequence[float]) -> tuple[float, float]:
 AVERAGED_METRICS: tuple[str, ...] = (
     "N_LC", "LC_per_episode", "T_s", "V_kmh", "SR_d", "SR_c", "SR_c_AV", "collisions", "at_fault",
     "handovers", *(f"SR_c{av}_{g}" for g in REGIMES for av in ("", "_AV")),
-    "min_TTC_median_s", "share_TTC_below", "min_THW_median_s", "share_THW_below")
+    "min_TTC_median_s", "share_TTC_below", "min_THW_median_s", "share_THW_below",
+    *(f"{stem}_{per}" for stem, _ in OTHERS_FIELDS for per in ("per_km", "per_episode")))
 
 
 def aggregate(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -262,6 +287,11 @@ TABLE_METRICS: tuple[tuple[str, str, str], ...] = (
     ("share_TTC_below", "episodes min TTC < 1.5 s (%)", "{:.1f}"),
     ("min_THW_median_s", "min THW, median (s)", "{:.2f}"),
     ("share_THW_below", "episodes min THW < 0.5 s (%)", "{:.1f}"),
+    ("TET_per_km", "TET, TTC <= 1.5 s (s/km)", "{:.2f}"), ("TIT_per_km", "TIT (s^2/km)", "{:.3f}"),
+    ("induced_hard_per_km", "induced braking > 3 m/s^2 (/km)", "{:.3f}"),
+    ("induced_severe_per_km", "induced braking > 4.5 m/s^2 (/km)", "{:.3f}"),
+    ("RSS_created_per_km", "RSS dangers created by the AV (/km)", "{:.3f}"),
+    ("RSS_violations_per_km", "RSS proper-response violations (steps/km)", "{:.2f}"),
 )
 #: Metrics the paper's table has (the others get no "(paper ...)" reference).
 PAPER_METRICS = frozenset({"N_LC", "T_s", "V_kmh", "SR_d", "SR_c"})

@@ -97,8 +97,7 @@ def test_an_av_brake_opens_the_window() -> None:
     # The same follower in the AV's lane: the AV's brake opened the window.
     obs = SurrogateObserver()
     for step in _lane_change_trace({2.0: 5.0}, change_at_s=None, av_accel=-2.0):
-        obs.observe(StepInput(step.time_s, step.step_s, step.av, tuple(
-            VehicleKinematics(**{**n.__dict__, "lane": 0}) for n in step.neighbours)))
+        obs.observe(StepInput(step.time_s, step.step_s, step.av, tuple(n._replace(lane=0) for n in step.neighbours)))
     assert obs.finish(1000.0)["induced_severe_brakes"] == 1
 
 

@@ -62,6 +62,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fcd", action="store_true", help="write SUMO FCD output per episode into OUT/")
     p.add_argument("--explain", action="store_true", help="store each step's decision and explanation in OUT/explanations/")
     p.add_argument("--rules", default=None, help="SIL rule base file (default rules/sil_rules.pl)")
+    p.add_argument("--rss", action="store_true",
+                   help="judge every step with RSS (ad-rss): rss_* fields in the rows; costs several x per step "
+                        "(python -m sil_sumo bench --rss; docs/rss.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--retry-failed", action="store_true",
                    help="rerun the episodes stored as failed (e.g. after repairing a corrupt cache)")
@@ -82,6 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--mode", choices=TRAFFIC_MODES, default="replay")
     b.add_argument("--data-dir", default=None)
     b.add_argument("--json", action="store_true", help="print the figures as JSON")
+    b.add_argument("--rss", action="store_true",
+                   help="also run each episode with the RSS judge on and report its cost per step (docs/rss.md)")
     b.set_defaults(func=cmd_bench)
 
 
@@ -157,7 +162,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                  data_dir=str(Path(args.data_dir).resolve()) if args.data_dir else "",
                  record_dir=str(out.resolve()) if (args.fcd or args.explain) else "",
                  fcd=args.fcd, explain=args.explain, protocol=args.protocol,
-                 inputs=tuple(sorted(inputs.items())))
+                 inputs=tuple(sorted(inputs.items())), rss=args.rss)
     note = start_window_note(scenario, float(meta.get("duration_s", float("inf"))), args.protocol)
     if note:
         print(f"note: {note}", file=sys.stderr)
@@ -228,7 +233,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                       f"python -m sil_sumo train --policy {policy} --scenario {scenario.name})", file=sys.stderr)
                 continue
             figures.append(run_bench(scenario, files, policy, args.mode, args.episodes,
-                                     data_dir=args.data_dir or ""))
+                                     data_dir=args.data_dir or "", rss=args.rss))
     if args.json:
         print(json.dumps(figures, indent=2))
         return 0
@@ -238,4 +243,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     for f in figures:
         print(f"{f['scenario']} {f['policy']}: {f['episodes_per_minute_per_process']:.0f} episodes/min/process, "
               f"overhead {f['overhead_us_per_step']:.0f} µs/step, ends {f['end_reasons']}")
+        if "ratio_rss_over_full" in f:
+            print(f"  with RSS (--rss): {f['full_loop_rss_ms_per_step']:.3f} ms/step, "
+                  f"{f['ratio_rss_over_full']:.2f} x the full loop")
     return 0

@@ -36,14 +36,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from sil_sumo.core.params import SurrogateParams
 
 
-@dataclass(frozen=True)
-class VehicleKinematics:
-    """One vehicle at one step (conventions: module docstring)."""
+class VehicleKinematics(NamedTuple):
+    """One vehicle at one step (conventions: module docstring). A NamedTuple: immutable, and
+    made ~4x faster than a frozen dataclass (30 of them per step)."""
 
     x_m: float
     y_m: float

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 from sil_sumo.core.params import RSSParams
@@ -272,8 +272,8 @@ def held(prev: VehicleKinematics, step_s: float) -> VehicleKinematics:
     """``prev`` carried over one step without an action of its own: its lateral position and
     speed kept, moved along the road at its speed (the counterfactual of ``RSSObserver``)."""
     cx, _ = road_frame(prev)
-    return replace(prev, x_m=prev.x_m + cx * prev.speed_mps * step_s, heading_rad=0.0 if cx > 0 else math.pi,
-                   accel_mps2=0.0)
+    return prev._replace(x_m=prev.x_m + cx * prev.speed_mps * step_s, heading_rad=0.0 if cx > 0 else math.pi,
+                         accel_mps2=0.0)
 
 
 @dataclass

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from contextlib import contextmanager
+from dataclasses import replace
 from typing import Any, Callable, Iterator
 
 from sil_sumo.core.scenario import Scenario
@@ -45,7 +46,7 @@ def bare_replay_ms_per_step(world: World, t0_s: float, steps: int) -> tuple[floa
 
 #: Stages of one step of the full loop, in the order the step runs them (``stage_breakdown``).
 STAGES: tuple[str, ...] = ("sumo_step", "replay_moves", "neighbour_gather", "perception", "decision",
-                           "controls", "collision_check", "recording", "other")
+                           "controls", "collision_check", "recording", "safety_observers", "other")
 
 
 @contextmanager
@@ -91,6 +92,8 @@ def stage_breakdown(world: World, spec: EpisodeSpec, policy: Any) -> tuple[dict[
              (ep, "_push", "controls"), (ep.monitor, "hit", "collision_check"),
              (episode_mod, "measure", "recording"), (ep.recorder, "keep", "recording"),
              (ep.monitor, "track_front", "recording")]
+    if ep.safety is not None:   # TET/TIT and induced braking (reactive, hybrid), RSS (spec.rss)
+        wraps.append((ep.safety, "feed", "safety_observers"))
     t0 = CLOCK()
     with _all(wraps, acc):
         while obs is not None:
@@ -115,12 +118,13 @@ def _all(wraps: list[tuple[Any, str, str]], acc: dict[str, float]) -> Iterator[N
 
 
 def run_bench(scenario: Scenario, files: ScenarioFiles, policy_name: str, mode: str,
-              episodes: int, data_dir: str = "", breakdown_every: int = 1) -> dict[str, Any]:
+              episodes: int, data_dir: str = "", breakdown_every: int = 1, rss: bool = False) -> dict[str, Any]:
     """Per episode: the full loop, then bare replay over the same recording window and steps,
     then (every ``breakdown_every``-th episode, 0 = never) the stage breakdown of the same
-    episode (``stage_breakdown``), in µs per step."""
+    episode (``stage_breakdown``), in µs per step; with ``rss``, the same episode once more
+    with the RSS judge on (``EpisodeSpec.rss``), its CPU time per step against the full loop's."""
     world = World.get(scenario.name, data_dir)
-    full_cpu = bare_cpu = full_wall = bare_wall = 0.0
+    full_cpu = bare_cpu = full_wall = bare_wall = rss_cpu = 0.0
     total_steps = breakdown_steps = 0
     breakdown = dict.fromkeys(STAGES, 0.0)
     results = []
@@ -142,6 +146,12 @@ def run_bench(scenario: Scenario, files: ScenarioFiles, policy_name: str, mode: 
         total_steps += n
         results.append(res)
         cpu_ms, wall_ms = bare_replay_ms_per_step(world, res.start_time_s, n)
+        if rss:
+            t = CLOCK()
+            with_rss = Episode(world, replace(spec, rss=True), make_policy(policy_name, scenario)).run()
+            rss_cpu += CLOCK() - t
+            if with_rss.steps != res.steps:
+                raise RuntimeError(f"episode {e}: {with_rss.steps} steps with RSS, {res.steps} without")
         bare_cpu += cpu_ms * n / 1000.0
         bare_wall += wall_ms * n / 1000.0
         if breakdown_every and e % breakdown_every == 0:
@@ -167,6 +177,8 @@ def run_bench(scenario: Scenario, files: ScenarioFiles, policy_name: str, mode: 
         "end_reasons": {r: sum(1 for x in results if x.end_reason == r) for r in sorted({x.end_reason for x in results})},
         "breakdown_us_per_step": ({k: round(v / breakdown_steps, 1) for k, v in breakdown.items()}
                                   if breakdown_steps else {}),
+        **({"full_loop_rss_ms_per_step": round(1000.0 * rss_cpu / total_steps, 4),
+            "ratio_rss_over_full": round(rss_cpu / full_cpu, 3)} if rss else {}),
     }
 
 

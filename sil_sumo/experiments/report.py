@@ -45,6 +45,28 @@ ROWS: tuple[tuple[str, str, str, bool], ...] = (
     ("min_THW_median_s", "min time headway to leader, median (s)", "{:.2f}", False),
     ("share_THW_below", "episodes with min THW < 0.5 s (%)", "{:.1f}", False),
 )
+#: What the AV does to others (issue 21, docs/rss.md): shown where any column measured them.
+OTHERS_ROWS: tuple[tuple[str, str, str, bool], ...] = (
+    ("TET_per_km", "TET, time with TTC <= 1.5 s, AV's pairs (s/km)", "{:.2f}", False),
+    ("TET_per_episode", "TET per episode (s)", "{:.2f}", False),
+    ("TIT_per_km", "TIT, time-integrated TTC below 1.5 s (s²/km)", "{:.3f}", False),
+    ("TIT_per_episode", "TIT per episode (s²)", "{:.3f}", False),
+    ("induced_hard_per_km", "braking > 3 m/s² induced in SUMO-driven followers (/km)", "{:.3f}", False),
+    ("induced_hard_per_episode", "... per episode", "{:.3f}", False),
+    ("induced_severe_per_km", "braking > 4.5 m/s² induced (/km)", "{:.3f}", False),
+    ("induced_severe_per_episode", "... per episode", "{:.3f}", False),
+    ("RSS_created_per_km", "RSS-dangerous situations created by the AV (/km)", "{:.3f}", False),
+    ("RSS_created_per_episode", "... per episode", "{:.2f}", False),
+    ("RSS_violations_per_km", "steps outside RSS's proper response (/km)", "{:.2f}", False),
+    ("RSS_violations_per_episode", "... per episode", "{:.2f}", False),
+)
+
+
+def table_rows(cells: Sequence[dict[str, Any]]) -> tuple[tuple[str, str, str, bool], ...]:
+    """The rows of one section's table: ``ROWS``, then the ``OTHERS_ROWS`` some column measured."""
+    return ROWS + tuple(r for r in OTHERS_ROWS if any(r[0] in c and math.isfinite(c[r[0]]) for c in cells))
+
+
 #: Order of the report's sections (traffic mode, then the paper protocol's variant of it).
 SECTION_ORDER: tuple[str, ...] = ("replay", "replay-paper", "reactive", "reactive-paper", "hybrid", "hybrid-paper")
 
@@ -182,6 +204,13 @@ def footnotes(rows: Sequence[dict[str, Any]], manifest: Manifest | None) -> list
                  "episode the smallest time-to-collision (closing only) and time headway (gap / own "
                  "speed) to the leader; median over episodes (∞ = never closing in) and share below "
                  "1.5 s / 0.5 s (SafetyParams). Protocols: docs/protocols.md.")
+    if any(r.get("tet_s") is not None or r.get("rss_created") is not None for r in rows):
+        notes.append("What the AV does to others (docs/rss.md): TET/TIT (Minderhoud & Bovy 2001, FHWA "
+                     "SSAM) over the AV's pairs with its leader and its follower, TTC* = 1.5 s; induced "
+                     "braking = runs of a SUMO-driven follower's deceleration above 3 / 4.5 m/s² within "
+                     "5 s of an AV lane change or brake; RSS (ad-rss, with --rss) = safe-to-dangerous "
+                     "transitions the AV's own action caused, and steps outside its proper response. "
+                     "Per km = the cell's total over its distance.")
     return notes
 
 
@@ -196,7 +225,7 @@ def render_table_md(rows: Sequence[dict[str, Any]], manifest: Manifest | None = 
         head = ["Metric"] + [c["column"].label for c in cells]
         out.append("| " + " | ".join(head) + " |")
         out.append("|" + "---|" * len(head))
-        for metric, label, fmt, compare in ROWS:
+        for metric, label, fmt, compare in table_rows(cells):
             out.append("| " + " | ".join([label] + [_cell(c, metric, fmt, compare) for c in cells]) + " |")
         n = ["episodes (seeds × N)"] + [f"{c['episodes']} ({c['seeds']} × {c['episodes'] // max(c['seeds'], 1)})"
                                          + (f"; {c['N_free']} free / {c['N_congested']} congested"
@@ -219,7 +248,7 @@ def render_table_csv(rows: Sequence[dict[str, Any]], manifest: Manifest | None =
     for mode, cells in table_data(rows, manifest).items():
         for c in cells:
             col = c["column"]
-            for metric, _, _, compare in ROWS:
+            for metric, _, _, compare in table_rows(cells):
                 v, ci = c.get(metric, math.nan), c.get(metric + "_ci", math.nan)
                 ref = PAPER_RESULTS.get(col.paper_key, {}).get(metric) if compare else None
                 w.writerow([c["mode"], c.get("protocol", "strict"), col.dataset, Path(col.scenario).stem,
