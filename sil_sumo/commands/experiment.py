@@ -47,6 +47,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--samples", type=int, default=2,
                    help="episodes per cell (first seed) that store per-step records for the figures")
     p.add_argument("--no-train", action="store_true", help="leave out a neural baseline without a checkpoint")
+    p.add_argument("--rss", action="store_true",
+                   help="judge every step with RSS (ad-rss): rss_* fields and table rows; costs several x per "
+                        "step (python -m sil_sumo bench --rss; docs/rss.md)")
     p.add_argument("--no-figures", action="store_true", help="table only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_paper)
@@ -75,7 +78,8 @@ def cmd_paper(args: argparse.Namespace) -> int:
     cfg = PaperConfig(policy_episodes=tuple(per), episodes=args.episodes, seeds=tuple(range(args.seeds)), policies=tuple(args.policies),
                       modes=tuple(args.modes), protocols=tuple(dict.fromkeys(args.protocols)), highd=args.highd,
                       ngsim="" if args.ngsim.lower() == "none" else args.ngsim,
-                      data_dir=args.data_dir or "", sample_episodes=args.samples, train=not args.no_train)
+                      data_dir=args.data_dir or "", sample_episodes=args.samples, train=not args.no_train,
+                      rss=args.rss)
     command = "python -m sil_sumo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["experiment"] \
         else "python -m sil_sumo experiment paper ..."
     bar = None

@@ -52,6 +52,8 @@ class PaperConfig:
     policy_episodes: tuple[tuple[str, int], ...] = ()
     #: Evaluation protocols, each a section of the report: 'strict' (ours), 'paper' (the authors').
     protocols: tuple[str, ...] = ("strict",)
+    #: Judge every step with RSS (ad-rss, ``EpisodeSpec.rss``; several x the step cost).
+    rss: bool = False
 
     def episodes_for(self, policy: str) -> int:
         """Episodes per seed and cell of ``policy``."""
@@ -94,7 +96,7 @@ def experiment_plan(cfg: PaperConfig, out: Path, policies: Sequence[str] | None 
                         specs.append(EpisodeSpec(scenario, direction, mode, policy, int(seed), e,
                                                  policy_options=options, data_dir=data_dir,
                                                  record_dir=rec, explain=explain, protocol=protocol,
-                                                 inputs=cell))
+                                                 inputs=cell, rss=cfg.rss))
     return specs
 
 
