@@ -24,7 +24,9 @@ Counted (``RSSObserver.finish``):
   towards a side), once the pair has been dangerous for longer than the AV's response time
   rho (RSS's own definition: during rho the rear vehicle may still accelerate), and only while
   the AV still moves that way (longitudinally: faster than ``STOPPED_MPS``; laterally: towards
-  the danger faster than ``LATERAL_AT_REST_MPS``).
+  the danger faster than ``LATERAL_AT_REST_MPS``). A violated component is held against each
+  pair that asked for a response in it (``PairRecord.violated``): braking too little for a
+  leader is not held against the follower.
 
 ``pair_record(vid)`` tells, for the pair with one neighbour, when its current dangerous period
 began, what caused it and whether the AV violated the response in it: the episode stores it for
@@ -121,6 +123,7 @@ class RSSJudge:
         p = self.params
         self._ego_dyn = self._dynamics(p.ego_response_time_s)
         self._other_dyn = self._dynamics(p.other_response_time_s)
+        self._state = self._state_template()
 
     def _dynamics(self, response_time_s: float) -> Any:
         P, p = self.ad.physics, self.params
@@ -142,6 +145,16 @@ class RSSJudge:
         u.vehicle_min_radius = P.Distance(3.5)
         u.vehicle_trajectory_calculation_step = P.Duration(0.2)
         return d
+
+    def _state_template(self) -> Any:
+        """A valid ``ObjectState`` (zero yaw, rates and position, a car's size) for every object."""
+        P = self.ad.physics
+        st = self.ad.rss.world.ObjectState()
+        st.dimension.length, st.dimension.width = P.Distance(4.5), P.Distance(1.8)
+        st.speed_range.minimum = st.speed_range.maximum = P.Speed(0.0)
+        st.yaw, st.yaw_rate, st.steering_angle = P.Angle(0.0), P.AngularVelocity(0.0), P.Angle(0.0)
+        st.center_point.x, st.center_point.y = P.Distance(0.0), P.Distance(0.0)
+        return st
 
     def reset(self) -> None:
         """Forget RSS's history (a jump of the AV)."""
@@ -260,11 +273,9 @@ class RSSJudge:
         r.lat_range.minimum = P.ParametricValue((t1 - (f[1] + f[3])) / width)
         r.lat_range.maximum = P.ParametricValue((t1 - (f[1] - f[3])) / width)
         o.occupied_regions.append(r)
-        st = o.state
-        st.dimension.length, st.dimension.width = P.Distance(v.length_m), P.Distance(v.width_m)
-        st.speed_range.minimum = st.speed_range.maximum = P.Speed(vlon)
-        st.yaw, st.yaw_rate, st.steering_angle = P.Angle(0.0), P.AngularVelocity(0.0), P.Angle(0.0)
-        st.center_point.x, st.center_point.y = P.Distance(f[0] - s0), P.Distance(t1 - f[1])
+        # The unstructured checker's state: unused on a structured road, but it must be valid
+        # numbers; one template (a single copy) instead of nine attribute writes per object.
+        o.state = self._state
         return o
 
 
@@ -355,28 +366,35 @@ class RSSObserver:
         return "both"
 
     def _check_response(self, prev: StepInput, step: StepInput, pv: StepVerdict) -> None:
-        """Did the AV follow step k-1's proper response ``pv`` over the step to ``step``?"""
+        """Did the AV follow step k-1's proper response ``pv`` over the step to ``step``? The
+        step's response is ad-rss's combined one; a violated component (longitudinal, lateral
+        left, lateral right) is held against each pair that asked for a response in it."""
         p, av, dt = self.params, step.av, step.step_s
         tol = p.accel_tolerance_mps2
-        dangerous = [ps for ps in pv.pairs if ps.dangerous]
-        due = [ps for ps in dangerous
-               if prev.time_s - self.records.get(ps.vid, PairRecord()).since_s >= p.ego_response_time_s - 1e-9]
+        due = [ps for ps in pv.pairs if ps.dangerous
+               and prev.time_s - self.records.get(ps.vid, PairRecord()).since_s >= p.ego_response_time_s - 1e-9]
         if not due:
             return
-        bad = False
-        if pv.lon_response != "None" and av.speed_mps > STOPPED_MPS and math.isfinite(av.accel_mps2):
-            bad |= av.accel_mps2 > pv.lon_range_mps2[1] + tol
+        bad: set[str] = set()
+        if pv.lon_response != "None" and av.speed_mps > STOPPED_MPS and math.isfinite(av.accel_mps2) \
+                and av.accel_mps2 > pv.lon_range_mps2[1] + tol:
+            bad.add("lon")
         cx, _ = road_frame(prev.av)
         lat_prev = RSSJudge._frame(prev.av, cx)[5]
         lat_now = RSSJudge._frame(av, cx)[5]
         a_left = (lat_now - lat_prev) / dt
-        if pv.lat_left_response != "None" and lat_now > LATERAL_AT_REST_MPS:
-            bad |= a_left > pv.lat_left_range_mps2[1] + tol
-        if pv.lat_right_response != "None" and -lat_now > LATERAL_AT_REST_MPS:
-            bad |= -a_left > pv.lat_right_range_mps2[1] + tol
-        if bad:
-            self.violations += 1
-            for ps in due:
+        if pv.lat_left_response != "None" and lat_now > LATERAL_AT_REST_MPS and a_left > pv.lat_left_range_mps2[1] + tol:
+            bad.add("left")
+        if pv.lat_right_response != "None" and -lat_now > LATERAL_AT_REST_MPS \
+                and -a_left > pv.lat_right_range_mps2[1] + tol:
+            bad.add("right")
+        if not bad:
+            return
+        self.violations += 1
+        for ps in due:
+            asked = {k for k, r in (("lon", ps.lon_response), ("left", ps.lat_left_response),
+                                    ("right", ps.lat_right_response)) if r != "None"}
+            if asked & bad:
                 self.records[ps.vid].violated = True
 
     def pair_record(self, vid: str) -> dict[str, Any]:
