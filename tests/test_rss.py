@@ -86,7 +86,7 @@ def test_lane_change_into_an_unsafe_gap_is_created_by_the_av() -> None:
     rec = obs.pair_record("n")
     assert rec["cause"] == "av" and rec["since_s"] == pytest.approx(0.4, abs=1e-9)
     # It keeps moving towards the car for longer than its response time: a violation.
-    assert out["rss_violations"] > 0 and rec["violated"]
+    assert out["rss_violations"] > 0 and rec["violated"] and rec["components"] == ["left"]
 
 
 def test_cut_in_is_created_by_the_other_and_the_av_is_not_responsible() -> None:

@@ -100,10 +100,12 @@ class PairRecord:
     since_s: float = math.nan
     cause: str = ""               #: 'av', 'other', 'both', 'unknown' (dangerous when first seen)
     violated: bool = False        #: the AV left the proper response during it
+    #: Which components of the response it left: 'lon', 'left', 'right' (lateral towards that side).
+    components: set[str] = field(default_factory=set)
 
     def as_dict(self) -> dict[str, Any]:
         return {"dangerous": self.dangerous, "since_s": self.since_s, "cause": self.cause,
-                "violated": self.violated}
+                "violated": self.violated, "components": sorted(self.components)}
 
 
 def road_frame(av: VehicleKinematics) -> tuple[float, float]:
@@ -395,7 +397,9 @@ class RSSObserver:
             asked = {k for k, r in (("lon", ps.lon_response), ("left", ps.lat_left_response),
                                     ("right", ps.lat_right_response)) if r != "None"}
             if asked & bad:
-                self.records[ps.vid].violated = True
+                rec = self.records[ps.vid]
+                rec.violated = True
+                rec.components |= asked & bad
 
     def pair_record(self, vid: str) -> dict[str, Any]:
         """The pair with ``vid``'s current or last dangerous period (empty record: never dangerous)."""

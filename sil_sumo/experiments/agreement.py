@@ -24,7 +24,6 @@ import json
 import shlex
 import subprocess
 import sys
-import time
 from collections import Counter
 from pathlib import Path
 from typing import Any, Sequence
@@ -70,13 +69,22 @@ def classify(stored: dict[str, Any], rerun: dict[str, Any]) -> dict[str, Any]:
     """One rerun against its stored row: reproduced?, ours, RSS's verdict on the collision."""
     same = all(stored.get(k) == rerun.get(k) for k in ("collided", "collision_class", "collision_with", "at_fault"))
     rec = (rerun.get("extra") or {}).get("rss_collision") or {}
-    return {"key": episode_key(rerun), "reproduced": same, "collided": bool(rerun["collided"]),
+    geo = (((rerun.get("extra") or {}).get("collision") or {}).get("geometry")) or {}
+    return {"since_lane_change_s": geo.get("time_since_lane_change_s"), "av_changing": geo.get("ego_changing_lanes"),
+            "other_replayed": geo.get("other_replayed"), "contact": geo.get("contact", ""),
+            "av_speed_mps": geo.get("ego_speed_mps"), "closing_mps": geo.get("closing_speed_mps"),
+            "key": episode_key(rerun), "reproduced": same, "collided": bool(rerun["collided"]),
             "ours_at_fault": bool(rerun["at_fault"]), "class": rerun.get("collision_class", ""),
             "rss_responsible": bool(rec.get("violated", False)), "rss_cause": rec.get("cause", ""),
             "rss_dangerous_since_s": rec.get("since_s"),
             "collision_time_s": ((rerun.get("extra") or {}).get("collision") or {}).get("time_s"),
             "rss_created": rerun.get("rss_created"), "rss_violations": rerun.get("rss_violations"),
             "distance_m": rerun["distance_m"], "mode": rerun["mode"], "scenario": rerun["scenario"]}
+
+
+def _s(seconds: float | None) -> str:
+    """'12.3 s', or 'never' for no (or an infinite) time."""
+    return f"{seconds:.1f} s" if seconds is not None and seconds != float("inf") else "never"
 
 
 def _matrix(items: Sequence[dict[str, Any]], row_key: str, col_key: str, row_labels: tuple[str, str],
@@ -94,7 +102,8 @@ def report(items: Sequence[dict[str, Any]], command: str, commit: str, wall_s: f
     out = ["# RSS responsibility vs our at-fault classifier", "",
            f"Command: `{command}`  ", f"Commit: `{commit}`  ",
            f"Reruns: {len(items)} ({len(hits)} collision episodes, {len(items) - len(hits)} sampled without, "
-           f"seed {SAMPLE_SEED}, {n_sample} asked), {wall_s:.0f} s wall. Reproduced exactly (same collision, "
+           f"seed {SAMPLE_SEED}, {n_sample} asked); the episodes' wall time summed: {wall_s:.0f} s (2 worker "
+           f"processes on a shared 2-core machine). Reproduced exactly (same collision, "
            f"class, vehicle, blame as stored): {sum(i['reproduced'] for i in items)} of {len(items)}.", "",
            "RSS parameters: `RSSParams` (sil_sumo/core/params.py; docs/rss.md). RSS responsible = the AV left "
            "the proper response in the dangerous period with the vehicle it hit; cause = whose action "
@@ -127,11 +136,31 @@ def report(items: Sequence[dict[str, Any]], command: str, commit: str, wall_s: f
     dis = [i for i in hits if i["ours_at_fault"] != i["rss_responsible"]]
     if not dis:
         out.append("None.")
+    by: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for i in dis:
+        by.setdefault((i["class"], i["rss_cause"] or "never dangerous"), []).append(i)
+    out += ["Per class (ours) and RSS cause: how long the pair had been dangerous before the contact, "
+            "the time since the AV's last lane change, and whether the AV was changing lanes at contact.", "",
+            "| class (ours) | RSS cause | n | dangerous for (s), median [min, max] | since AV lane change (s), median | AV changing lanes | other replayed |",
+            "|---|---|---|---|---|---|---|"]
+    for (cls, cause), g in sorted(by.items()):
+        dur = sorted(i["collision_time_s"] - i["rss_dangerous_since_s"] for i in g
+                     if i["collision_time_s"] is not None and i["rss_dangerous_since_s"] is not None)
+        lc = sorted(i["since_lane_change_s"] for i in g if i["since_lane_change_s"] is not None)
+        med = lambda v: f"{v[len(v) // 2]:.1f}" if v else "–"  # noqa: E731
+        out.append(f"| {cls} | {cause} | {len(g)} | {med(dur)} [{dur[0]:.1f}, {dur[-1]:.1f}] | {med(lc)} | "
+                   f"{sum(bool(i['av_changing']) for i in g)} | {sum(bool(i['other_replayed']) for i in g)} |"
+                   if dur else f"| {cls} | {cause} | {len(g)} | – | {med(lc)} | – | – |")
+    out += ["", "Each disagreement:", ""]
     for i in dis:
         s, d, m, pr, p, seed, e = i["key"]
         out.append(f"- {s} {m} {d} s{seed}/e{e}: ours {i['class']} (at fault: {i['ours_at_fault']}), RSS "
                    f"responsible: {i['rss_responsible']}, cause {i['rss_cause'] or 'never dangerous'}, dangerous "
-                   f"since {i['rss_dangerous_since_s']} s, collision at {i['collision_time_s']} s")
+                   f"since {i['rss_dangerous_since_s']} s, contact at {i['collision_time_s']} s "
+                   f"({i['contact']}, AV {i['av_speed_mps']:.1f} m/s, closing {i['closing_mps']:.1f} m/s, "
+                   f"last AV lane change {_s(i['since_lane_change_s'])} before"
+                   + (f"; AV left: {', '.join(i['components']) or 'none'}" if i.get("components") is not None else "")
+                   + ")")
     not_rep = [i for i in items if not i["reproduced"]]
     if not_rep:
         out += ["", f"Not reproduced exactly ({len(not_rep)}): " + ", ".join(
@@ -146,19 +175,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=results_root() / "rss_agreement")
     ap.add_argument("--report", type=Path, default=Path("results/rss_agreement.md"))
+    ap.add_argument("--detail", type=Path, default=None,
+                    help="rerun the disagreements into this store too (with this code) for the response "
+                         "components the AV left; their verdicts are checked against the main store's")
     args = ap.parse_args(argv)
     stored = select(stored_rows(args.stores), args.sample)
     by_key = {episode_key(r): r for r in stored}
     specs = [spec_of(r) for r in stored]
     store = ResultStore(args.out)
-    t = time.perf_counter()
     execute(specs, store, workers=args.workers)
-    wall = time.perf_counter() - t
+    # The episodes' own wall time, summed (the store may have been filled over several invocations).
+    wall = sum(float(r.get("wall_s") or 0.0) for k, r in store.rows.items() if k in by_key)
     items = [classify(by_key[k], r) for k, r in sorted(store.rows.items()) if k in by_key and r["status"] == "ok"]
     failed = [r for k, r in store.rows.items() if k in by_key and r["status"] != "ok"]
+    detail_note = ""
+    if args.detail is not None:
+        dis = [i for i in items if i["collided"] and i["ours_at_fault"] != i["rss_responsible"]]
+        dstore = ResultStore(args.detail)
+        execute([spec_of(by_key[i["key"]]) for i in dis], dstore, workers=args.workers)
+        same = 0
+        for i in dis:
+            rec = ((dstore.rows.get(i["key"]) or {}).get("extra") or {}).get("rss_collision") or {}
+            i["components"] = rec.get("components")
+            same += (bool(rec.get("violated")), rec.get("cause", "")) == (i["rss_responsible"], i["rss_cause"])
+        detail_note = (f"\nThe {len(dis)} disagreements were run again (`--detail {args.detail}`) to record which "
+                       f"response components the AV left; {same} of {len(dis)} gave the same verdict and cause.\n")
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     command = "python -m sil_sumo.experiments.agreement " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
-    text = report(items, command, commit or "unknown", wall, args.sample)
+    text = report(items, command, commit or "unknown", wall, args.sample) + detail_note
     if failed:
         text += f"\nFailed reruns: {len(failed)}; first: {failed[0]['error']}\n"
     tmp = args.report.with_name(args.report.name + ".tmp")
