@@ -33,6 +33,8 @@ class EpisodeSpec:
     inputs: tuple[tuple[str, Any], ...] = ()
     #: Paper protocol only: the R2L lateral sign, 'fixed' or 'as-coded' (``names.PAPER_R2L_SIGNS``).
     paper_r2l_sign: str = "fixed"
+    #: Judge every step with RSS (ad-rss; sil_sumo.episode.rss): the row gets the rss_* fields.
+    rss: bool = False
 
     def key(self) -> tuple:
         return (self.scenario, self.direction, self.mode, self.protocol, self.policy, self.seed, self.episode)
@@ -40,7 +42,11 @@ class EpisodeSpec:
 
 def spec_inputs(spec: EpisodeSpec) -> dict[str, Any]:
     """The inputs a row of ``spec`` records (and a rerun must match): ``spec.inputs`` + protocol
-    (+ the R2L sign under the paper protocol: it changes R2L rows without changing their key)."""
+    (+ the R2L sign under the paper protocol: it changes R2L rows without changing their key;
+    + ``rss``: rows with and without the RSS judge do not mix in one store)."""
     protocol = getattr(spec, "protocol", "strict")
-    extra = {"paper_r2l_sign": spec.paper_r2l_sign} if protocol == "paper" else {}
-    return {"protocol": protocol, **extra, **dict(spec.inputs)}
+    out = {"protocol": protocol, **({"paper_r2l_sign": spec.paper_r2l_sign} if protocol == "paper" else {}),
+           **dict(spec.inputs)}
+    if getattr(spec, "rss", False):
+        out["rss"] = True
+    return out

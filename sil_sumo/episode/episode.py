@@ -64,6 +64,7 @@ from sil_sumo.episode.manoeuvre import (
 from sil_sumo.episode.monitor import CollisionMonitor, measure
 from sil_sumo.episode.protocol import protocol_scenario, seen, subset
 from sil_sumo.episode.recorder import Recorder, fcd_args
+from sil_sumo.episode.safety import SafetyFeed
 from sil_sumo.metrics import EpisodeResult
 from sil_sumo.policies import Policy, make_policy
 from sil_sumo.sim.controllers import (
@@ -263,6 +264,8 @@ class Episode:
         self.monitor = CollisionMonitor(sc.av, sc.perception.safe_distance_m, self.lon_params, self.road.sign,
                                         self.paper, self.window[0], dt)
         self.recorder = Recorder(spec, self.protocol, dt)
+        #: The per-step safety observers (surrogate measures, RSS), or None (``safety``).
+        self.safety = SafetyFeed.for_spec(spec, dt, self.road.sign, sc.av.length_m, sc.av.width_m)
         #: Paper protocol: the policy's longitudinal parameters with V_d = the lane's maximum,
         #: per (lane, lanes of the segment).
         self._lane_lon: dict[tuple[int, int], LongitudinalParams] = {}
@@ -356,6 +359,9 @@ class Episode:
             nearby = subset(nearby, seen(self.paper, av.x, av.y, nearby, seg))   # point 3: sight
         av_len, av_wid = self.av_params.length_m, self.av_params.width_m
         n_near = len(nearby.x)
+        if self.safety is not None:
+            # The judges see every vehicle around, also those the paper protocol's sight drops.
+            self.safety.feed(t, seg, av, around, None if self.policy.sumo_driven else av.changing)
         if n_near:
             ds = (nearby.x - av.x) * sign
             dy = (nearby.y - av.y) * sign
@@ -473,6 +479,8 @@ class Episode:
             # Point 4: the distance the authors log, laps x frame width + x (beside the driven one).
             x = (self.av.x - self.window[0]) * self.road.sign
             res.extra["logged_distance_m"] = res.extra.get("wraps", 0) * self.paper.frame_width_m + x
+        if self.safety is not None:
+            self.safety.finish(res, res.distance_m)
         res.wall_s = _time.perf_counter() - self._wall0
         self.recorder.write()
         return res
@@ -519,6 +527,8 @@ class Episode:
             self.lon.reset_integral()   # point 4: both integrators restart at each lap
             self.lat.reset_integral()
         self._jumped = True
+        if self.safety is not None:
+            self.safety.jumped()
         self.res.extra["wraps"] = self.res.extra.get("wraps", 0) + 1
 
     def _push(self, conn: Any, av: AVState) -> None:

@@ -54,6 +54,8 @@ class PaperConfig:
     protocols: tuple[str, ...] = ("strict",)
     #: Paper protocol: the R2L lateral sign, 'fixed' or the authors' 'as-coded' (``PAPER_R2L_SIGNS``).
     paper_r2l_sign: str = "fixed"
+    #: Judge every step with RSS (ad-rss, ``EpisodeSpec.rss``; several x the step cost).
+    rss: bool = False
 
     def episodes_for(self, policy: str) -> int:
         """Episodes per seed and cell of ``policy``."""
@@ -96,7 +98,8 @@ def experiment_plan(cfg: PaperConfig, out: Path, policies: Sequence[str] | None 
                         specs.append(EpisodeSpec(scenario, direction, mode, policy, int(seed), e,
                                                  policy_options=options, data_dir=data_dir,
                                                  record_dir=rec, explain=explain, protocol=protocol,
-                                                 inputs=cell, paper_r2l_sign=cfg.paper_r2l_sign))
+                                                 inputs=cell, paper_r2l_sign=cfg.paper_r2l_sign,
+                                                 rss=cfg.rss))
     return specs
 
 
