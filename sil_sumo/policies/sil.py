@@ -209,6 +209,8 @@ class Explanation:
     rulebase: RuleBase | None = field(repr=False, default=None)
     #: The lane-end fallback that capped a_x this step ('' if none): 'lane end' or 'merge'.
     limit: str = ""
+    #: What fixed a_x (``SILPolicy.acceleration`` re-evaluates it along a long step).
+    accel_context: "AccelContext | None" = field(repr=False, default=None)
 
     @property
     def fired(self) -> tuple[str, ...]:
@@ -247,6 +249,17 @@ class Explanation:
         return "; ".join(parts)
 
 
+@dataclass(frozen=True)
+class AccelContext:
+    """What a decision fixed for its a_x (``SILPolicy.acceleration``): the phase, whether the
+    rear-threat fallback applies, and the target-lane sector a blocked mandatory change merges
+    behind (-1: none)."""
+
+    phase: str
+    rear_threat: bool
+    merge_sector: int
+
+
 class SILPolicy(Policy):
     """Rule aggregation over a learned rule base (see the module docstring)."""
 
@@ -273,7 +286,7 @@ class SILPolicy(Policy):
         v_tv = float(perception.speed_mps[BACK])
         return float(perception.gap_m[BACK]) < self.pp.gap_min_m + self.pp.gap_headway_s * v_tv
 
-    def _escape_acceleration(self, perception: Perception, v: float) -> float:
+    def _escape_acceleration(self, perception: Perception, v: float, front_gap_m: float) -> float:
         """a_x, m/s^2, that closes on the leader only down to the gap the gap rules demand of a
         rear vehicle at speed v (gap_min_m + gap_headway_s v): -(v - v_TV)^2 / (2 (D - g)) when
         closing in, the catch-up law when not (or nobody ahead); -inf when already closer than g."""
@@ -281,12 +294,44 @@ class SILPolicy(Policy):
         if not perception.present[FRONT]:
             return catch_up
         v_tv = float(perception.speed_mps[FRONT])
-        room = float(perception.gap_m[FRONT]) - (self.pp.gap_min_m + self.pp.gap_headway_s * v)
+        room = front_gap_m - (self.pp.gap_min_m + self.pp.gap_headway_s * v)
         if room <= 0.0:
             return -math.inf
         if v <= v_tv:
             return catch_up
         return -((v - v_tv) ** 2) / (2.0 * room)
+
+    def acceleration(self, perception: Perception, speed_mps: float, ctx: "AccelContext",
+                     front_gap_m: float | None = None,
+                     lane_remaining_m: float | None = None) -> tuple[float, str]:
+        """a_x, m/s^2, of the decided phase and fallbacks (module docstring) at speed
+        ``speed_mps`` and, when given, another front gap / lane-end distance (m) than the
+        perception's: a controller that integrates a long step in sub-steps re-evaluates the
+        same decision along the step. Returns (a_x, the fallback that capped it or '')."""
+        gap = float(perception.gap_m[FRONT]) if front_gap_m is None else front_gap_m
+        a_x = phase_acceleration(ctx.phase, speed_mps, float(perception.speed_mps[FRONT]), gap, self.lon)
+        limit = ""
+        if ctx.rear_threat:
+            # Rear-threat fallback (module docstring): brake no harder than the leader requires.
+            a_esc = self._escape_acceleration(perception, speed_mps, gap)
+            if a_esc > a_x:
+                a_x, limit = a_esc, "follower behind: no braking the leader does not need"
+        remaining = perception.lane_remaining_m if lane_remaining_m is None else lane_remaining_m
+        if remaining != math.inf:
+            # Lane-end fallback (module docstring): never faster than a stop before the end allows.
+            le = self.lane_end
+            v_end = math.sqrt(2.0 * le.decel_mps2 * max(remaining - le.stop_margin_m, 0.0))
+            a_end = (v_end - speed_mps) / self.lon.dt_s
+            if a_end < a_x:
+                a_x, limit = a_end, f"lane end in {remaining:.0f} m (v <= {v_end:.1f} m/s)"
+        k = ctx.merge_sector
+        if k >= 0:
+            # Blocked mandatory change: drop behind the target lane's vehicle alongside or ahead.
+            v_behind = float(perception.speed_mps[k]) - self.pp.velocity_threshold_mps
+            a_merge = (max(v_behind, 0.0) - speed_mps) / self.lon.dt_s
+            if a_merge < a_x:
+                a_x, limit = a_merge, f"merge behind {perception.vehicle_id(SECTORS[k]) or SECTORS[k]}"
+        return a_x, limit
 
     def decide(self, perception: Perception, ego: EgoState) -> Decision:
         p = perception.predicates
@@ -358,33 +403,15 @@ class SILPolicy(Policy):
             phase, phase_rule = CATCH_UP, "reachDesiredSpeed"
         else:
             phase, phase_rule = MATCH, None
-        a_x = phase_acceleration(phase, ego.speed_mps, float(perception.speed_mps[FRONT]),
-                                 float(perception.gap_m[FRONT]), self.lon)
-        limit = ""
-        if lk_risky or lk_gap or too_late or self._tailgated(perception):
-            # Rear-threat fallback (module docstring): brake no harder than the leader requires.
-            a_esc = self._escape_acceleration(perception, ego.speed_mps)
-            if a_esc > a_x:
-                a_x, limit = a_esc, "follower behind: no braking the leader does not need"
-        remaining = perception.lane_remaining_m
-        if remaining != math.inf:
-            # Lane-end fallback (module docstring): never faster than a stop before the end allows.
-            le = self.lane_end
-            v_end = math.sqrt(2.0 * le.decel_mps2 * max(remaining - le.stop_margin_m, 0.0))
-            a_end = (v_end - ego.speed_mps) / self.lon.dt_s
-            if a_end < a_x:
-                a_x, limit = a_end, f"lane end in {remaining:.0f} m (v <= {v_end:.1f} m/s)"
+        merge_sector = -1
         if mandatory is not None and mandatory in removed and chosen != mandatory:
-            # Blocked mandatory change: drop behind the target lane's vehicle alongside or ahead.
             side, ahead = _MERGE_BEHIND[mandatory]
-            k = side if perception.present[side] else (ahead if perception.present[ahead] else -1)
-            if k >= 0:
-                v_behind = float(perception.speed_mps[k]) - self.pp.velocity_threshold_mps
-                a_merge = (max(v_behind, 0.0) - ego.speed_mps) / self.lon.dt_s
-                if a_merge < a_x:
-                    a_x, limit = a_merge, f"merge behind {perception.vehicle_id(SECTORS[k]) or SECTORS[k]}"
+            merge_sector = side if perception.present[side] else (ahead if perception.present[ahead] else -1)
+        ctx = AccelContext(phase, bool(lk_risky or lk_gap or too_late or self._tailgated(perception)),
+                           merge_sector)
+        a_x, limit = self.acceleration(perception, ego.speed_mps, ctx)
         expl = Explanation(chosen=chosen, reason=reason, winner_rule=winner, removed=removed,
                            truth=truth, phase=phase, phase_rule=phase_rule, predicates=p,
-                           rulebase=self.rules, limit=limit)
+                           rulebase=self.rules, limit=limit, accel_context=ctx)
         return Decision(lane_action=chosen, phase=phase, accel_mps2=a_x, abort=abort, explanation=expl,
                         mandatory=reason == "mandatory")
