@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sil_sumo.core.decision import LK, LLC, RLC, Decision, EgoState
+from sil_sumo.core.decision import BRAKE, LK, LLC, RLC, Decision, EgoState
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.params import LaneEndParams, problems
 from sil_sumo.core.perception import Perception, perceive
@@ -57,8 +57,8 @@ from sil_sumo.plugin.sensing import Sensor, Surroundings
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase, SILPolicy
 from sil_sumo.sim.controllers import LongitudinalController
 
-__all__ = ["SILController", "ControlStep", "VehicleNotFoundError", "DRIVING", "ARRIVED",
-           "COLLIDED", "TELEPORTED", "LEFT"]
+__all__ = ["SILController", "ControlStep", "StepEvents", "VehicleLimits", "VehicleNotFoundError",
+           "stop_speed_mps", "DRIVING", "ARRIVED", "COLLIDED", "TELEPORTED", "LEFT"]
 
 #: Step statuses: the vehicle is driven; or it is gone (terminal) because it reached the end of
 #: its route, was removed after a collision, was teleported, or left otherwise (e.g. removed).
@@ -88,6 +88,50 @@ def _mingap_factor(conn: Any) -> float:
     return factor if factor >= 0.0 else 1.0
 
 
+@dataclass(frozen=True)
+class StepEvents:
+    """SUMO's own lists of what happened in the last simulation step: vehicles in a collision,
+    vehicles that began a teleport, vehicles that arrived (read once per step for any number of
+    controlled vehicles)."""
+
+    time_s: float
+    collided: frozenset[str]
+    teleported: frozenset[str]
+    arrived: frozenset[str]
+    #: SUMO removes or teleports colliding vehicles (``--collision.action`` remove/teleport);
+    #: with warn/none they drive on and a collision is recorded, not terminal.
+    collision_ends: bool = False
+
+    @classmethod
+    def read(cls, conn: Any, collision_ends: bool | None = None) -> "StepEvents":
+        sim = conn.simulation
+        if collision_ends is None:
+            collision_ends = _collision_action(conn) in ("remove", "teleport")
+        return cls(float(sim.getTime()), frozenset(sim.getCollidingVehiclesIDList()),
+                   frozenset(sim.getStartingTeleportIDList()), frozenset(sim.getArrivedIDList()),
+                   collision_ends)
+
+    def status_of(self, vehicle_id: str, present: bool) -> str | None:
+        """The terminal status of ``vehicle_id`` this step, None while it drives on.
+        ``present``: the vehicle can still be queried. Collision first: SUMO lists a vehicle
+        removed after a collision as arrived (or teleported) too."""
+        if vehicle_id in self.collided and (self.collision_ends or not present):
+            return COLLIDED
+        if vehicle_id in self.teleported:
+            return TELEPORTED
+        if vehicle_id in self.arrived:
+            return ARRIVED
+        return None
+
+
+def _collision_action(conn: Any) -> str:
+    """SUMO's --collision.action of the running simulation ('teleport' when unreadable)."""
+    try:
+        return str(conn.simulation.getOption("collision.action"))
+    except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
+        return "teleport"
+
+
 class VehicleNotFoundError(SilSumoError):
     """The vehicle to control is not in the simulation."""
 
@@ -106,6 +150,37 @@ def _traci_errors(conn: Any) -> tuple[type[BaseException], ...]:
     return tuple(errs) or (RuntimeError,)
 
 
+@dataclass(frozen=True)
+class VehicleLimits:
+    """The controlled vehicle's acceleration limits, m/s^2 (SUMO's vType values unless
+    ``PluginParams`` overrides them)."""
+
+    accel_mps2: float
+    decel_mps2: float
+    emergency_decel_mps2: float
+
+    @classmethod
+    def read(cls, conn: Any, vehicle_id: str, p: Any) -> "VehicleLimits":
+        """The limits of ``vehicle_id`` from SUMO (``getAccel``/``getDecel``/``getEmergencyDecel``),
+        each replaced by the ``PluginParams`` value that is not None."""
+        v = conn.vehicle
+        accel = p.accel_mps2 if p.accel_mps2 is not None else float(v.getAccel(vehicle_id))
+        decel = p.decel_mps2 if p.decel_mps2 is not None else float(v.getDecel(vehicle_id))
+        emergency = p.emergency_decel_mps2 if p.emergency_decel_mps2 is not None \
+            else float(v.getEmergencyDecel(vehicle_id))
+        return cls(accel, decel, max(emergency, decel))
+
+
+def stop_speed_mps(room_m: float, decel_mps2: float, dt_s: float) -> float:
+    """Highest speed, m/s, to command for a step of ``dt_s`` (SUMO's Euler update: the vehicle
+    moves v dt) from which the vehicle can still stop within ``room_m`` braking at
+    ``decel_mps2``: v dt + v^2 / (2 b) <= room."""
+    if room_m <= 0.0:
+        return 0.0
+    bdt = decel_mps2 * dt_s
+    return max(-bdt + math.sqrt(bdt * bdt + 2.0 * decel_mps2 * room_m), 0.0)
+
+
 @dataclass
 class LaneChange:
     """A lane change in progress: requested from SUMO at ``start_s``, held until it ends."""
@@ -118,6 +193,7 @@ class LaneChange:
     started: bool = False        #: SUMO has begun moving the vehicle (continuous modes)
     last_offset_m: float = 0.0   #: lateral offset in the lane at the previous step, m
     start_offset_m: float = 0.0  #: lateral offset in the lane when the change was requested, m
+    forced: bool = False         #: asked with laneChangeMode 256 after unexecuted requests
 
 
 @dataclass
@@ -206,8 +282,19 @@ class SILController:
         self.standstill_m = 0.0
         if params.plugin.keep_min_gap:
             self.standstill_m = self.sensor.min_gap_m * _mingap_factor(conn)
-        self.lon = LongitudinalController(params.longitudinal)
+        pp = params.plugin
+        self.limits = VehicleLimits.read(conn, self.vehicle_id, pp)
+        #: Sub-steps of the paper's PI per SUMO step (``PluginParams.substep_s``).
+        self.substeps = max(1, math.ceil(self.dt_s / pp.substep_s - 1e-9))
+        self._lon_normal = dataclasses.replace(params.longitudinal, max_accel_mps2=self.limits.accel_mps2,
+                                               max_decel_mps2=self.limits.decel_mps2)
+        self._lon_emergency = dataclasses.replace(self._lon_normal,
+                                                  max_decel_mps2=self.limits.emergency_decel_mps2)
+        self.lon = LongitudinalController(self._lon_normal)
         self.lon.reset(float(conn.vehicle.getSpeed(self.vehicle_id)))
+        self._collision_ends = _collision_action(conn) in ("remove", "teleport")
+        #: Unexecuted route lane-change requests in a row (``route_change_retries``).
+        self._route_misses = 0
         self._lon_by_speed: dict[float, Any] = {}
         self.lane_change: LaneChange | None = None
         #: Counters over the controlled run.
@@ -215,6 +302,7 @@ class SILController:
         self.aborts = 0
         self.expired = 0
         self.route_changes = 0
+        self.emergencies = 0        #: steps braking beyond decel (each named in the explanation)
         self.steps = 0
         self.status = DRIVING
         self._last_command_mps = float(conn.vehicle.getSpeed(self.vehicle_id))
@@ -222,23 +310,17 @@ class SILController:
         conn.vehicle.setLaneChangeMode(self.vehicle_id, LANE_CHANGE_MODE)
 
     # --- terminal ---------------------------------------------------------------------------
-    def _gone(self) -> ControlStep:
-        sim = self.conn.simulation
-        vid = self.vehicle_id
-        # Collision first: SUMO lists a vehicle removed after a collision as arrived too.
-        if vid in sim.getCollidingVehiclesIDList():
-            self.status = COLLIDED
-        elif vid in sim.getStartingTeleportIDList():
-            self.status = TELEPORTED
-        elif vid in sim.getArrivedIDList():
-            self.status = ARRIVED
-        else:
-            self.status = LEFT
-        return ControlStep(self.status, float(sim.getTime()))
+    def _gone(self, events: "StepEvents | None" = None) -> ControlStep:
+        """The terminal status from SUMO's own lists of the last step (``StepEvents``)."""
+        events = events or StepEvents.read(self.conn, self._collision_ends)
+        self.status = events.status_of(self.vehicle_id, present=False) or LEFT
+        if self.status == TELEPORTED:
+            self.release()
+        return ControlStep(self.status, events.time_s)
 
     def release(self) -> None:
         """Hand the vehicle back to SUMO's own models (default speed and lane-change modes)."""
-        if self.status == DRIVING:
+        if self.status in (DRIVING, TELEPORTED):
             try:
                 v = self.conn.vehicle
                 v.setSpeed(self.vehicle_id, -1)
@@ -248,16 +330,21 @@ class SILController:
                 pass
 
     # --- one step ---------------------------------------------------------------------------
-    def step(self) -> ControlStep:
-        """Sense, decide and act once; returns what was done (a terminal status once gone)."""
+    def step(self, events: "StepEvents | None" = None) -> ControlStep:
+        """Sense, decide and act once; returns what was done (a terminal status once gone).
+
+        ``events``: SUMO's teleport/arrival/collision lists of the last step (read here when
+        not given; ``SILFleet`` reads them once for all its vehicles). A vehicle in one of them
+        ends on that step: collided, teleported (handed back to SUMO), or arrived."""
         if self.status != DRIVING:
             return ControlStep(self.status, float(self.conn.simulation.getTime()))
-        if self.vehicle_id in self.conn.simulation.getArrivedIDList():
-            return self._gone()          # (checked first: traci prints failed queries)
+        events = events or StepEvents.read(self.conn, self._collision_ends)
+        if events.status_of(self.vehicle_id, present=True):
+            return self._gone(events)    # (checked first: traci prints failed queries)
         try:
             s = self.sensor.read()
         except self._errors:
-            return self._gone()
+            return self._gone(events)
         self.steps += 1
         perception = perceive(s.ego, s.neighbours, self.params.perception)
         self._update_lane_change(s)
@@ -267,11 +354,14 @@ class SILController:
                        target_lane=lc.target if lc else s.lane_index,
                        lateral_offset_m=s.lateral_offset_m, time_s=s.time_s)
         self._set_desired_speed(s.allowed_speed_mps)
-        decision = self.policy.decide(self._policy_view(perception), ego)
+        view = self._policy_view(perception)
+        decision = self.policy.decide(view, ego)
         action, reason, note = self._lane(s, decision)
-        v_cmd = self._speed(s, decision, perception)
+        v_cmd, limit = self._speed(s, decision, perception, view)
         sil_line = str(decision.explanation)
         explanation = f"{action} ({reason}{': ' + note if note else ''}); SIL: {sil_line}"
+        if limit:
+            explanation += f"; {limit}"
         lc = self.lane_change
         return ControlStep(DRIVING, s.time_s, decision, action, reason, explanation, s.speed_mps,
                            v_cmd, s.edge_id, s.lane_index, lc.target if lc else s.lane_index,
@@ -378,35 +468,71 @@ class SILController:
             lon = self._lon_by_speed[v_d] = dataclasses.replace(base, desired_speed_mps=v_d)
         self.policy.lon = lon
 
-    def _speed(self, s: Surroundings, decision: Decision, p: Perception) -> float:
+    def _speed(self, s: Surroundings, decision: Decision, p: Perception,
+               view: Perception) -> tuple[float, str]:
+        """The speed commanded for the end of this step, m/s, and the cap or emergency that set
+        it ('' if none). The paper's PI runs at ``substep_s`` along the step on the speed it
+        commands itself (SUMO applies a commanded speed exactly), re-evaluating the decision's
+        a_x at the predicted speed, front gap and lane-end distance (the leader at constant
+        speed); the caps then hold within the vehicle's decel, or its emergencyDecel in an
+        emergency they name."""
+        lim = self.limits
+        dt = self.dt_s
         if self._last_command_mps - s.speed_mps > _RESYNC_MPS:
             # SUMO held the vehicle back (red light, right of way): restart the PID from the
             # speed it actually has instead of winding up against the junction.
             self.lon.reset(s.speed_mps)
-        a = self.lon.step(decision.accel_mps2, s.speed_mps, self.dt_s)
-        v_cmd = max(s.speed_mps + a * self.dt_s, 0.0)
+        note = ""
+        if decision.phase == BRAKE and decision.accel_mps2 < -lim.decel_mps2:
+            note = (f"emergency: the brake phase (h10) needs {-decision.accel_mps2:.1f} m/s^2 "
+                    f"> decel {lim.decel_mps2:g}")
+        self.lon.p = self._lon_emergency if note else self._lon_normal
+        ctx = getattr(decision.explanation, "accel_context", None)
+        front = bool(view.present[_FRONT_SECTOR])
+        gap = float(view.gap_m[_FRONT_SECTOR]) if front else math.inf
+        v_front = float(view.speed_mps[_FRONT_SECTOR]) if front else 0.0
+        remaining = float(view.lane_remaining_m)
+        n = self.substeps
+        h = dt / n
+        v = s.speed_mps
+        a_x = decision.accel_mps2
+        for k in range(n):
+            if k and ctx is not None:
+                a_x = self.policy.acceleration(view, v, ctx, gap if front else None, remaining)[0]
+            a = self.lon.step(a_x, v, h)
+            v = max(v + a * h, 0.0)
+            gap += (v_front - v) * h
+            remaining -= v * h
+        v_cmd = v
+        floor = max(s.speed_mps - lim.decel_mps2 * dt, 0.0)
+        floor_emergency = max(s.speed_mps - lim.emergency_decel_mps2 * dt, 0.0)
         if self.params.plugin.respect_speed_limit and v_cmd > s.allowed_speed_mps:
             # Every phase (follow-up too: the leader may be faster than our limit) stays within
-            # the limit, slowing down at most at max_decel when a lower limit comes into force.
-            v_cmd = max(s.allowed_speed_mps, s.speed_mps - self.params.longitudinal.max_decel_mps2 * self.dt_s)
-            self.lon.v_ref = min(self.lon.v_ref, v_cmd)
+            # the limit, slowing down at most at decel when a lower limit comes into force.
+            v_cmd = max(s.allowed_speed_mps, floor)
         if p.present[_FRONT_SECTOR] and self.params.plugin.keep_min_gap:
             # Standstill guard: the step never ends inside SUMO's collision distance of the
             # leader, even if the leader brakes at its emergency rate meanwhile.
-            v_front = max(float(p.speed_mps[_FRONT_SECTOR]) - _LEADER_EMERGENCY_DECEL_MPS2 * self.dt_s, 0.0)
+            v_lead = max(float(p.speed_mps[_FRONT_SECTOR]) - _LEADER_EMERGENCY_DECEL_MPS2 * dt, 0.0)
             room = float(p.gap_m[_FRONT_SECTOR]) - self.standstill_m - _STANDSTILL_MARGIN_M
-            guard = max(room / self.dt_s + v_front, 0.0)
+            guard = max(room / dt + v_lead, 0.0)
             if v_cmd > guard:
-                v_cmd = guard
-                self.lon.v_ref = min(self.lon.v_ref, guard)
+                v_cmd = max(guard, floor_emergency)
+                if v_cmd < floor - 1e-9:
+                    note = (f"emergency: standstill guard, {max(room, 0.0):.1f} m to "
+                            f"{p.vehicle_id('front') or 'the leader'}")
         here = s.here
         if here is not None and here.offset != 0:
-            p = self.params.plugin
-            room = max(here.remaining_m - p.lane_end_margin_m, 0.0)
-            cap = math.sqrt(2.0 * p.lane_end_decel_mps2 * room)
+            pp = self.params.plugin
+            cap = stop_speed_mps(here.remaining_m - pp.lane_end_margin_m, pp.lane_end_decel_mps2, dt)
             if v_cmd > cap:
-                v_cmd = max(cap, s.speed_mps - self.params.longitudinal.max_decel_mps2 * self.dt_s)
-                self.lon.v_ref = min(self.lon.v_ref, v_cmd)
+                v_cmd = max(cap, floor)
+        if v_cmd < s.speed_mps + self.lon.accel * dt - 1e-9:
+            # A cap set the speed: the PI and its jerk state continue from it.
+            self.lon.v_ref = min(self.lon.v_ref, v_cmd)
+            self.lon.accel = (v_cmd - s.speed_mps) / dt
+        if note:
+            self.emergencies += 1
         self.conn.vehicle.setSpeed(self.vehicle_id, v_cmd)
         self._last_command_mps = v_cmd
-        return v_cmd
+        return v_cmd, note

@@ -12,10 +12,12 @@ from sil_sumo.core.params import LongitudinalParams, PerceptionParams
 #: which the paper's highway rules do not cover.
 SPEED_MODE = 0b011000
 #: laneChangeMode: no lane change of SUMO's own (strategic, cooperative, speed-gain and
-#: keep-right bits 0-7 all 0); bits 8-9 = 3: a TraCI change request is carried out only when the
-#: gaps to the new leader and follower are safe by SUMO's lane-change model, without SUMO
-#: adapting the speed. SIL's rules decide; SUMO's gap check is a second guard.
-LANE_CHANGE_MODE = 0b11_0000_0000
+#: keep-right bits 0-7 all 0); bits 8-9 = 2: a TraCI change request is carried out when the
+#: gaps to the new leader and follower are safe by SUMO's lane-change model (SIL's rules
+#: decide; SUMO's gap check is a second guard). Not 3 (768): under the sublane model
+#: (``--lateral-resolution``) mode 768 blocks TraCI requests; 512 completes them under LC2013,
+#: SL2015 and continuous lane changing (DESIGN §8; ``tests/test_plugin_studies.py``).
+LANE_CHANGE_MODE = 0b10_0000_0000
 
 
 @dataclass(frozen=True)
@@ -51,6 +53,22 @@ class PluginParams:
     #: Extra range beyond radar_range_m asked from SUMO's leader/follower queries (covers the
     #: vehicle lengths the sector gaps subtract), m.
     query_margin_m: float = 20.0
+    #: The control period of the paper's thrust PI (HighD's 25 Hz): a SUMO step longer than
+    #: this is integrated in ceil(step / substep_s) sub-steps, re-evaluating the decision's
+    #: a_x along the step, and the speed reached at its end is commanded (exact for the step:
+    #: SUMO applies it), s.
+    substep_s: float = 0.04
+    #: The vehicle's limits, m/s^2: None reads them from SUMO (the vType's accel, decel,
+    #: emergencyDecel); a value overrides. Commands stay within accel/decel; emergencyDecel
+    #: only in an emergency the explanation names (the brake phase h10, a red light, the
+    #: standstill guard or a lane end needing more than decel).
+    accel_mps2: float | None = None
+    decel_mps2: float | None = None
+    emergency_decel_mps2: float | None = None
+    #: A route lane change that SUMO has not carried out after this many requests in a row
+    #: (each ``lane_change_request_s`` long) is asked for with laneChangeMode 256 (SUMO only
+    #: avoids immediate collisions) while the vehicle slows towards the lane end to find a gap.
+    route_change_retries: int = 2
 
 
 @dataclass(frozen=True)
