@@ -8,7 +8,7 @@ from sil_sumo.logic.knowledge import (
 )
 from sil_sumo.logic.prolog import parse_program
 from sil_sumo.logic.task import load_task
-from sil_sumo.core.predicates import ALL_HEADS, HEADS, PREDICATES, SAFETY_HEADS
+from sil_sumo.core.predicates import ALL_HEADS, HEADS, PREDICATES, ROAD_HEADS, SAFETY_HEADS
 
 #: Heads whose N+/N- follow from the paper's definitions over 10 free binary predicates.
 MATCHES_PAPER = ("rlc_isFatal", "llc_isFatal", "llc_isBetter", "rlc_isBetter",
@@ -16,7 +16,7 @@ MATCHES_PAPER = ("rlc_isFatal", "llc_isFatal", "llc_isBetter", "rlc_isBetter",
 
 
 def test_specs_follow_heads_order_and_use_known_predicates():
-    assert tuple(SPECS) == ALL_HEADS == HEADS + SAFETY_HEADS
+    assert tuple(SPECS) == ALL_HEADS == HEADS + SAFETY_HEADS + ROAD_HEADS
     for spec in SPECS.values():
         assert len(spec.enumerated) == 10 == len(set(spec.enumerated))
         assert set(spec.enumerated) <= set(PREDICATES)

@@ -164,14 +164,14 @@ def test_helper_heads_are_inlined(tmp_path):
 # --- issue 12: gap rules (h11/h12), lane ends (h13-h16) and the lane-end fallback -----------
 from sil_sumo.core.params import LaneEndParams  # noqa: E402
 from sil_sumo.policies.sil import DEFAULT_RULES  # noqa: E402
-from sil_sumo.core.predicates import SAFETY_HEADS  # noqa: E402
+from sil_sumo.core.predicates import OPTIONAL_HEADS  # noqa: E402
 
 LE = LaneEndParams()
 
 
 @pytest.fixture(scope="module")
 def shipped():
-    """The learned rule base with h1-h18 (rules/sil_rules.pl)."""
+    """The learned rule base with h1-h20 (rules/sil_rules.pl)."""
     return SILPolicy(RuleBase.load(DEFAULT_RULES), PP, LongitudinalParams())
 
 
@@ -185,7 +185,7 @@ def road(rows=(), v=V, left_valid=True, right_valid=True, here=math.inf, left=ma
 
 
 def test_paper_rule_base_has_no_safety_heads_and_shipped_has_all(policy, shipped):
-    assert policy.rules.missing == SAFETY_HEADS
+    assert policy.rules.missing == OPTIONAL_HEADS
     assert shipped.rules.missing == ()
 
 

@@ -62,6 +62,17 @@ class PerceptionParams:
     #: lane of its centre (a car changing lanes, or a wide truck on the line), m. 0.3 m: about
     #: the AV's lateral tracking error, so a car merely off-centre stays in one lane.
     body_overlap_m: float = 0.3
+    # --- ours (issue 23): signals and stopped vehicles ahead (``SIGNAL``/``BLOCKED``) --------
+    #: Comfortable deceleration for a signal stop, m/s^2 (below a car's decel, 4.5 in SUMO).
+    signal_decel_mps2: float = 3.0
+    #: Time and distance parts of the signal range (the stopping distance plus v * time +
+    #: margin: a red signal farther ahead does not matter yet), s and m.
+    signal_time_s: float = 2.0
+    signal_margin_m: float = 20.0
+    #: The AV stops this far before the stop line, m.
+    signal_stop_margin_m: float = 1.0
+    #: A front vehicle slower than this stands in the lane (``front_isStopped``), m/s.
+    stopped_speed_mps: float = 2.0
 
 
 @dataclass(frozen=True)

@@ -52,7 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sil_sumo.core.params import KMH, PerceptionParams
-from sil_sumo.core.predicates import DISTANCE, GAP, INDEX, LANE_END, PREDICATES, SECTORS
+from sil_sumo.core.predicates import DISTANCE, GAP, INDEX, LANE_END, PREDICATES, SECTORS, SIGNAL
 
 __all__ = [
     "Ego", "Neighbours", "Perception", "FeatureScale", "FEATURE_NAMES", "FEATURE_NAMES_WITH_SPEEDS",
@@ -74,6 +74,8 @@ _GAP0 = INDEX[GAP[0]]
 assert all(INDEX[g] == _GAP0 + i for i, g in enumerate(
     ("backRightGap_isSafe", "frontRightGap_isSafe", "backLeftGap_isSafe", "frontLeftGap_isSafe")))
 _LANE_END, _LEFT_END, _RIGHT_END = (INDEX[n] for n in LANE_END)
+_SIG_RED, _SIG_YELLOW, _SIG_STOPPABLE = (INDEX[n] for n in SIGNAL)
+_FRONT_STOPPED = INDEX["front_isStopped"]
 _BACK_GAP, _BACK_TTC = INDEX["backGap_isSafe"], INDEX["backTtc_isShort"]
 # The vectorised assembly below relies on the canonical layout of predicates.py.
 assert all(INDEX[f"{s}_isBusy"] == _BUSY0 + i for i, s in enumerate(SECTORS))
@@ -163,6 +165,10 @@ class Ego:
     lane_remaining_m: float = float("inf")
     left_remaining_m: float = float("inf")
     right_remaining_m: float = float("inf")
+    #: The next signal on the AV's route (ours, issue 23): distance from the front bumper to its
+    #: stop line, m (+inf: none), and its state: 'r' red (or red-yellow), 'y' yellow, 'g' go.
+    signal_distance_m: float = float("inf")
+    signal_state: str = ""
 
 
 @dataclass(frozen=True)
@@ -265,6 +271,9 @@ class Perception:
     ids: tuple[str, ...] = field(default=())
     #: Remaining length of the AV's lane ahead of its front bumper, m (+inf: it does not end).
     lane_remaining_m: float = float("inf")
+    #: The next signal's stop line ahead of the front bumper, m (+inf: none), and its state.
+    signal_distance_m: float = float("inf")
+    signal_state: str = ""
 
     def __getitem__(self, name: str) -> bool:
         """The value of one predicate by name, e.g. ``p["front_isBusy"]``."""
@@ -341,10 +350,26 @@ def _empty_perception(ego: Ego, params: PerceptionParams, ids: tuple[str, ...]) 
     pred[_GAP0:_GAP0 + 4] = True
     pred[_BACK_GAP] = True
     _lane_end(pred, ego, params)
+    _signal(pred, ego, params)
     nan = np.full(_N_SECT, np.nan)
     return Perception(pred, np.zeros(_N_SECT, dtype=bool), np.full(_N_SECT, -1, dtype=np.intp),
                       np.full(_N_SECT, float(params.empty_distance_m)), nan, nan.copy(), nan.copy(),
-                      np.zeros(_N_SECT), float(ego.speed_mps), ids, float(ego.lane_remaining_m))
+                      np.zeros(_N_SECT), float(ego.speed_mps), ids, float(ego.lane_remaining_m),
+                      float(ego.signal_distance_m), ego.signal_state)
+
+
+def _signal(pred: np.ndarray, ego: Ego, params: PerceptionParams) -> None:
+    """Set the signal predicates (``sil_sumo.core.predicates.SIGNAL``) in ``pred``."""
+    d = ego.signal_distance_m
+    if d == float("inf") or not ego.signal_state:
+        return
+    v = ego.speed_mps
+    b = params.signal_decel_mps2
+    stop = v * v / (2.0 * b)
+    near = d <= stop + v * params.signal_time_s + params.signal_margin_m
+    pred[_SIG_RED] = near and ego.signal_state == "r"
+    pred[_SIG_YELLOW] = near and ego.signal_state == "y"
+    pred[_SIG_STOPPABLE] = stop <= d - params.signal_stop_margin_m
 
 
 def _lane_end(pred: np.ndarray, ego: Ego, params: PerceptionParams) -> None:
@@ -442,8 +467,11 @@ def perceive(ego: Ego, nb: Neighbours, params: PerceptionParams = _DEFAULT_PARAM
         pred[_BACK_GAP] = True
     _gaps(pred, nb, gap, ego, valid, params)
     _lane_end(pred, ego, params)
+    _signal(pred, ego, params)
+    pred[_FRONT_STOPPED] = bool(present[0]) and float(got[3][0]) < params.stopped_speed_mps
     return Perception(pred, present, index, gap_s, got[1], got[2], got[3], dv,
-                      float(ego.speed_mps), nb.ids, float(ego.lane_remaining_m))
+                      float(ego.speed_mps), nb.ids, float(ego.lane_remaining_m),
+                      float(ego.signal_distance_m), ego.signal_state)
 
 
 def front_to_centre(xy: np.ndarray, heading_deg: np.ndarray | float,

@@ -37,9 +37,19 @@ BACK_GAP: tuple[str, ...] = ("backGap_isSafe", "backTtc_isShort")
 #: from the AV's front bumper; a lane that continues to the end of the road never 'ends').
 LANE_END: tuple[str, ...] = ("lane_isEnding", "leftLane_isEnding", "rightLane_isEnding")
 
+#: Ours (issue 23, SUMO studies with traffic lights): the next signal on the AV's route is red
+#: (or red-yellow) / yellow and its stop line is within the signal range
+#: v * signal_time_s + v^2 / (2 signal_decel_mps2) + signal_margin_m ahead of the front
+#: bumper; ``signalDist_isStoppable``: the AV can stop signal_stop_margin_m before that line
+#: braking at signal_decel_mps2 (v^2 / (2 b) <= D - margin). False without a signal ahead.
+SIGNAL: tuple[str, ...] = ("signal_isRed", "signal_isYellow", "signalDist_isStoppable")
+#: Ours (issue 23): the vehicle in the front sector stands or crawls (slower than
+#: stopped_speed_mps): a vehicle stopped in the lane, a queue, a breakdown.
+BLOCKED: tuple[str, ...] = ("front_isStopped",)
+
 #: Every base predicate, in the order of the perception predicate vector (the paper's A1
 #: predicates first, at their historical positions, then ours).
-PREDICATES: tuple[str, ...] = BUSY + VALID + VELOCITY + DISTANCE + GAP + BACK_GAP + LANE_END
+PREDICATES: tuple[str, ...] = BUSY + VALID + VELOCITY + DISTANCE + GAP + BACK_GAP + LANE_END + SIGNAL + BLOCKED
 
 #: Position of each predicate in the perception predicate vector.
 INDEX: dict[str, int] = {name: i for i, name in enumerate(PREDICATES)}
@@ -65,5 +75,15 @@ SAFETY_HEADS: tuple[str, ...] = (
     "lkGap_isRisky", "lc_isTooLate",
 )
 
-#: Every rule head of a SIL rule base, h1-h18.
-ALL_HEADS: tuple[str, ...] = HEADS + SAFETY_HEADS
+#: Ours (issue 23), h19-h20, learned the same way: stop for the next signal (h19: red, or
+#: yellow while the AV can still stop comfortably); a right lane change is better when the
+#: vehicle ahead stands in the lane, the right side is free and no red signal explains the
+#: standstill (h20: passing a stopped vehicle on either side; a moving leader is still passed
+#: on the left only, h6/h7).
+ROAD_HEADS: tuple[str, ...] = ("signal_isStop", "rlcBlocked_isBetter")
+
+#: The optional heads (a rule base without one still runs: it never holds), h11-h20.
+OPTIONAL_HEADS: tuple[str, ...] = SAFETY_HEADS + ROAD_HEADS
+
+#: Every rule head of a SIL rule base, h1-h20.
+ALL_HEADS: tuple[str, ...] = HEADS + SAFETY_HEADS + ROAD_HEADS

@@ -28,7 +28,8 @@ from pathlib import Path
 from typing import Callable, Iterable, Mapping
 
 from sil_sumo.core.predicates import (
-    ALL_HEADS, BUSY, DISTANCE, GAP, HEADS, LANE_END, PREDICATES, SECTORS, VALID, VELOCITY_CLASSES,
+    ALL_HEADS, BLOCKED, BUSY, DISTANCE, GAP, HEADS, LANE_END, PREDICATES, SECTORS, SIGNAL, VALID,
+    VELOCITY_CLASSES,
 )
 
 Scenario = Mapping[str, bool]
@@ -153,6 +154,21 @@ def lk_gap_is_risky(s: Scenario) -> bool:
     return not s["backGap_isSafe"]
 
 
+def signal_is_stop(s: Scenario) -> bool:
+    """Stop for the signal (ours, issue 23): the next signal is red within the signal range,
+    or yellow while the AV can still stop before the line at a comfortable deceleration (a
+    driver who cannot passes on yellow, as the traffic rules allow)."""
+    return s["signal_isRed"] or (s["signal_isYellow"] and s["signalDist_isStoppable"])
+
+
+def rlc_blocked_is_better(s: Scenario) -> bool:
+    """Passing a stopped vehicle on the right (ours, issue 23): the vehicle ahead stands in the
+    lane, the right side (alongside and ahead) is free, and no red signal explains the
+    standstill (a queue at a light is not overtaken)."""
+    return s["front_isStopped"] and not s["right_isBusy"] and not s["frontRight_isBusy"] \
+        and not s["signal_isRed"]
+
+
 @dataclass(frozen=True)
 class DatasetSpec:
     """One induction dataset: head, the ten enumerated predicates, the expert labelling."""
@@ -268,6 +284,17 @@ _SPECS: tuple[DatasetSpec, ...] = (
                  "backDist_isSafe", "right_isBusy", "left_isBusy", "backRightGap_isSafe",
                  "backLeftGap_isSafe", "front_isBusy"),
                 lc_is_too_late, 0, 0, 0, "h18", "-"),
+    # Ours (issue 23): signals and stopped vehicles in SUMO studies.
+    DatasetSpec("signal_isStop", "Signal", "Stop",
+                ("signal_isRed", "signal_isYellow", "signalDist_isStoppable", "front_isBusy",
+                 "frontDist_isSafe", "frontVel_isLower", "lane_isEnding", "back_isBusy",
+                 "front_isStopped", "left_isBusy"),
+                signal_is_stop, 0, 0, 0, "h19", "-"),
+    DatasetSpec("rlcBlocked_isBetter", "Efficient Lane Changing (blocked lane)", "RLC",
+                ("front_isStopped", "right_isBusy", "frontRight_isBusy", "signal_isRed",
+                 "front_isBusy", "left_isBusy", "frontLeft_isBusy", "backRight_isBusy",
+                 "signal_isYellow", "frontVel_isLower"),
+                rlc_blocked_is_better, 0, 0, 0, "h20", "-"),
 )
 
 #: Dataset specification per head, in ALL_HEADS order (the paper's h1-h10, then ours).
@@ -294,7 +321,7 @@ def _complete(assigned: dict[str, bool], enumerated: frozenset[str]) -> dict[str
     for d in DISTANCE + GAP + ("backGap_isSafe",):
         s.setdefault(d, True)
     s.setdefault("backTtc_isShort", False)
-    for e in LANE_END:
+    for e in LANE_END + SIGNAL + BLOCKED:
         s.setdefault(e, False)
     return s
 
@@ -313,6 +340,10 @@ def is_consistent(s: Scenario) -> bool:
         if not s[d] and not s[f"{sector}_isBusy"]:
             return False
     if s["backTtc_isShort"] and s["backGap_isSafe"]:   # a follower that short is never safe
+        return False
+    if s["signal_isRed"] and s["signal_isYellow"]:     # one signal, one state
+        return False
+    if s["front_isStopped"] and not s["front_isBusy"]:
         return False
     # An invalid side is never seen: its gaps are safe and it never 'ends'.
     for side, gaps in (("right", ("backRightGap_isSafe", "frontRightGap_isSafe")),
@@ -353,6 +384,11 @@ def _random_fill(assigned: dict[str, bool], enumerated: frozenset[str],
     s.setdefault("lane_isEnding", rng.random() < 0.2)
     for side in ("left", "right"):
         s.setdefault(f"{side}Lane_isEnding", s[f"{side}_isValid"] and rng.random() < 0.2)
+    red = rng.random() < 0.2
+    s.setdefault("signal_isRed", red)
+    s.setdefault("signal_isYellow", not s["signal_isRed"] and rng.random() < 0.1)
+    s.setdefault("signalDist_isStoppable", rng.random() < 0.5)
+    s.setdefault("front_isStopped", s["front_isBusy"] and rng.random() < 0.2)
     return s
 
 
@@ -397,6 +433,12 @@ def _derived(name: str) -> tuple[str, str] | None:
         return name[: -len("_isSafe")] + "_isUnsafe", name
     if name.endswith("_isEnding"):
         return name[: -len("_isEnding")] + "_isContinuing", name
+    if name.startswith("signal_is"):
+        return "signal_isNot" + name[len("signal_is"):], name
+    if name == "signalDist_isStoppable":
+        return "signalDist_isTooShort", name
+    if name.endswith("_isStopped"):
+        return name[: -len("_isStopped")] + "_isMoving", name
     return None
 
 

@@ -52,7 +52,7 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.params import LaneEndParams, problems
 from sil_sumo.core.perception import Perception, perceive
 from sil_sumo.core.predicates import SECTORS
-from sil_sumo.plugin.params import LANE_CHANGE_MODE, SPEED_MODE, ControllerParams
+from sil_sumo.plugin.params import FORCED_LANE_CHANGE_MODE, LANE_CHANGE_MODE, SPEED_MODE, ControllerParams
 from sil_sumo.plugin.sensing import Sensor, Surroundings
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase, SILPolicy
 from sil_sumo.sim.controllers import LongitudinalController
@@ -392,7 +392,8 @@ class SILController:
         if lc is None:
             return
         if s.edge_id != lc.edge_id:
-            self.lane_change = None          # another edge: its indices are other lanes
+            self._end_change(lc)             # another edge: its indices are other lanes
+            self._route_misses = 0
             self._withdraw(s.lane_index)
             return
         # Settled: centred in the lane, or (sublane model) no longer moving sideways.
@@ -401,16 +402,27 @@ class SILController:
         lc.last_offset_m = s.lateral_offset_m
         if s.lane_index == lc.target and settled:
             self.lane_changes += 1
-            self.lane_change = None
+            self._route_misses = 0
+            self._end_change(lc)
             return
         if s.lane_index != lc.origin or abs(s.lateral_offset_m - lc.start_offset_m) > 0.05:
             lc.started = True
         waited = s.time_s - lc.start_s
         limit = self.params.plugin.lane_change_request_s
         if waited >= (3.0 * limit if lc.started else limit) - 1e-9:
+            # Not carried out: SIL's own choice is given up (decided anew next step); a route
+            # change counts as a miss (``route_change_retries``: then asked with mode 256).
             self.expired += 1
-            self.lane_change = None
+            if lc.reason == "route" and not lc.started:
+                self._route_misses += 1
+            self._end_change(lc)
             self._withdraw(s.lane_index)
+
+    def _end_change(self, lc: LaneChange) -> None:
+        """Forget the held change; a forced one gives SUMO back the plug-in's lane-change mode."""
+        self.lane_change = None
+        if lc.forced:
+            self.conn.vehicle.setLaneChangeMode(self.vehicle_id, LANE_CHANGE_MODE)
 
     def _lane(self, s: Surroundings, decision: Decision) -> tuple[str, str, str]:
         """Hold / abort / route / SIL: which lane action to execute, why, and a note."""
@@ -420,11 +432,12 @@ class SILController:
             # begun, is completed by SUMO); route changes stay pending (see the module doc).
             if decision.abort and s.lane_index == lc.origin and lc.reason != "route" and not lc.started:
                 self.aborts += 1
-                self.lane_change = None
+                self._end_change(lc)
                 self._withdraw(lc.origin)
                 return LK, "abort", f"back to lane {lc.origin}, the change to lane {lc.target} became fatal"
             return _ACTION[1 if lc.target > lc.origin else -1], "hold", \
-                f"lane change {lc.origin}->{lc.target} begun at t={lc.start_s:g} s"
+                f"lane change {lc.origin}->{lc.target} begun at t={lc.start_s:g} s" + \
+                (" (forced: mode 256 after unexecuted requests)" if lc.forced else "")
         if s.internal or not s.lanes:
             return LK, "internal", "junction lane"
         here = s.here
@@ -451,9 +464,14 @@ class SILController:
         return LK, "sil", ""
 
     def _begin(self, s: Surroundings, direction: int, reason: str) -> None:
+        forced = reason == "route" and self._route_misses >= self.params.plugin.route_change_retries
         self.lane_change = LaneChange(s.edge_id, s.lane_index, s.lane_index + direction, s.time_s,
                                       reason, last_offset_m=s.lateral_offset_m,
-                                      start_offset_m=s.lateral_offset_m)
+                                      start_offset_m=s.lateral_offset_m, forced=forced)
+        if forced:
+            # SUMO did not find the gap safe for several requests: let it change as soon as no
+            # immediate collision follows (mode 256), as its own strategic changes do at a lane end.
+            self.conn.vehicle.setLaneChangeMode(self.vehicle_id, FORCED_LANE_CHANGE_MODE)
         self._request(s.lane_index + direction)
 
     # --- longitudinal -----------------------------------------------------------------------
@@ -491,18 +509,18 @@ class SILController:
         front = bool(view.present[_FRONT_SECTOR])
         gap = float(view.gap_m[_FRONT_SECTOR]) if front else math.inf
         v_front = float(view.speed_mps[_FRONT_SECTOR]) if front else 0.0
-        remaining = float(view.lane_remaining_m)
+        travelled = 0.0
         n = self.substeps
         h = dt / n
         v = s.speed_mps
         a_x = decision.accel_mps2
         for k in range(n):
             if k and ctx is not None:
-                a_x = self.policy.acceleration(view, v, ctx, gap if front else None, remaining)[0]
+                a_x = self.policy.acceleration(view, v, ctx, gap if front else None, travelled)[0]
             a = self.lon.step(a_x, v, h)
             v = max(v + a * h, 0.0)
             gap += (v_front - v) * h
-            remaining -= v * h
+            travelled += v * h
         v_cmd = v
         floor = max(s.speed_mps - lim.decel_mps2 * dt, 0.0)
         floor_emergency = max(s.speed_mps - lim.emergency_decel_mps2 * dt, 0.0)
@@ -527,6 +545,18 @@ class SILController:
             cap = stop_speed_mps(here.remaining_m - pp.lane_end_margin_m, pp.lane_end_decel_mps2, dt)
             if v_cmd > cap:
                 v_cmd = max(cap, floor)
+        if ctx is not None and ctx.signal_stop:
+            # Signal stop (h19): end the step where a stop at the line is still possible at the
+            # comfortable signal decel (at most the vehicle's decel); a red light needing more
+            # is an emergency (emergencyDecel), named.
+            pp = self.params.perception
+            room = view.signal_distance_m - pp.signal_stop_margin_m
+            cap = stop_speed_mps(room, min(pp.signal_decel_mps2, lim.decel_mps2), dt)
+            if v_cmd > cap:
+                red = view.signal_state == "r"
+                v_cmd = max(cap, floor_emergency if red else floor)
+                if red and v_cmd < floor - 1e-9:
+                    note = f"emergency: signal red in {view.signal_distance_m:.0f} m (h19)"
         if v_cmd < s.speed_mps + self.lon.accel * dt - 1e-9:
             # A cap set the speed: the PI and its jerk state continue from it.
             self.lon.v_ref = min(self.lon.v_ref, v_cmd)

@@ -25,6 +25,8 @@ from sil_sumo.plugin.params import ControllerParams
 
 __all__ = ["LaneInfo", "Surroundings", "Sensor"]
 
+#: SUMO's link state characters -> the perception's signal states ('r' stop, 'y' yellow).
+_SIGNAL_STATE = {"r": "r", "R": "r", "u": "r", "y": "y", "Y": "y"}
 #: getNeighbors mode bits: bit 0 = right (1) / left (0), bit 1 = leaders (1) / followers (0).
 _LEFT_FOLLOWERS, _RIGHT_FOLLOWERS, _LEFT_LEADERS, _RIGHT_LEADERS = 0b00, 0b01, 0b10, 0b11
 
@@ -209,6 +211,14 @@ class Sensor:
             return math.inf
         return max(lanes[index].remaining_m, 0.0)
 
+    def next_signal(self) -> tuple[float, str]:
+        """The next traffic light on the route (``vehicle.getNextTLS``): distance from the front
+        bumper to its stop line, m, and its state for this vehicle's link: 'r' red or
+        red-yellow, 'y' yellow, 'g' go (green, off); (+inf, '') without one."""
+        for _tls, _index, dist, state in self.conn.vehicle.getNextTLS(self.vid)[:1]:
+            return float(dist), _SIGNAL_STATE.get(str(state), "g")
+        return math.inf, ""
+
     def read(self) -> Surroundings:
         """Everything the controller needs this step (raises TraCIException if the vehicle is gone)."""
         conn, vid, pp = self.conn, self.vid, self.params
@@ -232,10 +242,12 @@ class Sensor:
         allowed = float(v.getAllowedSpeed(vid))
         if not internal and self.params.plugin.respect_speed_limit:
             allowed = min(allowed, self.speed_ahead_mps(lane_id, pos))
+        sig_d, sig_state = self.next_signal()
         ego = Ego(speed, self.length_m, self.width_m, left_valid=left_ok, right_valid=right_ok,
                   lane_remaining_m=self.lane_end_m(lanes, index),
                   left_remaining_m=self.lane_end_m(lanes, index + 1),
-                  right_remaining_m=self.lane_end_m(lanes, index - 1))
+                  right_remaining_m=self.lane_end_m(lanes, index - 1),
+                  signal_distance_m=sig_d, signal_state=sig_state)
         rng = pp.perception.radar_range_m + pp.plugin.query_margin_m
         side_rng = max(pp.perception.radar_range_m, pp.perception.gap_range_m) + pp.plugin.query_margin_m
         ids: list[str] = []

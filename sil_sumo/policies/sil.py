@@ -61,7 +61,7 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.paths import default_rules
 from sil_sumo.core.params import AbortParams, LaneEndParams, LongitudinalParams, PerceptionParams
 from sil_sumo.core.perception import Perception
-from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, SAFETY_HEADS, SECTORS
+from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, OPTIONAL_HEADS, SECTORS
 from sil_sumo.logic.prolog import Literal
 from sil_sumo.policies.longitudinal import phase_acceleration
 from sil_sumo.logic.prolog import Program, parse_program
@@ -147,14 +147,14 @@ def _compile_all(dnfs: Sequence[DNF]) -> Callable[[Sequence[bool]], tuple[bool, 
 
 
 class RuleBase:
-    """The heads of a SIL rule file, compiled: the paper's ten are required; our h11-h18
-    (``SAFETY_HEADS``) are optional, a missing one is never true (``missing`` lists them), so
+    """The heads of a SIL rule file, compiled: the paper's ten are required; our h11-h20
+    (``OPTIONAL_HEADS``) are optional, a missing one is never true (``missing`` lists them), so
     a paper-only rule base still runs as the paper's SIL."""
 
     def __init__(self, rules: dict[str, CompiledRule], path: Path) -> None:
         self.rules = rules
         self.path = path
-        self.missing = tuple(h for h in SAFETY_HEADS if not rules[h].dnf and rules[h].line < 0)
+        self.missing = tuple(h for h in OPTIONAL_HEADS if not rules[h].dnf and rules[h].line < 0)
         self._all = _compile_all([rules[h].dnf for h in ALL_HEADS])
 
     @classmethod
@@ -184,7 +184,7 @@ class RuleBase:
         if missing:
             raise RuleFileError(f"{path}: no rule for head(s) {', '.join(missing)} "
                                 f"(a SIL rule base defines all of {', '.join(HEADS)})")
-        for h in SAFETY_HEADS:
+        for h in OPTIONAL_HEADS:
             dnfs.setdefault(h, ((), -1))
         rules = {h: CompiledRule(h, dnfs[h][0], dnfs[h][1], str(path), _compile(dnfs[h][0])) for h in ALL_HEADS}
         return cls(rules, path)
@@ -258,6 +258,8 @@ class AccelContext:
     phase: str
     rear_threat: bool
     merge_sector: int
+    #: h19 holds: stop at the next signal's line (``SILPolicy.acceleration``).
+    signal_stop: bool = False
 
 
 class SILPolicy(Policy):
@@ -302,12 +304,12 @@ class SILPolicy(Policy):
         return -((v - v_tv) ** 2) / (2.0 * room)
 
     def acceleration(self, perception: Perception, speed_mps: float, ctx: "AccelContext",
-                     front_gap_m: float | None = None,
-                     lane_remaining_m: float | None = None) -> tuple[float, str]:
+                     front_gap_m: float | None = None, travelled_m: float = 0.0) -> tuple[float, str]:
         """a_x, m/s^2, of the decided phase and fallbacks (module docstring) at speed
-        ``speed_mps`` and, when given, another front gap / lane-end distance (m) than the
-        perception's: a controller that integrates a long step in sub-steps re-evaluates the
-        same decision along the step. Returns (a_x, the fallback that capped it or '')."""
+        ``speed_mps`` and, when given, another front gap (m) than the perception's and
+        ``travelled_m`` nearer to the lane end and signal: a controller that integrates a long
+        step in sub-steps re-evaluates the same decision along the step. Returns (a_x, the
+        fallback that capped it or '')."""
         gap = float(perception.gap_m[FRONT]) if front_gap_m is None else front_gap_m
         a_x = phase_acceleration(ctx.phase, speed_mps, float(perception.speed_mps[FRONT]), gap, self.lon)
         limit = ""
@@ -316,7 +318,7 @@ class SILPolicy(Policy):
             a_esc = self._escape_acceleration(perception, speed_mps, gap)
             if a_esc > a_x:
                 a_x, limit = a_esc, "follower behind: no braking the leader does not need"
-        remaining = perception.lane_remaining_m if lane_remaining_m is None else lane_remaining_m
+        remaining = perception.lane_remaining_m - travelled_m
         if remaining != math.inf:
             # Lane-end fallback (module docstring): never faster than a stop before the end allows.
             le = self.lane_end
@@ -331,6 +333,15 @@ class SILPolicy(Policy):
             a_merge = (max(v_behind, 0.0) - speed_mps) / self.lon.dt_s
             if a_merge < a_x:
                 a_x, limit = a_merge, f"merge behind {perception.vehicle_id(SECTORS[k]) or SECTORS[k]}"
+        if ctx.signal_stop:
+            # Signal stop (h19): the stopping profile v_stop = sqrt(2 b (D - m)) to the line.
+            pp = self.pp
+            d = perception.signal_distance_m - travelled_m
+            v_stop = math.sqrt(2.0 * pp.signal_decel_mps2 * max(d - pp.signal_stop_margin_m, 0.0))
+            a_sig = (v_stop - speed_mps) / self.lon.dt_s
+            if a_sig < a_x:
+                state = {"r": "red", "y": "yellow"}.get(perception.signal_state, perception.signal_state)
+                a_x, limit = a_sig, f"stop: signal {state} in {perception.signal_distance_m:.0f} m (h19)"
         return a_x, limit
 
     def decide(self, perception: Perception, ego: EgoState) -> Decision:
@@ -338,7 +349,7 @@ class SILPolicy(Policy):
         truth = self.rules.evaluate(p.tolist())
         (rlc_fatal, llc_fatal, rlc_risky, llc_risky, lk_risky, llc_better, rlc_better,
          catch_up, follow_up, brake, rlc_gap, llc_gap, rlc_end, llc_end, llc_must, rlc_must,
-         lk_gap, too_late) = truth
+         lk_gap, too_late, signal_stop, rlc_blocked) = truth
         removed: dict[str, tuple[str, str]] = {}
         if rlc_fatal:
             removed[RLC] = ("rlc_isFatal", "fatal")
@@ -373,6 +384,8 @@ class SILPolicy(Policy):
                 chosen, winner, reason = LLC, "llc_isBetter", reason or "efficient"
             elif RLC in pool and rlc_better:
                 chosen, winner, reason = RLC, "rlc_isBetter", reason or "efficient"
+            elif RLC in pool and rlc_blocked:
+                chosen, winner, reason = RLC, "rlcBlocked_isBetter", reason or "efficient"
             else:
                 winner = None
                 chosen = LK if LK in pool else (LLC if LLC in pool else RLC)
@@ -408,7 +421,7 @@ class SILPolicy(Policy):
             side, ahead = _MERGE_BEHIND[mandatory]
             merge_sector = side if perception.present[side] else (ahead if perception.present[ahead] else -1)
         ctx = AccelContext(phase, bool(lk_risky or lk_gap or too_late or self._tailgated(perception)),
-                           merge_sector)
+                           merge_sector, bool(signal_stop))
         a_x, limit = self.acceleration(perception, ego.speed_mps, ctx)
         expl = Explanation(chosen=chosen, reason=reason, winner_rule=winner, removed=removed,
                            truth=truth, phase=phase, phase_rule=phase_rule, predicates=p,
