@@ -23,6 +23,8 @@ from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.plugin.attach import drive
 from sil_sumo.plugin.controller import ControlStep
+from sil_sumo.plugin.fleet import FleetSelection, SILFleet
+from sil_sumo.plugin.sumo_log import LOG_OPTIONS, read_message_log
 from sil_sumo.policies.sil import RuleBase
 from sil_sumo.sim.session import import_libsumo
 
@@ -37,7 +39,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "changes through SUMO) until it arrives or --until; write its "
                                    "metrics and per-step explanations.")
     p.add_argument("--sumocfg", type=Path, required=True, help="the study's .sumocfg")
-    p.add_argument("--vehicle", required=True, help="id of the vehicle SIL drives")
+    p.add_argument("--vehicle", default=None, help="id of the vehicle SIL drives")
+    p.add_argument("--vtype", action="append", default=None,
+                   help="SIL drives every vehicle of this vType (repeatable; with --fraction: that share of them)")
+    p.add_argument("--fraction", type=float, default=None,
+                   help="SIL drives this share of the departing vehicles (0-1, chosen by --seed)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the --fraction choice (default 0)")
     p.add_argument("--gui", action="store_true", help="run sumo-gui (through traci)")
     p.add_argument("--traci", action="store_true", help="run the sumo binary through traci instead of libsumo")
     p.add_argument("--until", type=float, default=None, help="stop at this simulation time, s")
@@ -46,21 +53,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_attach)
 
 
-def _start(sumocfg: Path, gui: bool, use_traci: bool) -> Any:
+def _start(sumocfg: Path, gui: bool, use_traci: bool, log: Path | None = None) -> Any:
     """The running study's connection; SUMO's own load errors (printed on fd 2) are captured
     and reported in one line."""
     with tempfile.TemporaryFile(mode="w+b") as err:
         saved = os.dup(2)
         os.dup2(err.fileno(), 2)
         try:
-            return _start_quiet(sumocfg, gui, use_traci, err)
+            return _start_quiet(sumocfg, gui, use_traci, err, log)
         finally:
             os.dup2(saved, 2)
             os.close(saved)
 
 
-def _start_quiet(sumocfg: Path, gui: bool, use_traci: bool, err: Any) -> Any:
-    args = ["-c", str(sumocfg), *QUIET_OPTIONS]
+def _start_quiet(sumocfg: Path, gui: bool, use_traci: bool, err: Any, log: Path | None = None) -> Any:
+    args = ["-c", str(sumocfg), *QUIET_OPTIONS, *(LOG_OPTIONS(log) if log is not None else [])]
     if gui and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise SilSumoError("--gui needs a display (DISPLAY is not set); run without --gui or under xvfb-run")
     try:
@@ -94,14 +101,20 @@ def cmd_attach(args: argparse.Namespace) -> int:
     cfg: Path = args.sumocfg
     if not cfg.is_file():
         raise SilSumoError(f"{cfg}: no such .sumocfg")
+    fleet = args.vtype is not None or args.fraction is not None
+    if not fleet and args.vehicle is None:
+        raise SilSumoError("attach: give --vehicle ID, or --vtype / --fraction for a fleet")
+    if args.fraction is not None and not 0.0 <= args.fraction <= 1.0:
+        raise SilSumoError(f"attach: --fraction {args.fraction:g} is not within [0, 1]")
     rules = RuleBase.load(args.rules) if args.rules is not None else None
     out: Path = args.out
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "explanations.jsonl"
     tmp_log = log_path.with_name(log_path.name + ".tmp")
+    messages = out / "sumo_messages.log"
     try:
-        conn = _start(cfg, args.gui, args.traci)
+        conn = _start(cfg, args.gui, args.traci, messages)
     except BaseException:
         if created and not any(out.iterdir()):
             out.rmdir()
@@ -112,7 +125,13 @@ def cmd_attach(args: argparse.Namespace) -> int:
                 log.write(json.dumps(step.as_dict(), ensure_ascii=False) + "\n")
 
             try:
-                res = drive(conn, args.vehicle, until_s=args.until, rules=rules, on_step=on_step)
+                if fleet:
+                    sel = FleetSelection(frozenset(args.vtype or ()),
+                                         1.0 if args.fraction is None else args.fraction, args.seed,
+                                         frozenset([args.vehicle] if args.vehicle else []))
+                    res = _drive_fleet(conn, sel, args.until, rules, on_step)
+                else:
+                    res = drive(conn, args.vehicle, until_s=args.until, rules=rules, on_step=on_step)
             except SilSumoError as exc:
                 raise SilSumoError(f"{cfg}: {exc}") from None
     except BaseException:
@@ -126,9 +145,43 @@ def cmd_attach(args: argparse.Namespace) -> int:
         except Exception:  # noqa: BLE001 - already closed by SUMO
             pass
     tmp_log.replace(log_path)
-    metrics = {"sumocfg": str(cfg), **res.as_dict()}
+    counts = read_message_log(messages)
+    if fleet:
+        metrics = {"sumocfg": str(cfg), "vehicles": {vid: {**r, **counts.of(vid)} for vid, r in res.items()}}
+        _write_atomic(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+        ends: dict[str, int] = {}
+        for r in res.values():
+            ends[r["end_reason"]] = ends.get(r["end_reason"], 0) + 1
+        print(f"{len(res)} SIL vehicles: " + ", ".join(f"{n} {k}" for k, n in sorted(ends.items())) +
+              f" -> {out}", file=sys.stdout)
+        return 0
+    metrics = {"sumocfg": str(cfg), **res.as_dict(), **counts.of(args.vehicle)}
     _write_atomic(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     print(f"{args.vehicle}: {res.end_reason} after {res.time_s:.1f} s, {res.distance_m / 1000:.2f} km, "
           f"{res.mean_speed_mps * 3.6:.1f} km/h, {res.lane_changes} lane changes, "
           f"{len(res.collisions)} SUMO collisions, {len(res.overlaps)} overlaps -> {out}", file=sys.stdout)
     return 0
+
+
+def _drive_fleet(conn: Any, sel: FleetSelection, until_s: float | None, rules: Any,
+                 on_step: Any) -> dict[str, dict[str, Any]]:
+    """Run the study with ``SILFleet`` driving ``sel`` until ``until_s`` or its end; per vehicle
+    its end reason, time and counters."""
+    fleet = SILFleet(conn, sel, rules=rules)
+    sim = conn.simulation
+    start: dict[str, float] = {}
+    while sim.getMinExpectedNumber() > 0 and (until_s is None or sim.getTime() < until_s - 1e-9):
+        conn.simulationStep()
+        for st in fleet.step():
+            start.setdefault(st.vehicle_id, st.time_s)
+            on_step(st)
+    out: dict[str, dict[str, Any]] = {}
+    for vid, ctl in {**fleet.retired, **fleet.controllers}.items():
+        last = fleet.finished.get(vid)
+        out[vid] = {"end_reason": last.status if last else "until",
+                    "depart_time_s": start.get(vid), "end_time_s": last.time_s if last else float(sim.getTime()),
+                    "steps": ctl.steps, "lane_changes": ctl.lane_changes,
+                    "aborted_lane_changes": ctl.aborts, "expired_lane_requests": ctl.expired,
+                    "route_lane_requests": ctl.route_changes, "emergencies": ctl.emergencies}
+    fleet.release()
+    return out

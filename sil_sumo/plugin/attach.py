@@ -42,6 +42,8 @@ class AttachResult:
     route_lane_requests: int = 0  #: lane changes begun because the route needed them
     aborted_lane_changes: int = 0
     expired_lane_requests: int = 0
+    #: Steps SIL braked beyond the vType's decel, each an emergency its explanation names.
+    emergencies: int = 0
     min_gap_m: float = math.inf   #: smallest bumper gap to the front vehicle
     min_ttc_s: float = math.inf
     collisions: list[dict[str, Any]] = field(default_factory=list)   #: SUMO's list, this vehicle
@@ -187,5 +189,6 @@ def drive(conn: Any, vehicle_id: str, until_s: float | None = None, rules: Any =
     res.route_lane_requests = ctl.route_changes
     res.aborted_lane_changes = ctl.aborts
     res.expired_lane_requests = ctl.expired
+    res.emergencies = ctl.emergencies
     ctl.release()
     return res

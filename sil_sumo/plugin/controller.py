@@ -214,6 +214,9 @@ class ControlStep:
     lane_index: int = -1
     target_lane: int = -1
     perception: Perception | None = field(default=None, repr=False)
+    vehicle_id: str = ""
+    #: The speed SUMO allows the vehicle here (lane limit x speedFactor, links ahead), m/s.
+    allowed_speed_mps: float = math.nan
 
     @property
     def terminal(self) -> bool:
@@ -222,6 +225,8 @@ class ControlStep:
     def as_dict(self) -> dict[str, Any]:
         """A JSON-safe record (for JSONL logs)."""
         d: dict[str, Any] = {"t": round(self.time_s, 3), "status": self.status}
+        if self.vehicle_id:
+            d["vehicle"] = self.vehicle_id
         if self.terminal:
             return d
         d.update(lane_action=self.lane_action, reason=self.reason, edge=self.edge_id,
@@ -316,7 +321,7 @@ class SILController:
         self.status = events.status_of(self.vehicle_id, present=False) or LEFT
         if self.status == TELEPORTED:
             self.release()
-        return ControlStep(self.status, events.time_s)
+        return ControlStep(self.status, events.time_s, vehicle_id=self.vehicle_id)
 
     def release(self) -> None:
         """Hand the vehicle back to SUMO's own models (default speed and lane-change modes)."""
@@ -337,7 +342,7 @@ class SILController:
         not given; ``SILFleet`` reads them once for all its vehicles). A vehicle in one of them
         ends on that step: collided, teleported (handed back to SUMO), or arrived."""
         if self.status != DRIVING:
-            return ControlStep(self.status, float(self.conn.simulation.getTime()))
+            return ControlStep(self.status, float(self.conn.simulation.getTime()), vehicle_id=self.vehicle_id)
         events = events or StepEvents.read(self.conn, self._collision_ends)
         if events.status_of(self.vehicle_id, present=True):
             return self._gone(events)    # (checked first: traci prints failed queries)
@@ -365,7 +370,7 @@ class SILController:
         lc = self.lane_change
         return ControlStep(DRIVING, s.time_s, decision, action, reason, explanation, s.speed_mps,
                            v_cmd, s.edge_id, s.lane_index, lc.target if lc else s.lane_index,
-                           perception)
+                           perception, self.vehicle_id, s.allowed_speed_mps)
 
     def _policy_view(self, p: Perception) -> Perception:
         """The perception the phase equations see: the front gap beyond SUMO's standstill

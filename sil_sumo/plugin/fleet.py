@@ -1,0 +1,96 @@
+"""``SILFleet``: SIL drives any set of vehicles of a running study, one call per step.
+
+Which vehicles: every vehicle of the given vTypes, a seeded penetration rate (a vehicle is
+SIL-driven when a hash of (seed, id) falls below ``fraction``: the same vehicles whatever the
+departure order), or both (a penetration rate within the vTypes). Vehicles are taken over in
+the step they depart and let go on the step SUMO lists them as arrived, teleported or
+collided (``StepEvents``, read once per step for the whole fleet). One rule base and one
+parameter set serve every vehicle.
+"""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.plugin.controller import ControlStep, SILController, StepEvents, _collision_action
+from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase
+
+__all__ = ["SILFleet", "FleetSelection"]
+
+
+@dataclass(frozen=True)
+class FleetSelection:
+    """Which departing vehicles SIL drives: ``vtypes`` (empty: any), ``fraction`` of them
+    (1.0: all) chosen by a hash of ``seed`` and the id, and ``ids`` always."""
+
+    vtypes: frozenset[str] = frozenset()
+    fraction: float = 1.0
+    seed: int = 0
+    ids: frozenset[str] = frozenset()
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.fraction <= 1.0:
+            raise SilSumoError(f"fleet fraction: {self.fraction:g} is not within [0, 1]")
+
+    def chosen(self, vehicle_id: str, vtype: str) -> bool:
+        if vehicle_id in self.ids:
+            return True
+        if self.vtypes and vtype not in self.vtypes:
+            return False
+        if self.fraction >= 1.0:
+            return bool(self.vtypes) or not self.ids
+        digest = hashlib.sha256(f"{self.seed}:{vehicle_id}".encode()).digest()
+        return int.from_bytes(digest[:8], "big") / 2.0 ** 64 < self.fraction
+
+
+@dataclass
+class SILFleet:
+    """Drives every vehicle ``selection`` chooses; call ``step()`` once after each
+    ``simulationStep``. ``finished`` keeps each let-go vehicle's last ``ControlStep`` and its
+    controller's counters."""
+
+    conn: Any
+    selection: FleetSelection
+    rules: str | Path | RuleBase | None = None
+    params: Any = None
+    controllers: dict[str, SILController] = field(default_factory=dict)
+    finished: dict[str, ControlStep] = field(default_factory=dict)
+    retired: dict[str, SILController] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.rules, RuleBase):
+            self.rules = RuleBase.load(self.rules or DEFAULT_RULES)
+        self._collision_ends = _collision_action(self.conn) in ("remove", "teleport")
+        # Vehicles already in the network when the fleet starts are candidates too.
+        self._adopt(self.conn.vehicle.getIDList())
+
+    def _adopt(self, ids: Iterable[str]) -> None:
+        v = self.conn.vehicle
+        for vid in ids:
+            if vid in self.controllers or vid in self.finished:
+                continue
+            if self.selection.chosen(vid, v.getTypeID(vid)):
+                self.controllers[vid] = SILController(self.conn, vid, rules=self.rules, params=self.params)
+
+    def step(self) -> list[ControlStep]:
+        """Take over the vehicles that departed, drive every controlled vehicle once, let go
+        of those that ended; the ``ControlStep`` of each vehicle driven or ended this step."""
+        events = StepEvents.read(self.conn, self._collision_ends)
+        self._adopt(self.conn.simulation.getDepartedIDList())
+        out = []
+        for vid in list(self.controllers):
+            ctl = self.controllers[vid]
+            st = ctl.step(events)
+            out.append(st)
+            if st.terminal:
+                self.finished[vid] = st
+                self.retired[vid] = self.controllers.pop(vid)
+        return out
+
+    def release(self) -> None:
+        """Hand every controlled vehicle back to SUMO's own models."""
+        for ctl in self.controllers.values():
+            ctl.release()

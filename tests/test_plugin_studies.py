@@ -1,0 +1,162 @@
+"""Issue 23: SIL inside SUMO studies at the study's own step length (0.1-1 s), with and
+without the sublane model: steady speed on a free road within the vehicle's own limits, red
+lights without SUMO's emergency stops (h19), lane changes SUMO executes, teleports reported on
+the step, a stopped vehicle passed on the right (h20), SUMO's own counts in the metrics, and
+``SILFleet`` over a penetration rate. Every figure asserted is measured by SUMO or from it."""
+from __future__ import annotations
+
+import json
+import statistics
+from pathlib import Path
+
+import pytest
+
+from sil_sumo.plugin import ARRIVED, DRIVING, TELEPORTED
+from sil_sumo.plugin.attach import drive
+from sil_sumo.plugin.compare import compare, run_study
+from sil_sumo.plugin.fleet import FleetSelection, SILFleet
+from sil_sumo.plugin.studies import grid_study, merge_study
+from sil_sumo.plugin.sumo_log import LOG_OPTIONS, read_message_log
+from sil_sumo.sim.session import import_libsumo
+
+pytestmark = pytest.mark.e2e
+
+
+def _drive(cfg: Path, extra: list[str], log: Path, until_s: float = 900.0, vehicle: str = "ego"):
+    conn = import_libsumo()
+    conn.start(["sumo", "-c", str(cfg), *LOG_OPTIONS(log), *extra])
+    steps: list = []
+    try:
+        limits = {}
+        res = drive(conn, vehicle, until_s=until_s, on_step=steps.append)
+    finally:
+        conn.close()
+    return res, steps, read_message_log(log).of(vehicle), limits
+
+
+@pytest.mark.parametrize("step_s,sublane", [(0.5, False), (1.0, False), (1.0, True)])
+def test_free_road_speed_is_steady_and_within_the_vtype_limits(tmp_path: Path, step_s: float,
+                                                                sublane: bool) -> None:
+    # The ego alone on the motorway, departing faster than it wants to drive (issue: stdev 1.06
+    # m/s at 0.5 s, 3.16 at 1 s; +3 m/s^2 against the vType's 2.6).
+    st = merge_study(tmp_path, step_length_s=step_s, main_veh_per_hour=1, ramp_veh_per_hour=1,
+                     ego_route="up acc down on", ego_depart_s=5)
+    extra = ["--lateral-resolution", "0.3"] if sublane else []
+    res, steps, counts, _ = _drive(st.sumocfg, extra, tmp_path / "m.log")
+    assert res.end_reason == ARRIVED
+    driving = [s for s in steps if s.status == DRIVING]
+    free = [s.speed_mps for s in driving if s.time_s > res.depart_time_s + 30]
+    assert len(free) > 50 and statistics.pstdev(free) < 0.3
+    dv = [b.speed_mps - a.speed_mps for a, b in zip(driving, driving[1:])]
+    assert max(dv) <= 2.6 * step_s + 1e-6          # SUMO's default passenger accel
+    assert min(dv) >= -4.5 * step_s - 1e-6         # and decel
+    assert counts["sumo_emergency_braking"] == 0
+
+
+@pytest.mark.parametrize("step_s", [0.5, 1.0])
+def test_red_lights_stop_on_the_line_without_emergency_stops(tmp_path: Path, step_s: float) -> None:
+    st = grid_study(tmp_path, step_length_s=step_s)
+    res, steps, counts, _ = _drive(st.sumocfg, [], tmp_path / "m.log")
+    assert res.end_reason == ARRIVED
+    assert counts["sumo_red_light_emergency_stops"] == 0 and counts["sumo_emergency_braking"] == 0
+    said = [s.explanation for s in steps if s.status == DRIVING and "stop: signal red in" in s.explanation]
+    assert said and all("(h19)" in e for e in said)
+    # It waited at a red light (stood still) and went on.
+    assert any(s.status == DRIVING and s.speed_mps < 0.1 and "signal red" in s.explanation for s in steps)
+
+
+def test_lane_changes_execute_under_the_sublane_model(tmp_path: Path) -> None:
+    # The on-ramp merge needs a lane change out of the acceleration lane; mode 768 blocked
+    # TraCI requests under --lateral-resolution.
+    st = merge_study(tmp_path, step_length_s=0.5)
+    res, steps, counts, _ = _drive(st.sumocfg, ["--lateral-resolution", "0.3"], tmp_path / "m.log")
+    assert res.end_reason == ARRIVED and res.lane_changes >= 1
+    assert counts["sumo_teleports"] == 0 and counts["sumo_emergency_braking"] == 0
+    assert res.time_s < 200.0
+
+
+def _blocker(folder: Path, lane: str, pos_m: float, route: str) -> Path:
+    add = folder / "blocker.add.xml"
+    add.write_text(f"""<additional>
+  <vType id="stopped_truck" vClass="truck" length="12"/>
+  <route id="blocker_route" edges="{route}"/>
+  <vehicle id="blocker" type="stopped_truck" route="blocker_route" depart="0" departLane="{lane[-1]}"
+           departPos="{pos_m - 20:g}" departSpeed="0">
+    <stop lane="{lane}" endPos="{pos_m:g}" duration="100000"/>
+  </vehicle>
+</additional>
+""", encoding="utf-8")
+    return add
+
+
+def test_teleport_is_reported_on_the_step_sumo_starts_it(tmp_path: Path) -> None:
+    # A truck stands on the one-lane ramp; SUMO teleports the waiting ego after 5 s.
+    st = merge_study(tmp_path, step_length_s=0.5, main_veh_per_hour=1, ramp_veh_per_hour=1)
+    add = _blocker(tmp_path, "ramp_0", 300.0, "ramp acc down on")
+    conn = import_libsumo()
+    conn.start(["sumo", "-c", str(st.sumocfg), "-a", str(add), "--time-to-teleport", "5"])
+    try:
+        from sil_sumo.plugin.attach import wait_for_departure
+        from sil_sumo.plugin.controller import SILController
+
+        wait_for_departure(conn, "ego", None)
+        ctl = SILController(conn, "ego")
+        while True:
+            s = ctl.step()
+            if s.terminal:
+                break
+            conn.simulationStep()
+            teleporting = "ego" in conn.simulation.getStartingTeleportIDList()
+            if teleporting:
+                s = ctl.step()
+                break
+        assert teleporting and s.status == TELEPORTED
+    finally:
+        conn.close()
+
+
+def test_a_stopped_vehicle_is_passed_on_the_right(tmp_path: Path) -> None:
+    # The ego drives in the left lane of the 3-lane motorway; a truck stands there ahead. No left
+    # lane: before h20 SIL waited behind it for ever.
+    st = merge_study(tmp_path, step_length_s=0.5, main_veh_per_hour=1, ramp_veh_per_hour=1,
+                     ego_route="up acc down on", ego_depart_lane="2", ego_depart_s=5)
+    add = _blocker(tmp_path, "up_2", 900.0, "up acc down on")
+    res, steps, counts, _ = _drive(st.sumocfg, ["-a", str(add)], tmp_path / "m.log")
+    assert res.end_reason == ARRIVED and res.time_s < 200.0
+    winners = [s.decision.explanation.winner_rule for s in steps if s.status == DRIVING]
+    assert "rlcBlocked_isBetter" in winners
+
+
+def test_attach_metrics_carry_sumo_counts(tmp_path: Path) -> None:
+    from sil_sumo.cli import main
+
+    st = grid_study(tmp_path / "grid", step_length_s=1.0)
+    assert main(["attach", "--sumocfg", str(st.sumocfg), "--vehicle", "ego", "--out", str(tmp_path / "out")]) == 0
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert m["end_reason"] == "arrived"
+    assert m["sumo_red_light_emergency_stops"] == 0 and m["sumo_emergency_braking"] == 0
+    assert m["sumo_teleports"] == 0 and m["sumo_collisions"] == 0
+
+
+def test_fleet_against_sumo_on_the_grid(tmp_path: Path) -> None:
+    # 15 % of the grid's vehicles (seeded): SIL no worse than SUMO's own model for them.
+    st = grid_study(tmp_path, step_length_s=1.0, end_s=400.0)
+    sel = FleetSelection(fraction=0.15, seed=1)
+    sumo = run_study(st.sumocfg, sel, sil=False, until_s=500.0)
+    sil = run_study(st.sumocfg, sel, sil=True, until_s=500.0)
+    assert set(sumo.vehicles) == set(sil.vehicles) and len(sil.vehicles) >= 10
+    c = compare(sumo, sil)
+    assert c["eb_sil"] <= c["eb_sumo"] and c["red_sil"] == 0 and c["teleports_sil"] == 0
+    assert c["collisions_sil"] == 0 and c["sil_unfinished"] == 0
+    assert c["free_stdev_max_mps"] < 0.3
+
+
+def test_fleet_selection_is_seeded_and_order_free() -> None:
+    a = FleetSelection(fraction=0.2, seed=3)
+    ids = [f"v{i}" for i in range(2000)]
+    picked = {i for i in ids if a.chosen(i, "car")}
+    assert 300 < len(picked) < 500
+    assert picked == {i for i in reversed(ids) if a.chosen(i, "car")}
+    assert picked != {i for i in ids if FleetSelection(fraction=0.2, seed=4).chosen(i, "car")}
+    typed = FleetSelection(vtypes=frozenset({"truck"}))
+    assert typed.chosen("x", "truck") and not typed.chosen("x", "car")
