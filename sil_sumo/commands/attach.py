@@ -4,7 +4,10 @@
 [--out DIR] [--rules FILE]`` runs the configuration as it is (libsumo in-process; sumo-gui, or
 with ``--traci`` the sumo binary, through traci), waits for the vehicle to depart, lets
 ``SILController`` drive it until it arrives or T, and writes DIR/metrics.json and
-DIR/explanations.jsonl (one decision per step), each atomically (temporary file, then rename).
+DIR/explanations.jsonl (one decision per step) and DIR/sumo_messages.log (SUMO's warnings, whose
+per-vehicle counts metrics.json carries), each atomically (temporary file, then rename). With
+``--vtype T`` (repeatable) and/or ``--fraction F [--seed S]`` a ``SILFleet`` drives those vehicles
+and metrics.json has one entry per SIL-driven vehicle.
 """
 from __future__ import annotations
 
@@ -113,9 +116,11 @@ def cmd_attach(args: argparse.Namespace) -> int:
     log_path = out / "explanations.jsonl"
     tmp_log = log_path.with_name(log_path.name + ".tmp")
     messages = out / "sumo_messages.log"
+    tmp_messages = messages.with_name(messages.name + ".tmp")
     try:
-        conn = _start(cfg, args.gui, args.traci, messages)
+        conn = _start(cfg, args.gui, args.traci, tmp_messages)
     except BaseException:
+        tmp_messages.unlink(missing_ok=True)
         if created and not any(out.iterdir()):
             out.rmdir()
         raise
@@ -136,6 +141,7 @@ def cmd_attach(args: argparse.Namespace) -> int:
                 raise SilSumoError(f"{cfg}: {exc}") from None
     except BaseException:
         tmp_log.unlink(missing_ok=True)
+        tmp_messages.unlink(missing_ok=True)
         if created and not any(out.iterdir()):
             out.rmdir()
         raise
@@ -145,6 +151,8 @@ def cmd_attach(args: argparse.Namespace) -> int:
         except Exception:  # noqa: BLE001 - already closed by SUMO
             pass
     tmp_log.replace(log_path)
+    if tmp_messages.exists():
+        tmp_messages.replace(messages)
     counts = read_message_log(messages)
     if fleet:
         metrics = {"sumocfg": str(cfg), "vehicles": {vid: {**r, **counts.of(vid)} for vid, r in res.items()}}

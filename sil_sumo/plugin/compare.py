@@ -50,6 +50,8 @@ class StudyRun:
     steps: int
     wall_s: float
     teleported: set[str] = field(default_factory=set)
+    #: SIL-driven vehicle-steps (0 for SUMO's run).
+    sil_vehicle_steps: int = 0
 
 
 def run_study(sumocfg: str | Path, selection: FleetSelection, sil: bool, extra: list[str] | None = None,
@@ -68,6 +70,7 @@ def run_study(sumocfg: str | Path, selection: FleetSelection, sil: bool, extra: 
             settle: dict[str, tuple[float, float]] = {}
             teleported: set[str] = set()
             steps = 0
+            driven = 0
             t0 = time.perf_counter()
             sim = conn.simulation
             while sim.getMinExpectedNumber() > 0 and sim.getTime() < until_s:
@@ -84,7 +87,9 @@ def run_study(sumocfg: str | Path, selection: FleetSelection, sil: bool, extra: 
                 teleported.update(v for v in sim.getStartingTeleportIDList() if v in runs)
                 if fleet is None:
                     continue
-                for st in fleet.step():
+                done = fleet.step()
+                driven += len(done)
+                for st in done:
                     if st.terminal or st.decision is None or st.vehicle_id not in runs:
                         continue
                     p = st.perception
@@ -102,7 +107,7 @@ def run_study(sumocfg: str | Path, selection: FleetSelection, sil: bool, extra: 
         counts = read_message_log(log)
     for vid, r in runs.items():
         r.counts = counts.of(vid)
-    return StudyRun(runs, steps, wall, teleported)
+    return StudyRun(runs, steps, wall, teleported, driven)
 
 
 def compare(sumo: StudyRun, sil: StudyRun) -> dict[str, Any]:
