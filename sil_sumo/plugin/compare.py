@@ -71,7 +71,7 @@ def run_study(sumocfg: str | Path, selection: FleetSelection, sil: bool, extra: 
             teleported: set[str] = set()
             steps = 0
             driven = 0
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             sim = conn.simulation
             while sim.getMinExpectedNumber() > 0 and sim.getTime() < until_s:
                 conn.simulationStep()
@@ -101,7 +101,7 @@ def run_study(sumocfg: str | Path, selection: FleetSelection, sil: bool, extra: 
                         settle[st.vehicle_id] = (key[0], now)
                     elif now - since[1] >= FREE_SETTLE_S:
                         runs[st.vehicle_id].free_speeds.append(st.speed_mps)
-            wall = time.perf_counter() - t0
+            wall = time.process_time() - t0
         finally:
             conn.close()
         counts = read_message_log(log)

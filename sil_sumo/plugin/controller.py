@@ -72,6 +72,9 @@ _FRONT_SECTOR = SECTORS.index("front")
 _STANDSTILL_MARGIN_M = 0.1
 #: A measured speed this far below the last command means SUMO held the vehicle back, m/s.
 _RESYNC_MPS = 0.5
+#: Below this a_x and PI output (m/s^2) a sub-stepped step is at equilibrium (constant speed):
+#: it is not integrated further (saves the sub-steps while cruising or standing).
+_STEADY_MPS2 = 1e-2
 #: The standstill guard assumes the leader may brake this hard in one step (SUMO's default
 #: emergencyDecel of a passenger car), m/s^2.
 _LEADER_EMERGENCY_DECEL_MPS2 = 9.0
@@ -207,7 +210,8 @@ class ControlStep:
     #: Why: 'sil' (SIL's choice), 'route' (leaving a lane the route cannot follow), 'hold'
     #: (a begun change), 'abort', 'expired', 'internal' (junction lane), or '' when terminal.
     reason: str = ""
-    explanation: str = ""                 #: one readable line
+    #: The executor's note on the lane action, and the cap or emergency that set the speed.
+    note: str = ""
     speed_mps: float = math.nan
     speed_command_mps: float = math.nan
     edge_id: str = ""
@@ -217,6 +221,17 @@ class ControlStep:
     vehicle_id: str = ""
     #: The speed SUMO allows the vehicle here (lane limit x speedFactor, links ahead), m/s.
     allowed_speed_mps: float = math.nan
+    limit: str = ""
+
+    @property
+    def explanation(self) -> str:
+        """One readable line: the executed action and why, SIL's rule trace, the speed cap
+        (built on demand: a fleet step need not format it)."""
+        if self.decision is None:
+            return ""
+        line = f"{self.lane_action} ({self.reason}{': ' + self.note if self.note else ''}); " \
+               f"SIL: {self.decision.explanation}"
+        return f"{line}; {self.limit}" if self.limit else line
 
     @property
     def terminal(self) -> bool:
@@ -363,14 +378,10 @@ class SILController:
         decision = self.policy.decide(view, ego)
         action, reason, note = self._lane(s, decision)
         v_cmd, limit = self._speed(s, decision, perception, view)
-        sil_line = str(decision.explanation)
-        explanation = f"{action} ({reason}{': ' + note if note else ''}); SIL: {sil_line}"
-        if limit:
-            explanation += f"; {limit}"
         lc = self.lane_change
-        return ControlStep(DRIVING, s.time_s, decision, action, reason, explanation, s.speed_mps,
+        return ControlStep(DRIVING, s.time_s, decision, action, reason, note, s.speed_mps,
                            v_cmd, s.edge_id, s.lane_index, lc.target if lc else s.lane_index,
-                           perception, self.vehicle_id, s.allowed_speed_mps)
+                           perception, self.vehicle_id, s.allowed_speed_mps, limit)
 
     def _policy_view(self, p: Perception) -> Perception:
         """The perception the phase equations see: the front gap beyond SUMO's standstill
@@ -519,10 +530,28 @@ class SILController:
         h = dt / n
         v = s.speed_mps
         a_x = decision.accel_mps2
+        pp = self.params.plugin
+        here = s.here
+        held = math.inf                  # the caps below that do not depend on the sub-steps
+        if ctx is not None and ctx.signal_stop:
+            held = stop_speed_mps(view.signal_distance_m - self.params.perception.signal_stop_margin_m,
+                                  min(self.params.perception.signal_decel_mps2, lim.decel_mps2), dt)
+        if here is not None and here.offset != 0:
+            held = min(held, stop_speed_mps(here.remaining_m - pp.lane_end_margin_m,
+                                            pp.lane_end_decel_mps2, dt))
+        if a_x > 0.0 and held <= v + lim.accel_mps2 * h:
+            n = 0                        # held at a stop line / lane end: the cap sets the speed
+            v = min(v + lim.accel_mps2 * dt, held)
         for k in range(n):
             if k and ctx is not None:
                 a_x = self.policy.acceleration(view, v, ctx, gap if front else None, travelled)[0]
             a = self.lon.step(a_x, v, h)
+            if k == 0 and n > 1 and (abs(a) < _STEADY_MPS2 and abs(a_x) < _STEADY_MPS2
+                                     or v <= 0.0 and a <= 0.0 and a_x <= 0.0):
+                # At equilibrium (constant speed, or standing and held): the remaining sub-steps
+                # would change the speed by less than _STEADY_MPS2 * step; the PI state waits.
+                v = max(v + a * dt, 0.0)
+                break
             v = max(v + a * h, 0.0)
             gap += (v_front - v) * h
             travelled += v * h
@@ -544,9 +573,7 @@ class SILController:
                 if v_cmd < floor - 1e-9:
                     note = (f"emergency: standstill guard, {max(room, 0.0):.1f} m to "
                             f"{p.vehicle_id('front') or 'the leader'}")
-        here = s.here
         if here is not None and here.offset != 0:
-            pp = self.params.plugin
             cap = stop_speed_mps(here.remaining_m - pp.lane_end_margin_m, pp.lane_end_decel_mps2, dt)
             if v_cmd > cap:
                 v_cmd = max(cap, floor)
@@ -554,9 +581,9 @@ class SILController:
             # Signal stop (h19): end the step where a stop at the line is still possible at the
             # comfortable signal decel (at most the vehicle's decel); a red light needing more
             # is an emergency (emergencyDecel), named.
-            pp = self.params.perception
-            room = view.signal_distance_m - pp.signal_stop_margin_m
-            cap = stop_speed_mps(room, min(pp.signal_decel_mps2, lim.decel_mps2), dt)
+            pe = self.params.perception
+            cap = stop_speed_mps(view.signal_distance_m - pe.signal_stop_margin_m,
+                                 min(pe.signal_decel_mps2, lim.decel_mps2), dt)
             if v_cmd > cap:
                 red = view.signal_state == "r"
                 v_cmd = max(cap, floor_emergency if red else floor)

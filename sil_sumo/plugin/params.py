@@ -56,6 +56,9 @@ class PluginParams:
     #: Extra range beyond radar_range_m asked from SUMO's leader/follower queries (covers the
     #: vehicle lengths the sector gaps subtract), m.
     query_margin_m: float = 20.0
+    #: Route facts (SUMO's best lanes and next links) are re-read on a new edge or lane and at
+    #: least this often (rerouting devices change routes), s.
+    route_refresh_s: float = 2.0
     #: The control period of the paper's thrust PI (HighD's 25 Hz): a SUMO step longer than
     #: this is integrated in ceil(step / substep_s) sub-steps, re-evaluating the decision's
     #: a_x along the step, and the speed reached at its end is commanded (exact for the step:

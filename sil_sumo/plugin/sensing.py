@@ -102,6 +102,12 @@ class Sensor:
         self._lane_vmax: dict[str, float] = {}
         self._lane_width: dict[str, float] = {}
         self._body: dict[str, tuple[float, float, float]] = {}
+        self._n_lanes: dict[str, int] = {}
+        #: Route facts of the current edge / lane (getBestLanes, getNextLinks), re-read on a new
+        #: edge or lane and every ``route_refresh_s`` (rerouting can change them): key, time, value.
+        self._best: tuple[str, float, dict[int, tuple[float, int]]] | None = None
+        self._links: tuple[str, float, list] | None = None
+        self.now_s = 0.0
 
     # --- static lane facts (cached: networks do not change during a run) ----------------------
     def _class_ok(self, lane_id: str, change_direction: int = 0) -> bool:
@@ -146,7 +152,10 @@ class Sensor:
         b = self.params.plugin.anticipation_decel_mps2
         d = max(self._length(lane_id) - lane_pos_m, 0.0)
         cap = math.inf
-        for link in self.conn.vehicle.getNextLinks(self.vid)[:2]:
+        refresh = self.params.plugin.route_refresh_s
+        if self._links is None or self._links[0] != lane_id or self.now_s - self._links[1] >= refresh:
+            self._links = (lane_id, self.now_s, list(self.conn.vehicle.getNextLinks(self.vid)[:2]))
+        for link in self._links[2]:
             via, to = str(link[4]), str(link[0])
             if via:
                 cap = min(cap, math.sqrt((self._vmax(via) * self.speed_factor) ** 2 + 2.0 * b * d))
@@ -172,17 +181,24 @@ class Sensor:
 
     def lanes(self, edge_id: str, lane_pos_m: float) -> tuple[LaneInfo, ...]:
         """The current edge's lanes with their route continuation (``getBestLanes``)."""
-        n = int(self.conn.edge.getLaneNumber(edge_id))
-        by_index: dict[int, tuple[float, int]] = {}
-        for entry in self.conn.vehicle.getBestLanes(self.vid):
-            lane_id, length, _occ, offset = entry[0], float(entry[1]), entry[2], int(entry[3])
-            head, _, idx = lane_id.rpartition("_")
-            if head == edge_id and idx.isdigit():
-                by_index[int(idx)] = (length - lane_pos_m, offset)
+        n = self._n_lanes.get(edge_id)
+        if n is None:
+            n = self._n_lanes[edge_id] = int(self.conn.edge.getLaneNumber(edge_id))
+        best = self._best
+        if best is None or best[0] != edge_id or self.now_s - best[1] >= self.params.plugin.route_refresh_s:
+            by_index: dict[int, tuple[float, int]] = {}
+            for entry in self.conn.vehicle.getBestLanes(self.vid):
+                lane_id, length, _occ, offset = entry[0], float(entry[1]), entry[2], int(entry[3])
+                head, _, idx = lane_id.rpartition("_")
+                if head == edge_id and idx.isdigit():
+                    by_index[int(idx)] = (length, offset)
+            best = self._best = (edge_id, self.now_s, by_index)
+        by_index = best[2]
         out = []
         for i in range(n):
             lane_id = f"{edge_id}_{i}"
-            remaining, offset = by_index.get(i, (0.0, 0))
+            length, offset = by_index.get(i, (lane_pos_m, 0))
+            remaining = length - lane_pos_m
             allowed = i in by_index and self._class_ok(lane_id)
             out.append(LaneInfo(i, lane_id, remaining, offset, allowed))
         return tuple(out)
@@ -223,6 +239,7 @@ class Sensor:
         """Everything the controller needs this step (raises TraCIException if the vehicle is gone)."""
         conn, vid, pp = self.conn, self.vid, self.params
         v = conn.vehicle
+        self.now_s = float(conn.simulation.getTime())
         lane_id = v.getLaneID(vid)
         edge_id = v.getRoadID(vid)
         speed = float(v.getSpeed(vid))
@@ -292,7 +309,7 @@ class Sensor:
         widths = [self._body_of(i)[1] for i in ids]
         nb = Neighbours(np.array(ds), np.array(dy), np.array(rel, dtype=np.intp), np.array(speeds),
                         np.array(lengths), np.array(widths), tuple(ids)) if ids else Neighbours.empty()
-        return Surroundings(time_s=float(conn.simulation.getTime()), edge_id=edge_id, lane_id=lane_id,
+        return Surroundings(time_s=self.now_s, edge_id=edge_id, lane_id=lane_id,
                             lane_index=index, internal=internal, lanes=lanes, lane_pos_m=pos,
                             lateral_offset_m=lat, speed_mps=speed,
                             allowed_speed_mps=min(allowed, self.max_speed_mps), lookahead_m=look,
