@@ -166,8 +166,9 @@ def test_merge_main_road_and_sensing(studies: dict[str, Any]) -> None:
 
 
 def test_off_ramp_route_from_the_left_lane(studies: dict[str, Any]) -> None:
-    """Ego departs in the leftmost lane with a route to the off-ramp: route lane changes bring
-    it to the exit lane in time, SIL never moves it away from the exit near the split."""
+    """Ego departs in the leftmost lane with a route to the off-ramp: route lane changes (the
+    plug-in's, or SIL's own mandatory change h16 where the lane ends for the route) bring it to
+    the exit lane in time, SIL never moves it away from the exit near the split."""
     conn = _start(studies["merge_exit"], "libsumo")
     try:
         log = Log(conn)
@@ -175,8 +176,10 @@ def test_off_ramp_route_from_the_left_lane(studies: dict[str, Any]) -> None:
     finally:
         conn.close()
     assert res.end_reason == ARRIVED and not res.collided and not log.violations
-    route = [s for s in log.steps if s.status == DRIVING and s.reason == "route"]
-    assert len(route) >= 2 and all(s.lane_action == "RLC" for s in route)
+    begun = [s for s in log.steps if s.status == DRIVING and s.lane_action != "LK" and s.reason != "hold"]
+    assert len(begun) >= 2 and all(s.lane_action == "RLC" for s in begun)
+    assert all(s.reason == "route" or "(h16)" in s.explanation for s in begun)
+    assert any(s.reason == "route" for s in begun)
     assert "exit" in log.edges and "on" not in log.edges
     last_down = [s for s in log.steps if s.status == DRIVING and s.edge_id == "down"][-1]
     assert last_down.lane_index == 0

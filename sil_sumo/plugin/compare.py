@@ -35,7 +35,9 @@ class VehicleRun:
     depart_s: float = math.nan
     arrive_s: float = math.nan
     counts: dict[str, int] = field(default_factory=dict)
-    free_speeds: list[float] = field(default_factory=list)
+    #: Speeds of each stretch of free road (one list per stretch: the same allowed speed,
+    #: catch-up, no leader, after FREE_SETTLE_S), m/s.
+    free_runs: list[list[float]] = field(default_factory=list)
 
     @property
     def travel_s(self) -> float:
@@ -97,10 +99,15 @@ def run_study(sumocfg: str | Path, selection: FleetSelection, sil: bool, extra: 
                         not st.decision.explanation.limit and st.lane_action == "LK"
                     key = (round(st.allowed_speed_mps, 3), 0.0)
                     since = settle.get(st.vehicle_id)
+                    runs_of = runs[st.vehicle_id].free_runs
                     if not free or since is None or since[0] != key[0]:
                         settle[st.vehicle_id] = (key[0], now)
+                        if runs_of and runs_of[-1]:
+                            runs_of.append([])
                     elif now - since[1] >= FREE_SETTLE_S:
-                        runs[st.vehicle_id].free_speeds.append(st.speed_mps)
+                        if not runs_of:
+                            runs_of.append([])
+                        runs_of[-1].append(st.speed_mps)
             wall = time.process_time() - t0
         finally:
             conn.close()
@@ -118,8 +125,7 @@ def compare(sumo: StudyRun, sil: StudyRun) -> dict[str, Any]:
     ratios = [sil.vehicles[v].travel_s / sumo.vehicles[v].travel_s for v in both
               if math.isfinite(sil.vehicles[v].travel_s) and math.isfinite(sumo.vehicles[v].travel_s)
               and sumo.vehicles[v].travel_s > 0]
-    stdevs = [statistics.pstdev(sil.vehicles[v].free_speeds) for v in both
-              if len(sil.vehicles[v].free_speeds) >= 10]
+    stdevs = [statistics.pstdev(run) for v in both for run in sil.vehicles[v].free_runs if len(run) >= 10]
     unfinished = [v for v in both if not math.isfinite(sil.vehicles[v].travel_s)
                   and math.isfinite(sumo.vehicles[v].travel_s)]
     return {"vehicles": len(both), "arrived_both": len(ratios),

@@ -492,13 +492,19 @@ class SILController:
 
     # --- longitudinal -----------------------------------------------------------------------
     def _set_desired_speed(self, allowed_speed_mps: float) -> None:
-        """V_d = min(paper V_d, lane limit x speedFactor, maxSpeed) when respect_speed_limit."""
+        """V_d = the vehicle's own desired speed in SUMO (lane limit x speedFactor, maxSpeed,
+        slower links ahead: ``allowed_speed_mps``) with ``vehicle_desired_speed``, else
+        min(paper V_d, that) when respect_speed_limit."""
         base = self.params.longitudinal
-        if not self.params.plugin.respect_speed_limit:
+        pp = self.params.plugin
+        if not pp.respect_speed_limit:
             return
-        v_d = round(min(base.desired_speed_mps, allowed_speed_mps), 3)
+        v_d = round(allowed_speed_mps if pp.vehicle_desired_speed
+                    else min(base.desired_speed_mps, allowed_speed_mps), 3)
         lon = self._lon_by_speed.get(v_d)
         if lon is None:
+            if len(self._lon_by_speed) > 256:
+                self._lon_by_speed.clear()
             lon = self._lon_by_speed[v_d] = dataclasses.replace(base, desired_speed_mps=v_d)
         self.policy.lon = lon
 

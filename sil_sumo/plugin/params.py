@@ -53,6 +53,10 @@ class PluginParams:
     #: Cap SIL's desired speed V_d at the lane's speed limit times the vehicle's speedFactor
     #: (SUMO's ``getAllowedSpeed``) and at the vehicle's maxSpeed.
     respect_speed_limit: bool = True
+    #: SIL's V_d is the vehicle's own desired speed in the study (lane limit x its speedFactor,
+    #: capped by its maxSpeed), as SUMO's model drives it, not the paper's 110 km/h (the HighD
+    #: episodes' V_d): a study compares vehicles at their own desired speeds.
+    vehicle_desired_speed: bool = True
     #: Extra range beyond radar_range_m asked from SUMO's leader/follower queries (covers the
     #: vehicle lengths the sector gaps subtract), m.
     query_margin_m: float = 20.0
