@@ -362,7 +362,9 @@ class SILController:
         if events.status_of(self.vehicle_id, present=True):
             return self._gone(events)    # (checked first: traci prints failed queries)
         try:
-            s = self.sensor.read()
+            v0 = self._last_command_mps
+            s = self.sensor.read(v0 * v0 / (2.0 * self.limits.decel_mps2) + v0 * self.dt_s
+                                 + self.params.plugin.query_margin_m)
         except self._errors:
             return self._gone(events)
         self.steps += 1
@@ -426,11 +428,22 @@ class SILController:
         waited = s.time_s - lc.start_s
         limit = self.params.plugin.lane_change_request_s
         if waited >= (3.0 * limit if lc.started else limit) - 1e-9:
-            # Not carried out: SIL's own choice is given up (decided anew next step); a route
-            # change counts as a miss (``route_change_retries``: then asked with mode 256).
             self.expired += 1
-            if lc.reason == "route" and not lc.started:
-                self._route_misses += 1
+            if lc.reason == "route" or lc.started:
+                # Not carried out, but it must be: the lane continues nowhere, or the vehicle
+                # is already between two lanes (sublane model: withdrawing would leave it
+                # straddling them and block both). Ask again; a route change that missed
+                # ``route_change_retries`` times, or a begun one, with mode 256.
+                if lc.reason == "route":
+                    self._route_misses += 1
+                if (lc.started or self._route_misses >= self.params.plugin.route_change_retries) \
+                        and not lc.forced:
+                    lc.forced = True
+                    self.conn.vehicle.setLaneChangeMode(self.vehicle_id, FORCED_LANE_CHANGE_MODE)
+                lc.start_s = s.time_s
+                self._request(lc.target)
+                return
+            # SIL's own choice that SUMO did not begin is given up (SIL decides anew).
             self._end_change(lc)
             self._withdraw(s.lane_index)
 
@@ -568,6 +581,18 @@ class SILController:
             # Every phase (follow-up too: the leader may be faster than our limit) stays within
             # the limit, slowing down at most at decel when a lower limit comes into force.
             v_cmd = max(s.allowed_speed_mps, floor)
+        if s.leader is not None:
+            # Safe speed (SUMO's Krauss rule with tau = one step): the step ends where the
+            # vehicle can still stop behind its leader if the leader brakes at the same decel,
+            # whether or not the leader is within the radar range the rules see.
+            lead_id, lead_gap, lead_v = s.leader
+            room = lead_gap - self.standstill_m - _STANDSTILL_MARGIN_M \
+                + lead_v * lead_v / (2.0 * lim.decel_mps2)
+            safe = stop_speed_mps(room, lim.decel_mps2, dt)
+            if v_cmd > safe:
+                v_cmd = max(safe, floor_emergency)
+                if v_cmd < floor - 1e-9:
+                    note = f"emergency: leader {lead_id} {max(lead_gap, 0.0):.0f} m ahead at {lead_v:.1f} m/s"
         if p.present[_FRONT_SECTOR] and self.params.plugin.keep_min_gap:
             # Standstill guard: the step never ends inside SUMO's collision distance of the
             # leader, even if the leader brakes at its emergency rate meanwhile.

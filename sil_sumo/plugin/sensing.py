@@ -65,6 +65,9 @@ class Surroundings:
     lookahead_m: float                   #: lane-end look-ahead at this speed, m
     ego: Ego
     neighbours: Neighbours
+    #: The leader on the route up to the requested range, which may lie beyond the radar
+    #: (``Sensor.read``'s ``lead_range_m``): (id, bumper gap minus nothing, m; speed, m/s).
+    leader: tuple[str, float, float] | None = None
 
     @property
     def n_lanes(self) -> int:
@@ -235,8 +238,10 @@ class Sensor:
             return float(dist), _SIGNAL_STATE.get(str(state), "g")
         return math.inf, ""
 
-    def read(self) -> Surroundings:
-        """Everything the controller needs this step (raises TraCIException if the vehicle is gone)."""
+    def read(self, lead_range_m: float = 0.0) -> Surroundings:
+        """Everything the controller needs this step (raises TraCIException if the vehicle is
+        gone). ``lead_range_m``: look for the leader at least this far (m; the braking distance
+        can exceed the radar range), reported in ``Surroundings.leader``."""
         conn, vid, pp = self.conn, self.vid, self.params
         v = conn.vehicle
         self.now_s = float(conn.simulation.getTime())
@@ -288,9 +293,12 @@ class Sensor:
                 w_side = self._width(side_lane) if side_lane else width_here
                 dy.append(side * 0.5 * (width_here + w_side))
 
-        lead = _pair(v.getLeader(vid, rng))
+        lead = _pair(v.getLeader(vid, max(rng, lead_range_m)))
+        leader = None
         if lead is not None:
-            add(lead[0], lead[1], True, 0, None)
+            leader = (lead[0], lead[1] + self.min_gap_m, float(v.getSpeed(lead[0])))
+            if lead[1] <= rng:
+                add(lead[0], lead[1], True, 0, None)
         follow = _pair(v.getFollower(vid, rng))
         if follow is not None:
             add(follow[0], follow[1], False, 0, None)
@@ -313,4 +321,4 @@ class Sensor:
                             lane_index=index, internal=internal, lanes=lanes, lane_pos_m=pos,
                             lateral_offset_m=lat, speed_mps=speed,
                             allowed_speed_mps=min(allowed, self.max_speed_mps), lookahead_m=look,
-                            ego=ego, neighbours=nb)
+                            ego=ego, neighbours=nb, leader=leader)

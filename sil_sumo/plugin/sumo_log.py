@@ -22,7 +22,7 @@ def LOG_OPTIONS(path: str | Path) -> list[str]:  # noqa: N802 - reads as a const
 _BRAKING = re.compile(r"Vehicle '([^']+)' performs emergency braking")
 _RED = re.compile(r"Vehicle '([^']+)' performs emergency stop at the end of lane .* red traffic light")
 _TELEPORT = re.compile(r"Teleporting vehicle '([^']+)'")
-_COLLISION = re.compile(r"Vehicle '([^']+)'; collision with vehicle '([^']+)'")
+_COLLISION = re.compile(r"[Vv]ehicle '([^']+)'; collision with vehicle '([^']+)'")
 
 
 @dataclass
@@ -56,9 +56,11 @@ def read_message_log(path: str | Path) -> SumoCounts:
                 out.emergency_braking[m.group(1)] += 1
             elif m := _RED.search(line):
                 out.red_light_stops[m.group(1)] += 1
-            elif m := _TELEPORT.search(line):
-                out.teleports[m.group(1)] += 1
-            elif m := _COLLISION.search(line):
-                out.collisions[m.group(1)] += 1
-                out.collisions[m.group(2)] += 1
+            else:
+                # "Teleporting vehicle 'a'; collision with vehicle 'b'" is both.
+                if m := _TELEPORT.search(line):
+                    out.teleports[m.group(1)] += 1
+                if m := _COLLISION.search(line):
+                    out.collisions[m.group(1)] += 1
+                    out.collisions[m.group(2)] += 1
     return out
