@@ -4,7 +4,8 @@ vehicles) against SUMO's own model for the same vehicles, per study x step lengt
     python benchmarks/bench_plugin_studies.py [--studies grid,spider,merge] [--steps 0.1,0.5,1.0]
         [--fraction 0.15] [--until 600] [--out results/plugin_matrix.json]
 
-Each cell runs the study twice in this process (SUMO's model, then SIL), side by side; the
+Game studies (``GAME_STUDIES``) run copies of the wheel's own configurations with the step
+length set and ``--end`` = --until. Each cell runs the study twice in this process (SUMO's model, then SIL), side by side; the
 wall-time ratio of the two runs and the extra time per SIL vehicle and step are reported with
 the criteria of ``sil_sumo.plugin.compare.compare``. Studies: the netgenerate grid with traffic
 lights (``grid_study``), a netgenerate spider with --tls.guess, the curved motorway with on-ramp
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -44,9 +46,25 @@ def spider_study(folder: Path, step_s: float, seed: int = 1, end_s: float = 600.
     return _sumocfg(folder, "spider", net.name, [trips.name], step_s, seed, end_s)
 
 
+#: Studies shipped in the eclipse-sumo wheel (sumo/tools/game/): motorway interchange A10KW,
+#: Ingolstadt's fkk_in (signals), the ramp merge, the signalised corridor.
+GAME_STUDIES = ("A10KW", "fkk_in", "ramp", "corridor")
+
+
+def game_study(folder: Path, name: str) -> Path:
+    """A copy of a shipped game study (its outputs then land in ``folder``, not in the wheel)."""
+    src = Path(sumo.__file__).parent / "tools" / "game"
+    folder.mkdir(parents=True, exist_ok=True)
+    if not (folder / name).is_dir():
+        shutil.copytree(src / name, folder / name)
+    for f in (f"{name}.sumocfg", "input_additional.add.xml"):
+        shutil.copy(src / f, folder / f)
+    return folder / f"{name}.sumocfg"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--studies", default="grid,spider,merge")
+    ap.add_argument("--studies", default="grid,spider,merge," + ",".join(GAME_STUDIES))
     ap.add_argument("--steps", default="0.1,0.5,1.0")
     ap.add_argument("--sublane", default="off,on")
     ap.add_argument("--fraction", type=float, default=0.15)
@@ -58,17 +76,22 @@ def main() -> int:
     for name in a.studies.split(","):
         for step in (float(x) for x in a.steps.split(",")):
             folder = a.work / f"{name}_{step:g}"
-            if name == "grid":
+            game: list[str] = []
+            if name in GAME_STUDIES:
+                cfg = game_study(a.work / "game", name)
+                game = ["--step-length", f"{step:g}", "--end", f"{a.until:g}"]
+            elif name == "grid":
                 cfg = grid_study(folder, step_length_s=step, end_s=a.until).sumocfg
             elif name == "merge":
                 cfg = merge_study(folder, step_length_s=step, end_s=a.until).sumocfg
             else:
                 cfg = spider_study(folder, step, end_s=a.until)
             for sub in a.sublane.split(","):
-                extra = ["--lateral-resolution", "0.3"] if sub == "on" else []
+                extra = game + (["--lateral-resolution", "0.3"] if sub == "on" else [])
                 sel = FleetSelection(fraction=a.fraction, seed=1)
-                base = run_study(cfg, sel, sil=False, extra=extra, until_s=a.until + 300)
-                sil = run_study(cfg, sel, sil=True, extra=extra, until_s=a.until + 300)
+                until = a.until if game else a.until + 300
+                base = run_study(cfg, sel, sil=False, extra=extra, until_s=until)
+                sil = run_study(cfg, sel, sil=True, extra=extra, until_s=until)
                 c = compare(base, sil)
                 row = {"study": name, "step_s": step, "sublane": sub, **c,
                        "wall_sumo_s": round(base.wall_s, 3), "wall_sil_s": round(sil.wall_s, 3),

@@ -133,6 +133,8 @@ def compare(sumo: StudyRun, sil: StudyRun) -> dict[str, Any]:
             "eb_sil": total(sil, "sumo_emergency_braking"), "eb_sumo": total(sumo, "sumo_emergency_braking"),
             "red_sil": total(sil, "sumo_red_light_emergency_stops"),
             "red_sumo": total(sumo, "sumo_red_light_emergency_stops"),
+            "stops_sil": total(sil, "sumo_other_emergency_stops"),
+            "stops_sumo": total(sumo, "sumo_other_emergency_stops"),
             "teleports_sil": len(sil.teleported), "teleports_sumo": len(sumo.teleported),
             "collisions_sil": total(sil, "sumo_collisions"), "collisions_sumo": total(sumo, "sumo_collisions"),
             "free_stdev_max_mps": max(stdevs) if stdevs else math.nan,

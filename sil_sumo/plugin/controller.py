@@ -555,7 +555,7 @@ class SILController:
         if ctx is not None and ctx.signal_stop:
             held = stop_speed_mps(view.signal_distance_m - self.params.perception.signal_stop_margin_m,
                                   min(self.params.perception.signal_decel_mps2, lim.decel_mps2), dt)
-        if here is not None and here.offset != 0:
+        if here is not None and here.ends:
             held = min(held, stop_speed_mps(here.remaining_m - pp.lane_end_margin_m,
                                             pp.lane_end_decel_mps2, dt))
         if a_x > 0.0 and held <= v + lim.accel_mps2 * h:
@@ -604,7 +604,7 @@ class SILController:
                 if v_cmd < floor - 1e-9:
                     note = (f"emergency: standstill guard, {max(room, 0.0):.1f} m to "
                             f"{p.vehicle_id('front') or 'the leader'}")
-        if here is not None and here.offset != 0:
+        if here is not None and here.ends:
             cap = stop_speed_mps(here.remaining_m - pp.lane_end_margin_m, pp.lane_end_decel_mps2, dt)
             if v_cmd > cap:
                 v_cmd = max(cap, floor)

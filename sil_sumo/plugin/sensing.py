@@ -43,6 +43,11 @@ class LaneInfo:
     offset: int
     #: The vehicle's class may drive on this lane.
     allowed: bool
+    #: The route cannot be driven to its end from this lane without a lane change: SUMO's
+    #: offset is not 0, or SUMO's continuation of the lane (the lanes reached without a lane
+    #: change) stops before the route's last edge (a change needed on a later, maybe short,
+    #: edge); ``remaining_m`` is then the continuation's length.
+    ends: bool = False
 
 
 @dataclass(frozen=True)
@@ -108,7 +113,7 @@ class Sensor:
         self._n_lanes: dict[str, int] = {}
         #: Route facts of the current edge / lane (getBestLanes, getNextLinks), re-read on a new
         #: edge or lane and every ``route_refresh_s`` (rerouting can change them): key, time, value.
-        self._best: tuple[str, float, dict[int, tuple[float, int]]] | None = None
+        self._best: tuple[str, float, dict[int, tuple[float, int, float]]] | None = None
         self._links: tuple[str, float, list] | None = None
         self.now_s = 0.0
 
@@ -189,22 +194,36 @@ class Sensor:
             n = self._n_lanes[edge_id] = int(self.conn.edge.getLaneNumber(edge_id))
         best = self._best
         if best is None or best[0] != edge_id or self.now_s - best[1] >= self.params.plugin.route_refresh_s:
-            by_index: dict[int, tuple[float, int]] = {}
+            by_index: dict[int, tuple[float, int, float]] = {}
+            route_end = self._route_end()
             for entry in self.conn.vehicle.getBestLanes(self.vid):
                 lane_id, length, _occ, offset = entry[0], float(entry[1]), entry[2], int(entry[3])
                 head, _, idx = lane_id.rpartition("_")
                 if head == edge_id and idx.isdigit():
-                    by_index[int(idx)] = (length, offset)
+                    # The lanes driven from here without a lane change (SUMO's continuation):
+                    # when they stop short of the route's last edge, a change is needed there
+                    # (possibly on a later, short edge), so this lane ends for the route too.
+                    seq = entry[5] if len(entry) > 5 else ()
+                    own = math.inf
+                    if seq and seq[-1].rpartition("_")[0] != route_end:
+                        own = sum(self._length(x) for x in seq)
+                    by_index[int(idx)] = (length, offset, own)
             best = self._best = (edge_id, self.now_s, by_index)
         by_index = best[2]
         out = []
         for i in range(n):
             lane_id = f"{edge_id}_{i}"
-            length, offset = by_index.get(i, (lane_pos_m, 0))
-            remaining = length - lane_pos_m
+            length, offset, own = by_index.get(i, (lane_pos_m, 0, math.inf))
+            remaining = min(length, own) - lane_pos_m
             allowed = i in by_index and self._class_ok(lane_id)
-            out.append(LaneInfo(i, lane_id, remaining, offset, allowed))
+            out.append(LaneInfo(i, lane_id, remaining, offset, allowed,
+                                ends=offset != 0 or own != math.inf))
         return tuple(out)
+
+    def _route_end(self) -> str:
+        """The last edge of the vehicle's route ('' when unknown)."""
+        route = self.conn.vehicle.getRoute(self.vid)
+        return str(route[-1]) if route else ""
 
     def side_valid(self, lanes: tuple[LaneInfo, ...], index: int, direction: int,
                    lookahead_m: float) -> bool:
@@ -223,10 +242,10 @@ class Sensor:
     @staticmethod
     def lane_end_m(lanes: tuple[LaneInfo, ...], index: int) -> float:
         """How far lane ``index`` goes on before it ends for the route (``getBestLanes``: the
-        route cannot continue from it, offset != 0), m from the front bumper; +inf when the
+        route cannot continue from it, ``LaneInfo.ends``), m from the front bumper; +inf when the
         route continues from it (to the route's end) or there is no such lane. This is the
         lane-end distance of the SIL predicates ``lane_isEnding``/``leftLane_isEnding``/..."""
-        if not lanes or not 0 <= index < len(lanes) or lanes[index].offset == 0:
+        if not lanes or not 0 <= index < len(lanes) or not lanes[index].ends:
             return math.inf
         return max(lanes[index].remaining_m, 0.0)
 

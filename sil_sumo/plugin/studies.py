@@ -67,12 +67,13 @@ GRID_EGO_ROUTE: tuple[str, ...] = (
 
 def grid_study(folder: str | Path, seed: int = 1, step_length_s: float = 0.2,
                trips_period_s: float = 1.5, ego_depart_s: float = 30.0,
-               end_s: float = 900.0) -> Study:
-    """A 4 x 4 netgenerate grid (250 m blocks, 2 lanes each way, 50 km/h, traffic lights)."""
+               end_s: float = 900.0, grid_number: int = 4) -> Study:
+    """A ``grid_number`` x ``grid_number`` netgenerate grid (default 4; 250 m blocks, 2 lanes each
+    way, 50 km/h, traffic lights); the ego's loop (``GRID_EGO_ROUTE``) needs at least 4."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     net = folder / "grid.net.xml"
-    _run([checkBinary("netgenerate"), "--grid", "--grid.number", "4", "--grid.length", "250",
+    _run([checkBinary("netgenerate"), "--grid", "--grid.number", str(grid_number), "--grid.length", "250",
           "--default.lanenumber", "2", "--default.speed", "13.89",
           "--default-junction-type", "traffic_light", "--no-turnarounds", "true",
           "--seed", str(seed), "-o", str(net)])

@@ -21,6 +21,9 @@ def LOG_OPTIONS(path: str | Path) -> list[str]:  # noqa: N802 - reads as a const
 
 _BRAKING = re.compile(r"Vehicle '([^']+)' performs emergency braking")
 _RED = re.compile(r"Vehicle '([^']+)' performs emergency stop at the end of lane .* red traffic light")
+#: Any other emergency stop SUMO forces (e.g. "because there is no connection to the next edge":
+#: the vehicle reached a lane end in a lane its route cannot continue from).
+_STOP = re.compile(r"Vehicle '([^']+)' performs emergency stop")
 _TELEPORT = re.compile(r"Teleporting vehicle '([^']+)'")
 _COLLISION = re.compile(r"[Vv]ehicle '([^']+)'; collision with vehicle '([^']+)'")
 
@@ -31,13 +34,15 @@ class SumoCounts:
 
     emergency_braking: Counter = field(default_factory=Counter)
     red_light_stops: Counter = field(default_factory=Counter)
+    other_emergency_stops: Counter = field(default_factory=Counter)
     teleports: Counter = field(default_factory=Counter)
     collisions: Counter = field(default_factory=Counter)
 
     def of(self, vehicle_id: str) -> dict[str, int]:
-        """The four counts of one vehicle (a collision counts for both vehicles)."""
+        """The counts of one vehicle (a collision counts for both vehicles)."""
         return {"sumo_emergency_braking": self.emergency_braking[vehicle_id],
                 "sumo_red_light_emergency_stops": self.red_light_stops[vehicle_id],
+                "sumo_other_emergency_stops": self.other_emergency_stops[vehicle_id],
                 "sumo_teleports": self.teleports[vehicle_id],
                 "sumo_collisions": self.collisions[vehicle_id]}
 
@@ -56,6 +61,8 @@ def read_message_log(path: str | Path) -> SumoCounts:
                 out.emergency_braking[m.group(1)] += 1
             elif m := _RED.search(line):
                 out.red_light_stops[m.group(1)] += 1
+            elif m := _STOP.search(line):
+                out.other_emergency_stops[m.group(1)] += 1
             else:
                 # "Teleporting vehicle 'a'; collision with vehicle 'b'" is both.
                 if m := _TELEPORT.search(line):
