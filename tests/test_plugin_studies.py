@@ -27,11 +27,10 @@ def _drive(cfg: Path, extra: list[str], log: Path, until_s: float = 900.0, vehic
     conn.start(["sumo", "-c", str(cfg), *LOG_OPTIONS(log), *extra])
     steps: list = []
     try:
-        limits = {}
         res = drive(conn, vehicle, until_s=until_s, on_step=steps.append)
     finally:
         conn.close()
-    return res, steps, read_message_log(log).of(vehicle), limits
+    return res, steps, read_message_log(log).of(vehicle), None
 
 
 @pytest.mark.parametrize("step_s,sublane", [(0.5, False), (1.0, False), (1.0, True)])
@@ -65,14 +64,23 @@ def test_red_lights_stop_on_the_line_without_emergency_stops(tmp_path: Path, ste
     assert any(s.status == DRIVING and s.speed_mps < 0.1 and "signal red" in s.explanation for s in steps)
 
 
-def test_lane_changes_execute_under_the_sublane_model(tmp_path: Path) -> None:
-    # The on-ramp merge needs a lane change out of the acceleration lane; mode 768 blocked
-    # TraCI requests under --lateral-resolution.
-    st = merge_study(tmp_path, step_length_s=0.5)
-    res, steps, counts, _ = _drive(st.sumocfg, ["--lateral-resolution", "0.3"], tmp_path / "m.log")
-    assert res.end_reason == ARRIVED and res.lane_changes >= 1
-    assert counts["sumo_teleports"] == 0 and counts["sumo_emergency_braking"] == 0
+@pytest.mark.parametrize("resolution", ["0.3", "0.8"])
+def test_lane_changes_execute_under_the_sublane_model(tmp_path: Path, resolution: str) -> None:
+    # A slow car ahead in the right lane, the left lane empty: SIL asks to pass (h6). With
+    # laneChangeMode 768 SUMO's sublane model never carried the request out (128 requests in
+    # 400 s, the ego stayed behind); with 512 it passes and arrives.
+    st = merge_study(tmp_path, step_length_s=0.5, main_veh_per_hour=1, ramp_veh_per_hour=1,
+                     ego_route="up acc down on", ego_depart_lane="0", ego_depart_s=5)
+    add = tmp_path / "slow.add.xml"
+    add.write_text("""<additional><vType id="slow" length="5" maxSpeed="12" speedDev="0"/>
+  <route id="slow_route" edges="up acc down on"/>
+  <vehicle id="slow" type="slow" route="slow_route" depart="0" departLane="0" departPos="300" departSpeed="12"/>
+</additional>""", encoding="utf-8")
+    res, steps, counts, _ = _drive(st.sumocfg, ["-a", str(add), "--lateral-resolution", resolution],
+                                   tmp_path / "m.log", until_s=400.0)
+    assert res.end_reason == ARRIVED and res.lane_changes >= 1 and res.expired_lane_requests == 0
     assert res.time_s < 200.0
+    assert counts["sumo_teleports"] == 0 and counts["sumo_emergency_braking"] == 0
 
 
 def _blocker(folder: Path, lane: str, pos_m: float, route: str) -> Path:
@@ -160,3 +168,32 @@ def test_fleet_selection_is_seeded_and_order_free() -> None:
     assert picked != {i for i in ids if FleetSelection(fraction=0.2, seed=4).chosen(i, "car")}
     typed = FleetSelection(vtypes=frozenset({"truck"}))
     assert typed.chosen("x", "truck") and not typed.chosen("x", "car")
+
+
+def _wheel_study(tmp_path: Path, name: str) -> Path:
+    """A copy of a study shipped in the eclipse-sumo wheel (sumo/tools/game/): its outputs
+    land in tmp_path, not in the installed package."""
+    import shutil
+
+    import sumo
+
+    src = Path(sumo.__file__).parent / "tools" / "game"
+    shutil.copytree(src / name, tmp_path / name)
+    for f in (f"{name}.sumocfg", "input_additional.add.xml"):
+        shutil.copy(src / f, tmp_path / f)
+    return tmp_path / f"{name}.sumocfg"
+
+
+@pytest.mark.parametrize("name,step_s,end_s", [("A10KW", "1.0", 200.0), ("fkk_in", "0.5", 180.0)])
+def test_fleet_in_the_wheels_own_studies(tmp_path: Path, name: str, step_s: str, end_s: float) -> None:
+    # The A10KW motorway (ramps, a 7.8 m edge where the lane must change: SUMO emergency-
+    # stopped SIL cars there) and Ingolstadt's signalised fkk_in, with their own settings.
+    cfg = _wheel_study(tmp_path, name)
+    opts = ["--step-length", step_s, "--end", f"{end_s:g}"]
+    sel = FleetSelection(fraction=0.15, seed=1)
+    sumo_run = run_study(cfg, sel, sil=False, extra=opts, until_s=end_s)
+    sil_run = run_study(cfg, sel, sil=True, extra=opts, until_s=end_s)
+    c = compare(sumo_run, sil_run)
+    assert c["vehicles"] >= 5 and sil_run.sil_vehicle_steps > 100
+    assert c["eb_sil"] <= c["eb_sumo"] and c["red_sil"] == 0 and c["stops_sil"] <= c["stops_sumo"]
+    assert c["teleports_sil"] <= c["teleports_sumo"] and c["collisions_sil"] == 0
