@@ -64,6 +64,23 @@ def test_red_lights_stop_on_the_line_without_emergency_stops(tmp_path: Path, ste
     assert any(s.status == DRIVING and s.speed_mps < 0.1 and "signal red" in s.explanation for s in steps)
 
 
+@pytest.mark.parametrize("step_s", [0.5, 1.0])
+def test_no_speed_see_saw_through_the_city(tmp_path: Path, step_s: float) -> None:
+    # The grid loop: turns onto slower junction lanes, lights, queues. Today's code alternated
+    # its acceleration 52 (0.5 s) / 85 (1 s) times by more than 0.5 m/s^2, at up to 25 m/s^2.
+    st = grid_study(tmp_path, step_length_s=step_s)
+    res, steps, counts, _ = _drive(st.sumocfg, [], tmp_path / "m.log")
+    assert res.end_reason == ARRIVED
+    d = [s for s in steps if s.status == DRIVING]
+    acc = [(b.speed_mps - a.speed_mps) / step_s for a, b in zip(d, d[1:])]
+    flips = sum(1 for x, y in zip(acc, acc[1:]) if x * y < 0 and abs(x) > 0.5 and abs(y) > 0.5)
+    assert flips <= 15
+    # Braking beyond the vType's decel (4.5) only where the explanation names an emergency.
+    hard = [a for a, x in zip(d, acc) if x < -4.5 - 1e-6]
+    assert all(s.limit.startswith("emergency") for s in hard)
+    assert max(acc) <= 2.6 + 1e-6
+
+
 @pytest.mark.parametrize("resolution", ["0.3", "0.8"])
 def test_lane_changes_execute_under_the_sublane_model(tmp_path: Path, resolution: str) -> None:
     # A slow car ahead in the right lane, the left lane empty: SIL asks to pass (h6). With
