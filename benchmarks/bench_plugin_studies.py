@@ -62,6 +62,23 @@ def game_study(folder: Path, name: str) -> Path:
     return folder / f"{name}.sumocfg"
 
 
+def table(rows: list[dict]) -> str:
+    """The acceptance table (markdown): per cell SIL vs SUMO's model on each criterion."""
+    head = ("| study | step s | sublane | vehicles | EB warnings SIL / SUMO | red-light stops SIL / SUMO "
+            "| other emergency stops SIL / SUMO | teleports SIL / SUMO | collisions SIL / SUMO "
+            "| free-road stdev max, m/s | travel time SIL/SUMO mean, max | SIL unfinished | CPU ratio | "
+            "extra ms / SIL vehicle-step |")
+    out = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in rows:
+        out.append(f"| {r['study']} | {r['step_s']:g} | {r['sublane']} | {r['vehicles']} | "
+                   f"{r['eb_sil']} / {r['eb_sumo']} | {r['red_sil']} / {r['red_sumo']} | "
+                   f"{r.get('stops_sil', '-')} / {r.get('stops_sumo', '-')} | "
+                   f"{r['teleports_sil']} / {r['teleports_sumo']} | {r['collisions_sil']} / {r['collisions_sumo']} | "
+                   f"{r['free_stdev_max_mps']:.3f} | {r['travel_ratio_mean']:.2f}, {r['travel_ratio_max']:.2f} | "
+                   f"{r['sil_unfinished']} | {r['wall_ratio']} | {r.get('extra_ms_per_sil_vehicle_step', '-')} |")
+    return "\n".join(out)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--studies", default="grid,spider,merge," + ",".join(GAME_STUDIES))
@@ -71,7 +88,12 @@ def main() -> int:
     ap.add_argument("--until", type=float, default=600.0)
     ap.add_argument("--work", type=Path, default=Path("/tmp/bench_plugin_studies"))
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--table", type=Path, nargs="+", default=None,
+                    help="print the markdown table of these JSON result files and exit")
     a = ap.parse_args()
+    if a.table:
+        print(table([r for f in a.table for r in json.loads(f.read_text())]))
+        return 0
     rows = []
     for name in a.studies.split(","):
         for step in (float(x) for x in a.steps.split(",")):

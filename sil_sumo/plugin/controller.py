@@ -72,6 +72,8 @@ _FRONT_SECTOR = SECTORS.index("front")
 _STANDSTILL_MARGIN_M = 0.1
 #: A measured speed this far below the last command means SUMO held the vehicle back, m/s.
 _RESYNC_MPS = 0.5
+#: Under the sublane model a vehicle with no change held is re-centred beyond this offset, m.
+_STRADDLE_M = 0.3
 #: Below this a_x and PI output (m/s^2) a sub-stepped step is at equilibrium (constant speed):
 #: it is not integrated further (saves the sub-steps while cruising or standing).
 _STEADY_MPS2 = 1e-2
@@ -313,6 +315,10 @@ class SILController:
         self.lon = LongitudinalController(self._lon_normal)
         self.lon.reset(float(conn.vehicle.getSpeed(self.vehicle_id)))
         self._collision_ends = _collision_action(conn) in ("remove", "teleport")
+        try:
+            self._sublane = float(conn.simulation.getOption("lateral-resolution")) > 0.0
+        except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
+            self._sublane = False
         #: Unexecuted route lane-change requests in a row (``route_change_retries``).
         self._route_misses = 0
         self._lon_by_speed: dict[float, Any] = {}
@@ -371,6 +377,11 @@ class SILController:
         perception = perceive(s.ego, s.neighbours, self.params.perception)
         self._update_lane_change(s)
         lc = self.lane_change
+        if lc is None and self._sublane and not s.internal and abs(s.lateral_offset_m) > _STRADDLE_M:
+            # Sublane model: no change is held, but the vehicle is off its lane centre (a request
+            # given up after SUMO began it, or SUMO's own alignment): back to the centre, so it
+            # does not straddle two lanes and block both.
+            self.conn.vehicle.changeSublane(self.vehicle_id, -s.lateral_offset_m)
         ego = EgoState(speed_mps=s.speed_mps, lane_index=s.lane_index, n_lanes=s.n_lanes,
                        changing_lanes=lc is not None, origin_lane=lc.origin if lc else s.lane_index,
                        target_lane=lc.target if lc else s.lane_index,
