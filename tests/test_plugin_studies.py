@@ -14,6 +14,7 @@ import pytest
 from sil_sumo.plugin import ARRIVED, DRIVING, TELEPORTED
 from sil_sumo.plugin.attach import drive
 from sil_sumo.plugin.compare import compare, run_study
+from sil_sumo.plugin.params import ControllerParams, PluginParams
 from sil_sumo.plugin.fleet import FleetSelection, SILFleet
 from sil_sumo.plugin.studies import grid_study, merge_study
 from sil_sumo.plugin.sumo_log import LOG_OPTIONS, read_message_log
@@ -22,12 +23,13 @@ from sil_sumo.sim.session import import_libsumo
 pytestmark = pytest.mark.e2e
 
 
-def _drive(cfg: Path, extra: list[str], log: Path, until_s: float = 900.0, vehicle: str = "ego"):
+def _drive(cfg: Path, extra: list[str], log: Path, until_s: float = 900.0, vehicle: str = "ego",
+           params: ControllerParams | None = None):
     conn = import_libsumo()
     conn.start(["sumo", "-c", str(cfg), *LOG_OPTIONS(log), *extra])
     steps: list = []
     try:
-        res = drive(conn, vehicle, until_s=until_s, on_step=steps.append)
+        res = drive(conn, vehicle, until_s=until_s, on_step=steps.append, params=params)
     finally:
         conn.close()
     return res, steps, read_message_log(log).of(vehicle), None
@@ -36,14 +38,17 @@ def _drive(cfg: Path, extra: list[str], log: Path, until_s: float = 900.0, vehic
 @pytest.mark.parametrize("step_s,sublane", [(0.5, False), (1.0, False), (1.0, True)])
 def test_free_road_speed_is_steady_and_within_the_vtype_limits(tmp_path: Path, step_s: float,
                                                                 sublane: bool) -> None:
-    # The ego alone on the motorway, departing faster than it wants to drive (issue: stdev 1.06
-    # m/s at 0.5 s, 3.16 at 1 s; +3 m/s^2 against the vType's 2.6).
+    # The ego alone on the motorway, departing (33.9 m/s) faster than the paper's V_d (30.6 m/s)
+    # it drives here (issue: stdev 1.06 m/s at 0.5 s, 3.16 at 1 s; +3 m/s^2 against the
+    # vType's 2.6).
     st = merge_study(tmp_path, step_length_s=step_s, main_veh_per_hour=1, ramp_veh_per_hour=1,
                      ego_route="up acc down on", ego_depart_s=5)
     extra = ["--lateral-resolution", "0.3"] if sublane else []
-    res, steps, counts, _ = _drive(st.sumocfg, extra, tmp_path / "m.log")
+    paper_speed = ControllerParams(plugin=PluginParams(vehicle_desired_speed=False))
+    res, steps, counts, _ = _drive(st.sumocfg, extra, tmp_path / "m.log", params=paper_speed)
     assert res.end_reason == ARRIVED
     driving = [s for s in steps if s.status == DRIVING]
+    assert driving[0].speed_mps - driving[-1].speed_mps > 3.0      # it did slow down
     free = [s.speed_mps for s in driving if s.time_s > res.depart_time_s + 30]
     assert len(free) > 50 and statistics.pstdev(free) < 0.3
     dv = [b.speed_mps - a.speed_mps for a, b in zip(driving, driving[1:])]
