@@ -5,7 +5,8 @@ the selected vehicles (same seed, same options), each with SUMO's message log, a
 per-vehicle measurements of both runs: travel time, SUMO's emergency-braking / red-light
 emergency-stop / teleport / collision warnings (``sumo_log``), and for SIL the speed stdev on
 free road (no leader within the radar range, catch-up phase, the same allowed speed for at
-least ``FREE_SETTLE_S`` before the sample). ``compare`` reduces the two runs to the criteria.
+least ``FREE_SETTLE_S`` before the sample, from the first sample within ``FREE_REACHED_MPS`` of
+that speed on). ``compare`` reduces the two runs to the criteria.
 """
 from __future__ import annotations
 
@@ -26,6 +27,8 @@ __all__ = ["VehicleRun", "StudyRun", "run_study", "compare", "FREE_SETTLE_S"]
 #: A free-road speed sample counts once the allowed speed and the catch-up phase held this
 #: long (the approach to a new limit is not an oscillation), s.
 FREE_SETTLE_S = 10.0
+#: ... and the vehicle has come this close to its desired speed (allowed speed), m/s.
+FREE_REACHED_MPS = 0.5
 
 
 @dataclass
@@ -104,7 +107,10 @@ def run_study(sumocfg: str | Path, selection: FleetSelection, sil: bool, extra: 
                         settle[st.vehicle_id] = (key[0], now)
                         if runs_of and runs_of[-1]:
                             runs_of.append([])
-                    elif now - since[1] >= FREE_SETTLE_S:
+                    elif now - since[1] >= FREE_SETTLE_S and (
+                            runs_of and runs_of[-1] or abs(st.speed_mps - key[0]) < FREE_REACHED_MPS):
+                        # A stretch starts once the vehicle has reached its desired speed there
+                        # (a long acceleration to it is not an oscillation).
                         if not runs_of:
                             runs_of.append([])
                         runs_of[-1].append(st.speed_mps)

@@ -25,6 +25,9 @@ from sil_sumo.plugin.params import ControllerParams
 
 __all__ = ["LaneInfo", "Surroundings", "Sensor"]
 
+#: Under the sublane model an adjacent leader closer laterally than the half widths plus this
+#: counts as a leader in the vehicle's own lane, m.
+_SUBLANE_MARGIN_M = 0.1
 #: SUMO's link state characters -> the perception's signal states ('r' stop, 'y' yellow).
 _SIGNAL_STATE = {"r": "r", "R": "r", "u": "r", "y": "y", "Y": "y"}
 #: getNeighbors mode bits: bit 0 = right (1) / left (0), bit 1 = leaders (1) / followers (0).
@@ -116,6 +119,12 @@ class Sensor:
         self._best: tuple[str, float, dict[int, tuple[float, int, float]]] | None = None
         self._links: tuple[str, float, list] | None = None
         self.now_s = 0.0
+        #: SUMO runs the sublane model (``--lateral-resolution``): vehicles of the adjacent
+        #: lanes may reach into this one (``read`` then counts them in it too).
+        try:
+            self.sublane = float(conn.simulation.getOption("lateral-resolution")) > 0.0
+        except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
+            self.sublane = False
 
     # --- static lane facts (cached: networks do not change during a run) ----------------------
     def _class_ok(self, lane_id: str, change_direction: int = 0) -> bool:
@@ -312,6 +321,7 @@ class Sensor:
                 w_side = self._width(side_lane) if side_lane else width_here
                 dy.append(side * 0.5 * (width_here + w_side))
 
+        intruders: list[tuple[str, float, int, str]] = []
         lead = _pair(v.getLeader(vid, max(rng, lead_range_m)))
         leader = None
         if lead is not None:
@@ -330,7 +340,19 @@ class Sensor:
                 for mode in modes:
                     for other, gap in v.getNeighbors(vid, mode):
                         if other and other not in ids and abs(gap) <= side_rng:
-                            add(str(other), float(gap), mode in (_LEFT_LEADERS, _RIGHT_LEADERS), side, side_lane)
+                            ahead = mode in (_LEFT_LEADERS, _RIGHT_LEADERS)
+                            add(str(other), float(gap), ahead, side, side_lane)
+                            if ahead and self.sublane and float(gap) <= rng:
+                                intruders.append((str(other), float(gap), side, side_lane))
+        # Sublane model: a leader of an adjacent lane whose body reaches into this vehicle's
+        # path is also a leader in its own lane (SUMO counts the overlap as a collision).
+        for other, gap, side, side_lane in intruders:
+            w_side = self._width(side_lane) if side_lane else width_here
+            dy_other = side * 0.5 * (width_here + w_side) + float(v.getLateralLanePosition(other)) - lat
+            if abs(dy_other) < 0.5 * (self.width_m + self._body_of(other)[1]) + _SUBLANE_MARGIN_M:
+                add(other, gap, True, 0, None)
+                if leader is None or gap + self.min_gap_m < leader[1]:
+                    leader = (other, gap + self.min_gap_m, float(v.getSpeed(other)))
         speeds = [float(v.getSpeed(i)) for i in ids]
         lengths = [self._body_of(i)[0] for i in ids]
         widths = [self._body_of(i)[1] for i in ids]
