@@ -47,18 +47,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sil_sumo.core.decision import LK, LLC, RLC, Decision, EgoState
+from sil_sumo.core.decision import BRAKE, LK, LLC, RLC, Decision, EgoState
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.params import LaneEndParams, problems
 from sil_sumo.core.perception import Perception, perceive
 from sil_sumo.core.predicates import SECTORS
-from sil_sumo.plugin.params import LANE_CHANGE_MODE, SPEED_MODE, ControllerParams
+from sil_sumo.plugin.params import FORCED_LANE_CHANGE_MODE, LANE_CHANGE_MODE, SPEED_MODE, ControllerParams
 from sil_sumo.plugin.sensing import Sensor, Surroundings
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase, SILPolicy
 from sil_sumo.sim.controllers import LongitudinalController
 
-__all__ = ["SILController", "ControlStep", "VehicleNotFoundError", "DRIVING", "ARRIVED",
-           "COLLIDED", "TELEPORTED", "LEFT"]
+__all__ = ["SILController", "ControlStep", "StepEvents", "VehicleLimits", "VehicleNotFoundError",
+           "stop_speed_mps", "DRIVING", "ARRIVED", "COLLIDED", "TELEPORTED", "LEFT"]
 
 #: Step statuses: the vehicle is driven; or it is gone (terminal) because it reached the end of
 #: its route, was removed after a collision, was teleported, or left otherwise (e.g. removed).
@@ -72,6 +72,11 @@ _FRONT_SECTOR = SECTORS.index("front")
 _STANDSTILL_MARGIN_M = 0.1
 #: A measured speed this far below the last command means SUMO held the vehicle back, m/s.
 _RESYNC_MPS = 0.5
+#: Under the sublane model a vehicle with no change held is re-centred beyond this offset, m.
+_STRADDLE_M = 0.3
+#: Below this a_x and PI output (m/s^2) a sub-stepped step is at equilibrium (constant speed):
+#: it is not integrated further (saves the sub-steps while cruising or standing).
+_STEADY_MPS2 = 1e-2
 #: The standstill guard assumes the leader may brake this hard in one step (SUMO's default
 #: emergencyDecel of a passenger car), m/s^2.
 _LEADER_EMERGENCY_DECEL_MPS2 = 9.0
@@ -86,6 +91,50 @@ def _mingap_factor(conn: Any) -> float:
     except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
         return 1.0
     return factor if factor >= 0.0 else 1.0
+
+
+@dataclass(frozen=True)
+class StepEvents:
+    """SUMO's own lists of what happened in the last simulation step: vehicles in a collision,
+    vehicles that began a teleport, vehicles that arrived (read once per step for any number of
+    controlled vehicles)."""
+
+    time_s: float
+    collided: frozenset[str]
+    teleported: frozenset[str]
+    arrived: frozenset[str]
+    #: SUMO removes or teleports colliding vehicles (``--collision.action`` remove/teleport);
+    #: with warn/none they drive on and a collision is recorded, not terminal.
+    collision_ends: bool = False
+
+    @classmethod
+    def read(cls, conn: Any, collision_ends: bool | None = None) -> "StepEvents":
+        sim = conn.simulation
+        if collision_ends is None:
+            collision_ends = _collision_action(conn) in ("remove", "teleport")
+        return cls(float(sim.getTime()), frozenset(sim.getCollidingVehiclesIDList()),
+                   frozenset(sim.getStartingTeleportIDList()), frozenset(sim.getArrivedIDList()),
+                   collision_ends)
+
+    def status_of(self, vehicle_id: str, present: bool) -> str | None:
+        """The terminal status of ``vehicle_id`` this step, None while it drives on.
+        ``present``: the vehicle can still be queried. Collision first: SUMO lists a vehicle
+        removed after a collision as arrived (or teleported) too."""
+        if vehicle_id in self.collided and (self.collision_ends or not present):
+            return COLLIDED
+        if vehicle_id in self.teleported:
+            return TELEPORTED
+        if vehicle_id in self.arrived:
+            return ARRIVED
+        return None
+
+
+def _collision_action(conn: Any) -> str:
+    """SUMO's --collision.action of the running simulation ('teleport' when unreadable)."""
+    try:
+        return str(conn.simulation.getOption("collision.action"))
+    except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
+        return "teleport"
 
 
 class VehicleNotFoundError(SilSumoError):
@@ -106,6 +155,37 @@ def _traci_errors(conn: Any) -> tuple[type[BaseException], ...]:
     return tuple(errs) or (RuntimeError,)
 
 
+@dataclass(frozen=True)
+class VehicleLimits:
+    """The controlled vehicle's acceleration limits, m/s^2 (SUMO's vType values unless
+    ``PluginParams`` overrides them)."""
+
+    accel_mps2: float
+    decel_mps2: float
+    emergency_decel_mps2: float
+
+    @classmethod
+    def read(cls, conn: Any, vehicle_id: str, p: Any) -> "VehicleLimits":
+        """The limits of ``vehicle_id`` from SUMO (``getAccel``/``getDecel``/``getEmergencyDecel``),
+        each replaced by the ``PluginParams`` value that is not None."""
+        v = conn.vehicle
+        accel = p.accel_mps2 if p.accel_mps2 is not None else float(v.getAccel(vehicle_id))
+        decel = p.decel_mps2 if p.decel_mps2 is not None else float(v.getDecel(vehicle_id))
+        emergency = p.emergency_decel_mps2 if p.emergency_decel_mps2 is not None \
+            else float(v.getEmergencyDecel(vehicle_id))
+        return cls(accel, decel, max(emergency, decel))
+
+
+def stop_speed_mps(room_m: float, decel_mps2: float, dt_s: float) -> float:
+    """Highest speed, m/s, to command for a step of ``dt_s`` (SUMO's Euler update: the vehicle
+    moves v dt) from which the vehicle can still stop within ``room_m`` braking at
+    ``decel_mps2``: v dt + v^2 / (2 b) <= room."""
+    if room_m <= 0.0:
+        return 0.0
+    bdt = decel_mps2 * dt_s
+    return max(-bdt + math.sqrt(bdt * bdt + 2.0 * decel_mps2 * room_m), 0.0)
+
+
 @dataclass
 class LaneChange:
     """A lane change in progress: requested from SUMO at ``start_s``, held until it ends."""
@@ -118,6 +198,7 @@ class LaneChange:
     started: bool = False        #: SUMO has begun moving the vehicle (continuous modes)
     last_offset_m: float = 0.0   #: lateral offset in the lane at the previous step, m
     start_offset_m: float = 0.0  #: lateral offset in the lane when the change was requested, m
+    forced: bool = False         #: asked with laneChangeMode 256 after unexecuted requests
 
 
 @dataclass
@@ -131,13 +212,28 @@ class ControlStep:
     #: Why: 'sil' (SIL's choice), 'route' (leaving a lane the route cannot follow), 'hold'
     #: (a begun change), 'abort', 'expired', 'internal' (junction lane), or '' when terminal.
     reason: str = ""
-    explanation: str = ""                 #: one readable line
+    #: The executor's note on the lane action, and the cap or emergency that set the speed.
+    note: str = ""
     speed_mps: float = math.nan
     speed_command_mps: float = math.nan
     edge_id: str = ""
     lane_index: int = -1
     target_lane: int = -1
     perception: Perception | None = field(default=None, repr=False)
+    vehicle_id: str = ""
+    #: The speed SUMO allows the vehicle here (lane limit x speedFactor, links ahead), m/s.
+    allowed_speed_mps: float = math.nan
+    limit: str = ""
+
+    @property
+    def explanation(self) -> str:
+        """One readable line: the executed action and why, SIL's rule trace, the speed cap
+        (built on demand: a fleet step need not format it)."""
+        if self.decision is None:
+            return ""
+        line = f"{self.lane_action} ({self.reason}{': ' + self.note if self.note else ''}); " \
+               f"SIL: {self.decision.explanation}"
+        return f"{line}; {self.limit}" if self.limit else line
 
     @property
     def terminal(self) -> bool:
@@ -146,6 +242,8 @@ class ControlStep:
     def as_dict(self) -> dict[str, Any]:
         """A JSON-safe record (for JSONL logs)."""
         d: dict[str, Any] = {"t": round(self.time_s, 3), "status": self.status}
+        if self.vehicle_id:
+            d["vehicle"] = self.vehicle_id
         if self.terminal:
             return d
         d.update(lane_action=self.lane_action, reason=self.reason, edge=self.edge_id,
@@ -206,8 +304,23 @@ class SILController:
         self.standstill_m = 0.0
         if params.plugin.keep_min_gap:
             self.standstill_m = self.sensor.min_gap_m * _mingap_factor(conn)
-        self.lon = LongitudinalController(params.longitudinal)
+        pp = params.plugin
+        self.limits = VehicleLimits.read(conn, self.vehicle_id, pp)
+        #: Sub-steps of the paper's PI per SUMO step (``PluginParams.substep_s``).
+        self.substeps = max(1, math.ceil(self.dt_s / pp.substep_s - 1e-9))
+        self._lon_normal = dataclasses.replace(params.longitudinal, max_accel_mps2=self.limits.accel_mps2,
+                                               max_decel_mps2=self.limits.decel_mps2)
+        self._lon_emergency = dataclasses.replace(self._lon_normal,
+                                                  max_decel_mps2=self.limits.emergency_decel_mps2)
+        self.lon = LongitudinalController(self._lon_normal)
         self.lon.reset(float(conn.vehicle.getSpeed(self.vehicle_id)))
+        self._collision_ends = _collision_action(conn) in ("remove", "teleport")
+        try:
+            self._sublane = float(conn.simulation.getOption("lateral-resolution")) > 0.0
+        except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
+            self._sublane = False
+        #: Unexecuted route lane-change requests in a row (``route_change_retries``).
+        self._route_misses = 0
         self._lon_by_speed: dict[float, Any] = {}
         self.lane_change: LaneChange | None = None
         #: Counters over the controlled run.
@@ -215,6 +328,7 @@ class SILController:
         self.aborts = 0
         self.expired = 0
         self.route_changes = 0
+        self.emergencies = 0        #: steps braking beyond decel (each named in the explanation)
         self.steps = 0
         self.status = DRIVING
         self._last_command_mps = float(conn.vehicle.getSpeed(self.vehicle_id))
@@ -222,23 +336,17 @@ class SILController:
         conn.vehicle.setLaneChangeMode(self.vehicle_id, LANE_CHANGE_MODE)
 
     # --- terminal ---------------------------------------------------------------------------
-    def _gone(self) -> ControlStep:
-        sim = self.conn.simulation
-        vid = self.vehicle_id
-        # Collision first: SUMO lists a vehicle removed after a collision as arrived too.
-        if vid in sim.getCollidingVehiclesIDList():
-            self.status = COLLIDED
-        elif vid in sim.getStartingTeleportIDList():
-            self.status = TELEPORTED
-        elif vid in sim.getArrivedIDList():
-            self.status = ARRIVED
-        else:
-            self.status = LEFT
-        return ControlStep(self.status, float(sim.getTime()))
+    def _gone(self, events: "StepEvents | None" = None) -> ControlStep:
+        """The terminal status from SUMO's own lists of the last step (``StepEvents``)."""
+        events = events or StepEvents.read(self.conn, self._collision_ends)
+        self.status = events.status_of(self.vehicle_id, present=False) or LEFT
+        if self.status == TELEPORTED:
+            self.release()
+        return ControlStep(self.status, events.time_s, vehicle_id=self.vehicle_id)
 
     def release(self) -> None:
         """Hand the vehicle back to SUMO's own models (default speed and lane-change modes)."""
-        if self.status == DRIVING:
+        if self.status in (DRIVING, TELEPORTED):
             try:
                 v = self.conn.vehicle
                 v.setSpeed(self.vehicle_id, -1)
@@ -248,34 +356,45 @@ class SILController:
                 pass
 
     # --- one step ---------------------------------------------------------------------------
-    def step(self) -> ControlStep:
-        """Sense, decide and act once; returns what was done (a terminal status once gone)."""
+    def step(self, events: "StepEvents | None" = None) -> ControlStep:
+        """Sense, decide and act once; returns what was done (a terminal status once gone).
+
+        ``events``: SUMO's teleport/arrival/collision lists of the last step (read here when
+        not given; ``SILFleet`` reads them once for all its vehicles). A vehicle in one of them
+        ends on that step: collided, teleported (handed back to SUMO), or arrived."""
         if self.status != DRIVING:
-            return ControlStep(self.status, float(self.conn.simulation.getTime()))
-        if self.vehicle_id in self.conn.simulation.getArrivedIDList():
-            return self._gone()          # (checked first: traci prints failed queries)
+            return ControlStep(self.status, float(self.conn.simulation.getTime()), vehicle_id=self.vehicle_id)
+        events = events or StepEvents.read(self.conn, self._collision_ends)
+        if events.status_of(self.vehicle_id, present=True):
+            return self._gone(events)    # (checked first: traci prints failed queries)
         try:
-            s = self.sensor.read()
+            v0 = self._last_command_mps
+            s = self.sensor.read(v0 * v0 / (2.0 * self.limits.decel_mps2) + v0 * self.dt_s
+                                 + self.params.plugin.query_margin_m)
         except self._errors:
-            return self._gone()
+            return self._gone(events)
         self.steps += 1
         perception = perceive(s.ego, s.neighbours, self.params.perception)
         self._update_lane_change(s)
         lc = self.lane_change
+        if lc is None and self._sublane and not s.internal and abs(s.lateral_offset_m) > _STRADDLE_M:
+            # Sublane model: no change is held, but the vehicle is off its lane centre (a request
+            # given up after SUMO began it, or SUMO's own alignment): back to the centre, so it
+            # does not straddle two lanes and block both.
+            self.conn.vehicle.changeSublane(self.vehicle_id, -s.lateral_offset_m)
         ego = EgoState(speed_mps=s.speed_mps, lane_index=s.lane_index, n_lanes=s.n_lanes,
                        changing_lanes=lc is not None, origin_lane=lc.origin if lc else s.lane_index,
                        target_lane=lc.target if lc else s.lane_index,
                        lateral_offset_m=s.lateral_offset_m, time_s=s.time_s)
         self._set_desired_speed(s.allowed_speed_mps)
-        decision = self.policy.decide(self._policy_view(perception), ego)
+        view = self._policy_view(perception)
+        decision = self.policy.decide(view, ego)
         action, reason, note = self._lane(s, decision)
-        v_cmd = self._speed(s, decision, perception)
-        sil_line = str(decision.explanation)
-        explanation = f"{action} ({reason}{': ' + note if note else ''}); SIL: {sil_line}"
+        v_cmd, limit = self._speed(s, decision, perception, view)
         lc = self.lane_change
-        return ControlStep(DRIVING, s.time_s, decision, action, reason, explanation, s.speed_mps,
+        return ControlStep(DRIVING, s.time_s, decision, action, reason, note, s.speed_mps,
                            v_cmd, s.edge_id, s.lane_index, lc.target if lc else s.lane_index,
-                           perception)
+                           perception, self.vehicle_id, s.allowed_speed_mps, limit)
 
     def _policy_view(self, p: Perception) -> Perception:
         """The perception the phase equations see: the front gap beyond SUMO's standstill
@@ -302,7 +421,8 @@ class SILController:
         if lc is None:
             return
         if s.edge_id != lc.edge_id:
-            self.lane_change = None          # another edge: its indices are other lanes
+            self._end_change(lc)             # another edge: its indices are other lanes
+            self._route_misses = 0
             self._withdraw(s.lane_index)
             return
         # Settled: centred in the lane, or (sublane model) no longer moving sideways.
@@ -311,7 +431,8 @@ class SILController:
         lc.last_offset_m = s.lateral_offset_m
         if s.lane_index == lc.target and settled:
             self.lane_changes += 1
-            self.lane_change = None
+            self._route_misses = 0
+            self._end_change(lc)
             return
         if s.lane_index != lc.origin or abs(s.lateral_offset_m - lc.start_offset_m) > 0.05:
             lc.started = True
@@ -319,8 +440,29 @@ class SILController:
         limit = self.params.plugin.lane_change_request_s
         if waited >= (3.0 * limit if lc.started else limit) - 1e-9:
             self.expired += 1
-            self.lane_change = None
+            if lc.reason == "route" or lc.started:
+                # Not carried out, but it must be: the lane continues nowhere, or the vehicle
+                # is already between two lanes (sublane model: withdrawing would leave it
+                # straddling them and block both). Ask again; a route change that missed
+                # ``route_change_retries`` times, or a begun one, with mode 256.
+                if lc.reason == "route":
+                    self._route_misses += 1
+                if (lc.started or self._route_misses >= self.params.plugin.route_change_retries) \
+                        and not lc.forced:
+                    lc.forced = True
+                    self.conn.vehicle.setLaneChangeMode(self.vehicle_id, FORCED_LANE_CHANGE_MODE)
+                lc.start_s = s.time_s
+                self._request(lc.target)
+                return
+            # SIL's own choice that SUMO did not begin is given up (SIL decides anew).
+            self._end_change(lc)
             self._withdraw(s.lane_index)
+
+    def _end_change(self, lc: LaneChange) -> None:
+        """Forget the held change; a forced one gives SUMO back the plug-in's lane-change mode."""
+        self.lane_change = None
+        if lc.forced:
+            self.conn.vehicle.setLaneChangeMode(self.vehicle_id, LANE_CHANGE_MODE)
 
     def _lane(self, s: Surroundings, decision: Decision) -> tuple[str, str, str]:
         """Hold / abort / route / SIL: which lane action to execute, why, and a note."""
@@ -330,11 +472,12 @@ class SILController:
             # begun, is completed by SUMO); route changes stay pending (see the module doc).
             if decision.abort and s.lane_index == lc.origin and lc.reason != "route" and not lc.started:
                 self.aborts += 1
-                self.lane_change = None
+                self._end_change(lc)
                 self._withdraw(lc.origin)
                 return LK, "abort", f"back to lane {lc.origin}, the change to lane {lc.target} became fatal"
             return _ACTION[1 if lc.target > lc.origin else -1], "hold", \
-                f"lane change {lc.origin}->{lc.target} begun at t={lc.start_s:g} s"
+                f"lane change {lc.origin}->{lc.target} begun at t={lc.start_s:g} s" + \
+                (" (forced: mode 256 after unexecuted requests)" if lc.forced else "")
         if s.internal or not s.lanes:
             return LK, "internal", "junction lane"
         here = s.here
@@ -361,52 +504,139 @@ class SILController:
         return LK, "sil", ""
 
     def _begin(self, s: Surroundings, direction: int, reason: str) -> None:
+        forced = reason == "route" and self._route_misses >= self.params.plugin.route_change_retries
         self.lane_change = LaneChange(s.edge_id, s.lane_index, s.lane_index + direction, s.time_s,
                                       reason, last_offset_m=s.lateral_offset_m,
-                                      start_offset_m=s.lateral_offset_m)
+                                      start_offset_m=s.lateral_offset_m, forced=forced)
+        if forced:
+            # SUMO did not find the gap safe for several requests: let it change as soon as no
+            # immediate collision follows (mode 256), as its own strategic changes do at a lane end.
+            self.conn.vehicle.setLaneChangeMode(self.vehicle_id, FORCED_LANE_CHANGE_MODE)
         self._request(s.lane_index + direction)
 
     # --- longitudinal -----------------------------------------------------------------------
     def _set_desired_speed(self, allowed_speed_mps: float) -> None:
-        """V_d = min(paper V_d, lane limit x speedFactor, maxSpeed) when respect_speed_limit."""
+        """V_d = the vehicle's own desired speed in SUMO (lane limit x speedFactor, maxSpeed,
+        slower links ahead: ``allowed_speed_mps``) with ``vehicle_desired_speed``, else
+        min(paper V_d, that) when respect_speed_limit."""
         base = self.params.longitudinal
-        if not self.params.plugin.respect_speed_limit:
+        pp = self.params.plugin
+        if not pp.respect_speed_limit:
             return
-        v_d = round(min(base.desired_speed_mps, allowed_speed_mps), 3)
+        v_d = round(allowed_speed_mps if pp.vehicle_desired_speed
+                    else min(base.desired_speed_mps, allowed_speed_mps), 3)
         lon = self._lon_by_speed.get(v_d)
         if lon is None:
+            if len(self._lon_by_speed) > 256:
+                self._lon_by_speed.clear()
             lon = self._lon_by_speed[v_d] = dataclasses.replace(base, desired_speed_mps=v_d)
         self.policy.lon = lon
 
-    def _speed(self, s: Surroundings, decision: Decision, p: Perception) -> float:
+    def _speed(self, s: Surroundings, decision: Decision, p: Perception,
+               view: Perception) -> tuple[float, str]:
+        """The speed commanded for the end of this step, m/s, and the cap or emergency that set
+        it ('' if none). The paper's PI runs at ``substep_s`` along the step on the speed it
+        commands itself (SUMO applies a commanded speed exactly), re-evaluating the decision's
+        a_x at the predicted speed, front gap and lane-end distance (the leader at constant
+        speed); the caps then hold within the vehicle's decel, or its emergencyDecel in an
+        emergency they name."""
+        lim = self.limits
+        dt = self.dt_s
         if self._last_command_mps - s.speed_mps > _RESYNC_MPS:
             # SUMO held the vehicle back (red light, right of way): restart the PID from the
             # speed it actually has instead of winding up against the junction.
             self.lon.reset(s.speed_mps)
-        a = self.lon.step(decision.accel_mps2, s.speed_mps, self.dt_s)
-        v_cmd = max(s.speed_mps + a * self.dt_s, 0.0)
+        note = ""
+        if decision.phase == BRAKE and decision.accel_mps2 < -lim.decel_mps2:
+            note = (f"emergency: the brake phase (h10) needs {-decision.accel_mps2:.1f} m/s^2 "
+                    f"> decel {lim.decel_mps2:g}")
+        self.lon.p = self._lon_emergency if note else self._lon_normal
+        ctx = getattr(decision.explanation, "accel_context", None)
+        front = bool(view.present[_FRONT_SECTOR])
+        gap = float(view.gap_m[_FRONT_SECTOR]) if front else math.inf
+        v_front = float(view.speed_mps[_FRONT_SECTOR]) if front else 0.0
+        travelled = 0.0
+        n = self.substeps
+        h = dt / n
+        v = s.speed_mps
+        a_x = decision.accel_mps2
+        pp = self.params.plugin
+        here = s.here
+        held = math.inf                  # the caps below that do not depend on the sub-steps
+        if ctx is not None and ctx.signal_stop:
+            held = stop_speed_mps(view.signal_distance_m - self.params.perception.signal_stop_margin_m,
+                                  min(self.params.perception.signal_decel_mps2, lim.decel_mps2), dt)
+        if here is not None and here.ends:
+            held = min(held, stop_speed_mps(here.remaining_m - pp.lane_end_margin_m,
+                                            pp.lane_end_decel_mps2, dt))
+        if a_x > 0.0 and held <= v + lim.accel_mps2 * h:
+            n = 0                        # held at a stop line / lane end: the cap sets the speed
+            v = min(v + lim.accel_mps2 * dt, held)
+        for k in range(n):
+            if k and ctx is not None:
+                a_x = self.policy.acceleration(view, v, ctx, gap if front else None, travelled)[0]
+            a = self.lon.step(a_x, v, h)
+            if k == 0 and n > 1 and (abs(a) < _STEADY_MPS2 and abs(a_x) < _STEADY_MPS2
+                                     or v <= 0.0 and a <= 0.0 and a_x <= 0.0):
+                # At equilibrium (constant speed, or standing and held): the remaining sub-steps
+                # would change the speed by less than _STEADY_MPS2 * step; the PI state waits.
+                v = max(v + a * dt, 0.0)
+                break
+            v = max(v + a * h, 0.0)
+            gap += (v_front - v) * h
+            travelled += v * h
+        v_cmd = v
+        floor = max(s.speed_mps - lim.decel_mps2 * dt, 0.0)
+        floor_emergency = max(s.speed_mps - lim.emergency_decel_mps2 * dt, 0.0)
         if self.params.plugin.respect_speed_limit and v_cmd > s.allowed_speed_mps:
             # Every phase (follow-up too: the leader may be faster than our limit) stays within
-            # the limit, slowing down at most at max_decel when a lower limit comes into force.
-            v_cmd = max(s.allowed_speed_mps, s.speed_mps - self.params.longitudinal.max_decel_mps2 * self.dt_s)
-            self.lon.v_ref = min(self.lon.v_ref, v_cmd)
+            # the limit, slowing down at most at decel when a lower limit comes into force.
+            v_cmd = max(s.allowed_speed_mps, floor)
+        if s.leader is not None:
+            # Safe speed (SUMO's Krauss rule with tau = one step): the step ends where the
+            # vehicle can still stop behind its leader if the leader brakes at the same decel,
+            # whether or not the leader is within the radar range the rules see.
+            lead_id, lead_gap, lead_v = s.leader
+            room = lead_gap - self.standstill_m - _STANDSTILL_MARGIN_M \
+                + lead_v * lead_v / (2.0 * lim.decel_mps2)
+            safe = stop_speed_mps(room, lim.decel_mps2, dt)
+            if v_cmd > safe:
+                v_cmd = max(safe, floor_emergency)
+                if v_cmd < floor - 1e-9:
+                    note = f"emergency: leader {lead_id} {max(lead_gap, 0.0):.0f} m ahead at {lead_v:.1f} m/s"
         if p.present[_FRONT_SECTOR] and self.params.plugin.keep_min_gap:
             # Standstill guard: the step never ends inside SUMO's collision distance of the
             # leader, even if the leader brakes at its emergency rate meanwhile.
-            v_front = max(float(p.speed_mps[_FRONT_SECTOR]) - _LEADER_EMERGENCY_DECEL_MPS2 * self.dt_s, 0.0)
+            v_lead = max(float(p.speed_mps[_FRONT_SECTOR]) - _LEADER_EMERGENCY_DECEL_MPS2 * dt, 0.0)
             room = float(p.gap_m[_FRONT_SECTOR]) - self.standstill_m - _STANDSTILL_MARGIN_M
-            guard = max(room / self.dt_s + v_front, 0.0)
+            guard = max(room / dt + v_lead, 0.0)
             if v_cmd > guard:
-                v_cmd = guard
-                self.lon.v_ref = min(self.lon.v_ref, guard)
-        here = s.here
-        if here is not None and here.offset != 0:
-            p = self.params.plugin
-            room = max(here.remaining_m - p.lane_end_margin_m, 0.0)
-            cap = math.sqrt(2.0 * p.lane_end_decel_mps2 * room)
+                v_cmd = max(guard, floor_emergency)
+                if v_cmd < floor - 1e-9:
+                    note = (f"emergency: standstill guard, {max(room, 0.0):.1f} m to "
+                            f"{p.vehicle_id('front') or 'the leader'}")
+        if here is not None and here.ends:
+            cap = stop_speed_mps(here.remaining_m - pp.lane_end_margin_m, pp.lane_end_decel_mps2, dt)
             if v_cmd > cap:
-                v_cmd = max(cap, s.speed_mps - self.params.longitudinal.max_decel_mps2 * self.dt_s)
-                self.lon.v_ref = min(self.lon.v_ref, v_cmd)
+                v_cmd = max(cap, floor)
+        if ctx is not None and ctx.signal_stop:
+            # Signal stop (h19): end the step where a stop at the line is still possible at the
+            # comfortable signal decel (at most the vehicle's decel); a red light needing more
+            # is an emergency (emergencyDecel), named.
+            pe = self.params.perception
+            cap = stop_speed_mps(view.signal_distance_m - pe.signal_stop_margin_m,
+                                 min(pe.signal_decel_mps2, lim.decel_mps2), dt)
+            if v_cmd > cap:
+                red = view.signal_state == "r"
+                v_cmd = max(cap, floor_emergency if red else floor)
+                if red and v_cmd < floor - 1e-9:
+                    note = f"emergency: signal red in {view.signal_distance_m:.0f} m (h19)"
+        if v_cmd < s.speed_mps + self.lon.accel * dt - 1e-9:
+            # A cap set the speed: the PI and its jerk state continue from it.
+            self.lon.v_ref = min(self.lon.v_ref, v_cmd)
+            self.lon.accel = (v_cmd - s.speed_mps) / dt
+        if note:
+            self.emergencies += 1
         self.conn.vehicle.setSpeed(self.vehicle_id, v_cmd)
         self._last_command_mps = v_cmd
-        return v_cmd
+        return v_cmd, note

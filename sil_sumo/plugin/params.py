@@ -12,10 +12,15 @@ from sil_sumo.core.params import LongitudinalParams, PerceptionParams
 #: which the paper's highway rules do not cover.
 SPEED_MODE = 0b011000
 #: laneChangeMode: no lane change of SUMO's own (strategic, cooperative, speed-gain and
-#: keep-right bits 0-7 all 0); bits 8-9 = 3: a TraCI change request is carried out only when the
-#: gaps to the new leader and follower are safe by SUMO's lane-change model, without SUMO
-#: adapting the speed. SIL's rules decide; SUMO's gap check is a second guard.
-LANE_CHANGE_MODE = 0b11_0000_0000
+#: keep-right bits 0-7 all 0); bits 8-9 = 2: a TraCI change request is carried out when the
+#: gaps to the new leader and follower are safe by SUMO's lane-change model (SIL's rules
+#: decide; SUMO's gap check is a second guard). Not 3 (768): under the sublane model
+#: (``--lateral-resolution``) mode 768 blocks TraCI requests; 512 completes them under LC2013,
+#: SL2015 and continuous lane changing (DESIGN §8; ``tests/test_plugin_studies.py``).
+LANE_CHANGE_MODE = 0b10_0000_0000
+#: laneChangeMode of a route change SUMO did not carry out ``route_change_retries`` times:
+#: bits 8-9 = 1, SUMO only avoids immediate collisions (a vehicle must not stand at a lane end).
+FORCED_LANE_CHANGE_MODE = 0b01_0000_0000
 
 
 @dataclass(frozen=True)
@@ -48,9 +53,32 @@ class PluginParams:
     #: Cap SIL's desired speed V_d at the lane's speed limit times the vehicle's speedFactor
     #: (SUMO's ``getAllowedSpeed``) and at the vehicle's maxSpeed.
     respect_speed_limit: bool = True
+    #: SIL's V_d is the vehicle's own desired speed in the study (lane limit x its speedFactor,
+    #: capped by its maxSpeed), as SUMO's model drives it, not the paper's 110 km/h (the HighD
+    #: episodes' V_d): a study compares vehicles at their own desired speeds.
+    vehicle_desired_speed: bool = True
     #: Extra range beyond radar_range_m asked from SUMO's leader/follower queries (covers the
     #: vehicle lengths the sector gaps subtract), m.
     query_margin_m: float = 20.0
+    #: Route facts (SUMO's best lanes and next links) are re-read on a new edge or lane and at
+    #: least this often (rerouting devices change routes), s.
+    route_refresh_s: float = 2.0
+    #: The control period of the paper's thrust PI (HighD's 25 Hz): a SUMO step longer than
+    #: this is integrated in ceil(step / substep_s) sub-steps, re-evaluating the decision's
+    #: a_x along the step, and the speed reached at its end is commanded (exact for the step:
+    #: SUMO applies it), s.
+    substep_s: float = 0.04
+    #: The vehicle's limits, m/s^2: None reads them from SUMO (the vType's accel, decel,
+    #: emergencyDecel); a value overrides. Commands stay within accel/decel; emergencyDecel
+    #: only in an emergency the explanation names (the brake phase h10, a red light, the
+    #: standstill guard or a lane end needing more than decel).
+    accel_mps2: float | None = None
+    decel_mps2: float | None = None
+    emergency_decel_mps2: float | None = None
+    #: A route lane change that SUMO has not carried out after this many requests in a row
+    #: (each ``lane_change_request_s`` long) is asked for with laneChangeMode 256 (SUMO only
+    #: avoids immediate collisions) while the vehicle slows towards the lane end to find a gap.
+    route_change_retries: int = 2
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,11 @@ from sil_sumo.plugin.params import ControllerParams
 
 __all__ = ["LaneInfo", "Surroundings", "Sensor"]
 
+#: Under the sublane model an adjacent leader closer laterally than the half widths plus this
+#: counts as a leader in the vehicle's own lane, m.
+_SUBLANE_MARGIN_M = 0.1
+#: SUMO's link state characters -> the perception's signal states ('r' stop, 'y' yellow).
+_SIGNAL_STATE = {"r": "r", "R": "r", "u": "r", "y": "y", "Y": "y"}
 #: getNeighbors mode bits: bit 0 = right (1) / left (0), bit 1 = leaders (1) / followers (0).
 _LEFT_FOLLOWERS, _RIGHT_FOLLOWERS, _LEFT_LEADERS, _RIGHT_LEADERS = 0b00, 0b01, 0b10, 0b11
 
@@ -41,6 +46,11 @@ class LaneInfo:
     offset: int
     #: The vehicle's class may drive on this lane.
     allowed: bool
+    #: The route cannot be driven to its end from this lane without a lane change: SUMO's
+    #: offset is not 0, or SUMO's continuation of the lane (the lanes reached without a lane
+    #: change) stops before the route's last edge (a change needed on a later, maybe short,
+    #: edge); ``remaining_m`` is then the continuation's length.
+    ends: bool = False
 
 
 @dataclass(frozen=True)
@@ -63,6 +73,9 @@ class Surroundings:
     lookahead_m: float                   #: lane-end look-ahead at this speed, m
     ego: Ego
     neighbours: Neighbours
+    #: The leader on the route up to the requested range, which may lie beyond the radar
+    #: (``Sensor.read``'s ``lead_range_m``): (id, bumper gap minus nothing, m; speed, m/s).
+    leader: tuple[str, float, float] | None = None
 
     @property
     def n_lanes(self) -> int:
@@ -100,6 +113,18 @@ class Sensor:
         self._lane_vmax: dict[str, float] = {}
         self._lane_width: dict[str, float] = {}
         self._body: dict[str, tuple[float, float, float]] = {}
+        self._n_lanes: dict[str, int] = {}
+        #: Route facts of the current edge / lane (getBestLanes, getNextLinks), re-read on a new
+        #: edge or lane and every ``route_refresh_s`` (rerouting can change them): key, time, value.
+        self._best: tuple[str, float, dict[int, tuple[float, int, float]]] | None = None
+        self._links: tuple[str, float, list] | None = None
+        self.now_s = 0.0
+        #: SUMO runs the sublane model (``--lateral-resolution``): vehicles of the adjacent
+        #: lanes may reach into this one (``read`` then counts them in it too).
+        try:
+            self.sublane = float(conn.simulation.getOption("lateral-resolution")) > 0.0
+        except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
+            self.sublane = False
 
     # --- static lane facts (cached: networks do not change during a run) ----------------------
     def _class_ok(self, lane_id: str, change_direction: int = 0) -> bool:
@@ -144,7 +169,10 @@ class Sensor:
         b = self.params.plugin.anticipation_decel_mps2
         d = max(self._length(lane_id) - lane_pos_m, 0.0)
         cap = math.inf
-        for link in self.conn.vehicle.getNextLinks(self.vid)[:2]:
+        refresh = self.params.plugin.route_refresh_s
+        if self._links is None or self._links[0] != lane_id or self.now_s - self._links[1] >= refresh:
+            self._links = (lane_id, self.now_s, list(self.conn.vehicle.getNextLinks(self.vid)[:2]))
+        for link in self._links[2]:
             via, to = str(link[4]), str(link[0])
             if via:
                 cap = min(cap, math.sqrt((self._vmax(via) * self.speed_factor) ** 2 + 2.0 * b * d))
@@ -170,20 +198,41 @@ class Sensor:
 
     def lanes(self, edge_id: str, lane_pos_m: float) -> tuple[LaneInfo, ...]:
         """The current edge's lanes with their route continuation (``getBestLanes``)."""
-        n = int(self.conn.edge.getLaneNumber(edge_id))
-        by_index: dict[int, tuple[float, int]] = {}
-        for entry in self.conn.vehicle.getBestLanes(self.vid):
-            lane_id, length, _occ, offset = entry[0], float(entry[1]), entry[2], int(entry[3])
-            head, _, idx = lane_id.rpartition("_")
-            if head == edge_id and idx.isdigit():
-                by_index[int(idx)] = (length - lane_pos_m, offset)
+        n = self._n_lanes.get(edge_id)
+        if n is None:
+            n = self._n_lanes[edge_id] = int(self.conn.edge.getLaneNumber(edge_id))
+        best = self._best
+        if best is None or best[0] != edge_id or self.now_s - best[1] >= self.params.plugin.route_refresh_s:
+            by_index: dict[int, tuple[float, int, float]] = {}
+            route_end = self._route_end()
+            for entry in self.conn.vehicle.getBestLanes(self.vid):
+                lane_id, length, _occ, offset = entry[0], float(entry[1]), entry[2], int(entry[3])
+                head, _, idx = lane_id.rpartition("_")
+                if head == edge_id and idx.isdigit():
+                    # The lanes driven from here without a lane change (SUMO's continuation):
+                    # when they stop short of the route's last edge, a change is needed there
+                    # (possibly on a later, short edge), so this lane ends for the route too.
+                    seq = entry[5] if len(entry) > 5 else ()
+                    own = math.inf
+                    if seq and seq[-1].rpartition("_")[0] != route_end:
+                        own = sum(self._length(x) for x in seq)
+                    by_index[int(idx)] = (length, offset, own)
+            best = self._best = (edge_id, self.now_s, by_index)
+        by_index = best[2]
         out = []
         for i in range(n):
             lane_id = f"{edge_id}_{i}"
-            remaining, offset = by_index.get(i, (0.0, 0))
+            length, offset, own = by_index.get(i, (lane_pos_m, 0, math.inf))
+            remaining = min(length, own) - lane_pos_m
             allowed = i in by_index and self._class_ok(lane_id)
-            out.append(LaneInfo(i, lane_id, remaining, offset, allowed))
+            out.append(LaneInfo(i, lane_id, remaining, offset, allowed,
+                                ends=offset != 0 or own != math.inf))
         return tuple(out)
+
+    def _route_end(self) -> str:
+        """The last edge of the vehicle's route ('' when unknown)."""
+        route = self.conn.vehicle.getRoute(self.vid)
+        return str(route[-1]) if route else ""
 
     def side_valid(self, lanes: tuple[LaneInfo, ...], index: int, direction: int,
                    lookahead_m: float) -> bool:
@@ -202,17 +251,28 @@ class Sensor:
     @staticmethod
     def lane_end_m(lanes: tuple[LaneInfo, ...], index: int) -> float:
         """How far lane ``index`` goes on before it ends for the route (``getBestLanes``: the
-        route cannot continue from it, offset != 0), m from the front bumper; +inf when the
+        route cannot continue from it, ``LaneInfo.ends``), m from the front bumper; +inf when the
         route continues from it (to the route's end) or there is no such lane. This is the
         lane-end distance of the SIL predicates ``lane_isEnding``/``leftLane_isEnding``/..."""
-        if not lanes or not 0 <= index < len(lanes) or lanes[index].offset == 0:
+        if not lanes or not 0 <= index < len(lanes) or not lanes[index].ends:
             return math.inf
         return max(lanes[index].remaining_m, 0.0)
 
-    def read(self) -> Surroundings:
-        """Everything the controller needs this step (raises TraCIException if the vehicle is gone)."""
+    def next_signal(self) -> tuple[float, str]:
+        """The next traffic light on the route (``vehicle.getNextTLS``): distance from the front
+        bumper to its stop line, m, and its state for this vehicle's link: 'r' red or
+        red-yellow, 'y' yellow, 'g' go (green, off); (+inf, '') without one."""
+        for _tls, _index, dist, state in self.conn.vehicle.getNextTLS(self.vid)[:1]:
+            return float(dist), _SIGNAL_STATE.get(str(state), "g")
+        return math.inf, ""
+
+    def read(self, lead_range_m: float = 0.0) -> Surroundings:
+        """Everything the controller needs this step (raises TraCIException if the vehicle is
+        gone). ``lead_range_m``: look for the leader at least this far (m; the braking distance
+        can exceed the radar range), reported in ``Surroundings.leader``."""
         conn, vid, pp = self.conn, self.vid, self.params
         v = conn.vehicle
+        self.now_s = float(conn.simulation.getTime())
         lane_id = v.getLaneID(vid)
         edge_id = v.getRoadID(vid)
         speed = float(v.getSpeed(vid))
@@ -232,10 +292,12 @@ class Sensor:
         allowed = float(v.getAllowedSpeed(vid))
         if not internal and self.params.plugin.respect_speed_limit:
             allowed = min(allowed, self.speed_ahead_mps(lane_id, pos))
+        sig_d, sig_state = self.next_signal()
         ego = Ego(speed, self.length_m, self.width_m, left_valid=left_ok, right_valid=right_ok,
                   lane_remaining_m=self.lane_end_m(lanes, index),
                   left_remaining_m=self.lane_end_m(lanes, index + 1),
-                  right_remaining_m=self.lane_end_m(lanes, index - 1))
+                  right_remaining_m=self.lane_end_m(lanes, index - 1),
+                  signal_distance_m=sig_d, signal_state=sig_state)
         rng = pp.perception.radar_range_m + pp.plugin.query_margin_m
         side_rng = max(pp.perception.radar_range_m, pp.perception.gap_range_m) + pp.plugin.query_margin_m
         ids: list[str] = []
@@ -259,9 +321,13 @@ class Sensor:
                 w_side = self._width(side_lane) if side_lane else width_here
                 dy.append(side * 0.5 * (width_here + w_side))
 
-        lead = _pair(v.getLeader(vid, rng))
+        intruders: list[tuple[str, float, int, str]] = []
+        lead = _pair(v.getLeader(vid, max(rng, lead_range_m)))
+        leader = None
         if lead is not None:
-            add(lead[0], lead[1], True, 0, None)
+            leader = (lead[0], lead[1] + self.min_gap_m, float(v.getSpeed(lead[0])))
+            if lead[1] <= rng:
+                add(lead[0], lead[1], True, 0, None)
         follow = _pair(v.getFollower(vid, rng))
         if follow is not None:
             add(follow[0], follow[1], False, 0, None)
@@ -274,14 +340,26 @@ class Sensor:
                 for mode in modes:
                     for other, gap in v.getNeighbors(vid, mode):
                         if other and other not in ids and abs(gap) <= side_rng:
-                            add(str(other), float(gap), mode in (_LEFT_LEADERS, _RIGHT_LEADERS), side, side_lane)
+                            ahead = mode in (_LEFT_LEADERS, _RIGHT_LEADERS)
+                            add(str(other), float(gap), ahead, side, side_lane)
+                            if ahead and self.sublane and float(gap) <= rng:
+                                intruders.append((str(other), float(gap), side, side_lane))
+        # Sublane model: a leader of an adjacent lane whose body reaches into this vehicle's
+        # path is also a leader in its own lane (SUMO counts the overlap as a collision).
+        for other, gap, side, side_lane in intruders:
+            w_side = self._width(side_lane) if side_lane else width_here
+            dy_other = side * 0.5 * (width_here + w_side) + float(v.getLateralLanePosition(other)) - lat
+            if abs(dy_other) < 0.5 * (self.width_m + self._body_of(other)[1]) + _SUBLANE_MARGIN_M:
+                add(other, gap, True, 0, None)
+                if leader is None or gap + self.min_gap_m < leader[1]:
+                    leader = (other, gap + self.min_gap_m, float(v.getSpeed(other)))
         speeds = [float(v.getSpeed(i)) for i in ids]
         lengths = [self._body_of(i)[0] for i in ids]
         widths = [self._body_of(i)[1] for i in ids]
         nb = Neighbours(np.array(ds), np.array(dy), np.array(rel, dtype=np.intp), np.array(speeds),
                         np.array(lengths), np.array(widths), tuple(ids)) if ids else Neighbours.empty()
-        return Surroundings(time_s=float(conn.simulation.getTime()), edge_id=edge_id, lane_id=lane_id,
+        return Surroundings(time_s=self.now_s, edge_id=edge_id, lane_id=lane_id,
                             lane_index=index, internal=internal, lanes=lanes, lane_pos_m=pos,
                             lateral_offset_m=lat, speed_mps=speed,
                             allowed_speed_mps=min(allowed, self.max_speed_mps), lookahead_m=look,
-                            ego=ego, neighbours=nb)
+                            ego=ego, neighbours=nb, leader=leader)
