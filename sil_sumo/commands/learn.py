@@ -5,6 +5,7 @@
   learn --all --out rules/sil_rules.pl      every head (h1-h18) from freshly generated clean datasets
   learn --write-tasks DIR                   the datasets themselves (clean, noisy, full bias)
   learn --from-tracks SCENARIO              rules from recorded drivers (converted tracks)
+  learn --from-outcomes HEAD --scenario S   rules from simulated outcomes (forked SUMO rollouts)
 """
 from __future__ import annotations
 
@@ -13,10 +14,12 @@ import json
 import os
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from sil_sumo.cache import data_dir_from, ensure_converted
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.paths import default_rules
 from sil_sumo.core.predicates import ALL_HEADS
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.logic.ilp import LearnResult, learn_task
@@ -49,8 +52,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     src.add_argument("--from-tracks", metavar="SCENARIO",
                      help="learn lane-change and braking rules from a converted scenario's "
                           "recorded drivers (a scenario name or a sumo_nets/<name> folder)")
+    src.add_argument("--from-outcomes", metavar="HEAD",
+                     help="label states by simulated outcomes and learn HEAD (llc_isSafe, "
+                          "rlc_isSafe, brake_isNeeded, or all); see --scenario")
     p.add_argument("--tasks-dir", metavar="DIR",
-                   help="with --from-tracks: keep the demonstration task folders here")
+                   help="with --from-tracks / --from-outcomes: keep the task folders (and the "
+                        "labelled states.jsonl) here")
+    oc = p.add_argument_group("--from-outcomes")
+    oc.add_argument("--scenario", nargs="+", metavar="S", help="scenarios to sample states from")
+    oc.add_argument("--mode", default="hybrid", choices=("replay", "reactive", "hybrid"),
+                    help="traffic of the episodes and rollouts (default hybrid)")
+    oc.add_argument("--seeds", nargs="+", type=int, default=[0], metavar="N")
+    oc.add_argument("--episodes", type=int, default=20, metavar="N",
+                    help="episodes per seed and direction (default 20)")
+    oc.add_argument("--states", type=int, default=300, metavar="N",
+                    help="at most N forked states per scenario (default 300)")
+    oc.add_argument("--horizon", type=float, default=None, metavar="S",
+                    help="rollout horizon, s (default OutcomeParams.horizon_s)")
+    oc.add_argument("--states-file", metavar="FILE",
+                    help="re-learn from labelled states written before (no simulation)")
+    oc.add_argument("--objective", choices=("mdl", "fscore"), default="mdl",
+                    help="mdl (two-part code, default) or fscore (best F_beta within the bounds)")
+    oc.add_argument("--beta", type=float, default=1.0, help="F_beta's beta for --objective fscore")
+    oc.add_argument("--rules-out", metavar="FILE",
+                    help="write a SIL rule base driving with the outcome-learned heads")
     p.add_argument("--out", metavar="FILE", help="with --all: the rule base to write "
                    "(default: print it)")
     p.add_argument("--noisy", action="store_true",
@@ -100,6 +125,8 @@ def run(args: argparse.Namespace) -> int:
         return _run_all(args)
     if args.from_tracks:
         return _run_tracks(args)
+    if args.from_outcomes:
+        return _run_outcomes(args)
     res = _learn(args.task, args)
     for w in res.warnings:
         print(f"warning: {w}", file=sys.stderr)
@@ -207,4 +234,67 @@ def _run_tracks(args: argparse.Namespace) -> int:
                                 f"predicted false everywhere)")
     for s in info.get("skipped", []):
         print(f"% skipped {s}")
+    return 0
+
+
+def _run_outcomes(args: argparse.Namespace) -> int:
+    """``--from-outcomes``: label states by simulation (or read them), learn, report."""
+    # lazy: the labeller imports libsumo, numpy and the episode loop; learn --task must not
+    from sil_sumo.episode.outcomes import OUTCOME_HEADS, OutcomeParams  # noqa: PLC0415  # lazy: libsumo/numpy
+    from sil_sumo.experiments.outcome_rules import (  # noqa: PLC0415  # lazy: libsumo/numpy
+        OutcomeLearnParams, collect_states, learn_head, read_states, write_outcome_rule_base)
+
+    heads = list(OUTCOME_HEADS) if args.from_outcomes == "all" else [args.from_outcomes]
+    for h in heads:
+        if h not in OUTCOME_HEADS:
+            raise SilSumoError(f"--from-outcomes: unknown head {h!r} (one of "
+                               f"{', '.join(OUTCOME_HEADS)}, or all)")
+    if args.states_file is None and not args.scenario:
+        raise SilSumoError("--from-outcomes needs --scenario S [S ...] or --states-file FILE")
+    if args.episodes < 1 or args.states < 1:
+        raise SilSumoError("--episodes and --states must be >= 1")
+    if args.horizon is not None and args.horizon <= 0:
+        raise SilSumoError(f"--horizon must be > 0, got {args.horizon}")
+    root = Path(args.tasks_dir) if args.tasks_dir else Path(tempfile.mkdtemp(prefix="sil_outcomes_"))
+    if args.states_file:
+        states, info = read_states(Path(args.states_file))
+        label_s = 0.0
+    else:
+        params = OutcomeParams() if args.horizon is None else OutcomeParams(horizon_s=args.horizon)
+        for sc in args.scenario:
+            _scenario_folder(sc)          # converted on demand, as --from-tracks does
+        t0 = time.perf_counter()
+        states, info = collect_states(args.scenario, args.mode, args.seeds, args.episodes,
+                                      args.states, params, root / "states.jsonl")
+        label_s = time.perf_counter() - t0
+    if not states:
+        raise SilSumoError("no state could be forked (more episodes, or a longer recording)")
+    lp = OutcomeLearnParams(objective=args.objective, beta=args.beta,
+                            **{k: v for k, v in (("max_body", args.max_body),
+                                                 ("max_clauses", args.max_clauses),
+                                                 ("timeout_s", args.timeout)) if v is not None})
+    results = {h: learn_head(h, states, root / h, lp) for h in heads}
+    if args.rules_out:
+        write_outcome_rule_base(results, default_rules(), Path(args.rules_out))
+    report = {"info": info, "labelling_s": round(label_s, 1), "states_file": str(root / "states.jsonl"),
+              "results": [{k: v for k, v in r.items() if k != "hypothesis"} for r in results.values()]}
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"% rules from simulated outcomes: {len(states)} states "
+          f"({', '.join(k + ': ' + str(v['states']) for k, v in info['scenarios'].items())}; "
+          f"mode {info['mode']}), labelled in {label_s:.0f} s; states: {report['states_file']}")
+    for r in results.values():
+        print(f"\n% {r['head']}: +{r['n_pos']}/-{r['n_neg']} ({r['objective']}, {r['status']}, "
+              f"learned in {r['learn_s']} s; {len(r['kept'])} of {r['candidates']} candidates kept)")
+        for t in r["thresholds"]:
+            print(f"%   threshold {t}")
+        print(r["rule"] if r["rule"] else f"% (empty program: {r['head']} never holds)")
+        for name in ("learned", "hand", "majority"):
+            c = r[f"{name}_vs_outcome"]
+            print(f"%   {name:8s} vs outcome labels: precision {c['precision']:.2f} recall "
+                  f"{c['recall']:.2f} F1 {c['f1']:.2f} accuracy {c['accuracy']:.2f}")
+        print(f"%   agreement learned/hand rule on the same states: {r['agreement_learned_hand']:.2f}")
+    if args.rules_out:
+        print(f"\n% wrote {args.rules_out}")
     return 0

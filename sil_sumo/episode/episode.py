@@ -228,6 +228,9 @@ def _rng(spec: EpisodeSpec) -> np.random.Generator:
 class Episode:
     """The per-step loop of one episode (see the module docstring)."""
 
+    #: Extra SUMO options for this episode's run (e.g. the outcome labeller's exact saved states).
+    sumo_extra: tuple[str, ...] = ()
+
     def __init__(self, world: World, spec: EpisodeSpec, policy: Policy, gui: bool = False,
                  on_step: Callable[..., None] | None = None) -> None:
         #: Optional ``on_step(episode, conn, traffic, av)`` called after each simulation step
@@ -298,6 +301,7 @@ class Episode:
         if paper is not None:
             extra += ["--insertion-checks", "none"]   # the AV's blind (re-)entries are never delayed
         extra += fcd_args(spec, self.protocol)
+        extra += list(self.sumo_extra)
         self.conn = conn = self.world.start(spec.seed, t0, extra, gui=self.gui)
         self._move_av, self._set_av_speed = vehicle_calls(conn, "moveToXY", "setSpeed")
         self.traffic = traffic = self.world.traffic(spec.mode, conn)

@@ -61,10 +61,11 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.paths import default_rules
 from sil_sumo.core.params import AbortParams, LaneEndParams, LongitudinalParams, PerceptionParams
 from sil_sumo.core.perception import Perception
-from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, SAFETY_HEADS, SECTORS
+from sil_sumo.core.features import Threshold, feature_vector, parse_threshold, threshold_values
+from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, PREDICATES, SAFETY_HEADS, SECTORS
 from sil_sumo.logic.prolog import Literal
 from sil_sumo.policies.longitudinal import phase_acceleration
-from sil_sumo.logic.prolog import Program, parse_program
+from sil_sumo.logic.prolog import And, Atom, IfThenElse, Not, Or, Program, parse_program
 from sil_sumo.logic.rulebase import rules_from_program
 
 #: The shipped rule base, produced by ``python -m sil_sumo learn --all`` (package data).
@@ -107,16 +108,19 @@ class CompiledRule:
     line: int
     source: str
     evaluate: Callable[[Sequence[bool]], bool] = field(repr=False, default=lambda p: False)
+    #: Position of each predicate in the vector the rule is evaluated on (``RuleBase.vector``).
+    index: dict[str, int] = field(repr=False, default_factory=lambda: INDEX)
 
     def fired_clause(self, p: Sequence[bool]) -> tuple[Literal, ...] | None:
         """The first conjunction that holds on ``p`` (for explanations)."""
+        index = self.index
         for conj in self.dnf:
-            if all(bool(p[INDEX[l.predicate]]) == l.positive for l in conj):
+            if all(bool(p[index[l.predicate]]) == l.positive for l in conj):
                 return conj
         return None
 
 
-def _compile(dnf: DNF) -> Callable[[Sequence[bool]], bool]:
+def _compile(dnf: DNF, index: dict[str, int] = INDEX) -> Callable[[Sequence[bool]], bool]:
     """A closure evaluating the DNF on an indexable of booleans (built from the AST, not text)."""
     if not dnf:
         return lambda p: False
@@ -124,26 +128,56 @@ def _compile(dnf: DNF) -> Callable[[Sequence[bool]], bool]:
     for conj in dnf:
         if not conj:
             return lambda p: True
-        terms.append(" and ".join(f"{'' if l.positive else 'not '}p[{INDEX[l.predicate]}]" for l in conj))
+        terms.append(" and ".join(f"{'' if l.positive else 'not '}p[{index[l.predicate]}]" for l in conj))
     code = "lambda p: " + " or ".join(f"({t})" for t in terms)
     return eval(compile(code, "<sil rules>", "eval"), {"__builtins__": {}})  # noqa: S307 - generated from the AST
 
 
-def _expr(dnf: DNF) -> str:
+def _expr(dnf: DNF, index: dict[str, int] = INDEX) -> str:
     if not dnf:
         return "False"
     terms = []
     for conj in dnf:
         if not conj:
             return "True"
-        terms.append("(" + " and ".join(f"{'' if l.positive else 'not '}p[{INDEX[l.predicate]}]" for l in conj) + ")")
+        terms.append("(" + " and ".join(f"{'' if l.positive else 'not '}p[{index[l.predicate]}]" for l in conj) + ")")
     return "bool(" + " or ".join(terms) + ")"
 
 
-def _compile_all(dnfs: Sequence[DNF]) -> Callable[[Sequence[bool]], tuple[bool, ...]]:
+def _compile_all(dnfs: Sequence[DNF], index: dict[str, int] = INDEX) -> Callable[[Sequence[bool]], tuple[bool, ...]]:
     """One closure returning every head's value at once (built from the AST, not from text)."""
-    code = "lambda p: (" + ", ".join(_expr(d) for d in dnfs) + ",)"
+    code = "lambda p: (" + ", ".join(_expr(d, index) for d in dnfs) + ",)"
     return eval(compile(code, "<sil rules>", "eval"), {"__builtins__": {}, "bool": bool})  # noqa: S307
+
+
+def _extended_index(thresholds: Sequence[Threshold]) -> dict[str, int]:
+    """Positions in ``RuleBase.vector``: the perception predicates, then the thresholds."""
+    if not thresholds:
+        return INDEX
+    return {**INDEX, **{t.name: len(INDEX) + i for i, t in enumerate(thresholds)}}
+
+
+def _thresholds_of(program: Program) -> tuple[Threshold, ...]:
+    """The threshold predicates (``sil_sumo.core.features``) a rule file's bodies use."""
+    names: dict[str, Threshold] = {}
+
+    def walk(f: Any) -> None:
+        if isinstance(f, Atom):
+            t = parse_threshold(f.predicate) if f.predicate not in INDEX else None
+            if t is not None:
+                names.setdefault(t.name, t)
+        elif isinstance(f, Not):
+            walk(f.formula)
+        elif isinstance(f, (And, Or)):
+            for x in f.items:
+                walk(x)
+        elif isinstance(f, IfThenElse):
+            for x in (f.cond, f.then, f.orelse):
+                walk(x)
+
+    for c in program.clauses:
+        walk(c.body)
+    return tuple(names.values())
 
 
 class RuleBase:
@@ -151,11 +185,24 @@ class RuleBase:
     (``SAFETY_HEADS``) are optional, a missing one is never true (``missing`` lists them), so
     a paper-only rule base still runs as the paper's SIL."""
 
-    def __init__(self, rules: dict[str, CompiledRule], path: Path) -> None:
+    def __init__(self, rules: dict[str, CompiledRule], path: Path,
+                 thresholds: tuple[Threshold, ...] = ()) -> None:
         self.rules = rules
         self.path = path
         self.missing = tuple(h for h in SAFETY_HEADS if not rules[h].dnf and rules[h].line < 0)
-        self._all = _compile_all([rules[h].dnf for h in ALL_HEADS])
+        #: Learned threshold predicates the rules use (``sil_sumo.core.features``), evaluated
+        #: after the perception predicates (``vector``); none in the shipped rule base.
+        self.thresholds = thresholds
+        self.index = _extended_index(thresholds)
+        self._all = _compile_all([rules[h].dnf for h in ALL_HEADS], self.index)
+
+    def vector(self, perception: Perception) -> list[bool]:
+        """The predicate vector the rules are evaluated on: the perception predicates, then
+        the threshold predicates computed from the same perception's numeric features."""
+        p = perception.predicates.tolist()
+        if self.thresholds:
+            p.extend(threshold_values(self.thresholds, feature_vector(perception)))
+        return p
 
     @classmethod
     def load(cls, path: str | Path) -> "RuleBase":
@@ -172,8 +219,10 @@ class RuleBase:
 
     @classmethod
     def from_program(cls, program: Program, path: Path) -> "RuleBase":
+        thresholds = _thresholds_of(program)
         try:
-            hyps = rules_from_program(program)
+            hyps = rules_from_program(program, (*PREDICATES, *(t.name for t in thresholds)),
+                                      heads=ALL_HEADS) if thresholds else rules_from_program(program)
         except SilSumoError as exc:
             raise RuleFileError(str(exc)) from None
         lines = {}
@@ -186,8 +235,10 @@ class RuleBase:
                                 f"(a SIL rule base defines all of {', '.join(HEADS)})")
         for h in SAFETY_HEADS:
             dnfs.setdefault(h, ((), -1))
-        rules = {h: CompiledRule(h, dnfs[h][0], dnfs[h][1], str(path), _compile(dnfs[h][0])) for h in ALL_HEADS}
-        return cls(rules, path)
+        index = _extended_index(thresholds)
+        rules = {h: CompiledRule(h, dnfs[h][0], dnfs[h][1], str(path), _compile(dnfs[h][0], index), index)
+                 for h in ALL_HEADS}
+        return cls(rules, path, thresholds)
 
     def evaluate(self, p: Sequence[bool]) -> tuple[bool, ...]:
         """Truth value of every head (ALL_HEADS order) on the predicate vector ``p`` (a list is fastest)."""
@@ -290,7 +341,11 @@ class SILPolicy(Policy):
 
     def decide(self, perception: Perception, ego: EgoState) -> Decision:
         p = perception.predicates
-        truth = self.rules.evaluate(p.tolist())
+        if self.rules.thresholds:
+            p = self.rules.vector(perception)
+            truth = self.rules.evaluate(p)
+        else:
+            truth = self.rules.evaluate(p.tolist())
         (rlc_fatal, llc_fatal, rlc_risky, llc_risky, lk_risky, llc_better, rlc_better,
          catch_up, follow_up, brake, rlc_gap, llc_gap, rlc_end, llc_end, llc_must, rlc_must,
          lk_gap, too_late) = truth

@@ -1,0 +1,374 @@
+"""Labels from simulated outcomes (issue 26): states from the real closed loop, labelled by what
+happens when an action and its alternatives are run forward in SUMO.
+
+States. Episodes of a scenario run with the shipped SIL policy (strict protocol); at seeded random
+steps (``OutcomeParams.fork_probability`` per step, at least ``min_spacing_s`` apart, after
+``warmup_s``, never while a lane change is in progress, never when the horizon would reach the
+treadmill's re-entry or the recording's end) the state is *forked*.
+
+Fork. SUMO's state is written with ``simulation.saveState`` (positions at 12 decimals, RNG
+included) and the episode's Python state (AV, manoeuvre, traffic, monitor, controllers, result)
+is deep-copied; each rollout restores both (``simulation.loadState``), re-applies the TraCI
+state that SUMO does not save (replayed vehicles' and the AV's speed / lane-change modes, the
+context subscription), and drives ``horizon_s``. A restored rollout of the unchanged policy
+reproduces the unforked continuation exactly (tested). Chosen over a fresh load at the state
+because the episode's Python state is not a SUMO state: reaching step k by a fresh load means
+re-running the k steps (measured: ``fork_cost`` in the info).
+
+Rollouts per state (the AV's other controls stay SIL's):
+  * ``lk``: lane keeping (SIL's longitudinal control, its brake rule included) - the baseline;
+  * ``llc`` / ``rlc``: the lane change begun now and held to completion (no abort);
+  * ``nobrake``: lane keeping, never decelerating harder than ``nobrake_decel_mps2``.
+Outcomes per rollout: the collision of record (the oriented-box monitor; class, at fault), the
+hardest deceleration of every neighbour, the minimum time to collision with the leader and of
+the follower in the AV's lane, the
+distance made, and a pluggable judge (``extra_judge``, e.g. an RSS check) per step.
+
+Labels (``label_state``):
+  * ``llc_isSafe`` / ``rlc_isSafe``: the lane exists, and the change leads to no collision the
+    AV is at fault for or that lane keeping would not have had, brakes no neighbour harder than
+    ``hard_brake_mps2`` that lane keeping did not brake that hard, brings no leader or follower
+    in the AV's (new) lane within ``ttc_danger_s`` of it unless lane keeping came as close (a
+    surrogate of a dangerous situation while no RSS judge is plugged in), and the judge (if
+    any) finds no danger;
+  * ``brake_isNeeded``: without braking the AV hits its leader (at fault) or comes within
+    ``ttc_danger_s`` of it within the horizon.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+import random
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+
+from sil_sumo.core.decision import LK, LLC, RLC, Decision
+from sil_sumo.core.features import feature_vector
+from sil_sumo.core.names import AV_ID
+from sil_sumo.core.predicates import ALL_HEADS
+from sil_sumo.core.spec import EpisodeSpec
+from sil_sumo.episode.episode import Episode, World
+from sil_sumo.episode.protocol import protocol_scenario
+from sil_sumo.policies import make_policy
+
+#: Rollouts run from every forked state.
+ROLLOUTS: tuple[str, ...] = ("lk", "llc", "rlc", "nobrake")
+#: Heads labelled from the rollouts.
+OUTCOME_HEADS: tuple[str, ...] = ("llc_isSafe", "rlc_isSafe", "brake_isNeeded")
+#: SUMO options that make a saved state restore exactly (positions at full precision, RNG).
+FORK_SUMO_ARGS: tuple[str, ...] = ("--save-state.precision", "12", "--save-state.rng")
+
+
+@dataclass(frozen=True)
+class OutcomeParams:
+    """How states are sampled and labelled (module docstring)."""
+
+    #: Rollout horizon, s (a lane change takes ~2.5 s; its consequences show within ~1.5 s more).
+    horizon_s: float = 4.0
+    #: Chance that a step is forked (seeded per episode), and the least time between forks, s.
+    fork_probability: float = 0.02
+    #: States with no vehicle within ``focus_range_m`` in any sector are forked with this
+    #: fraction of the chance (an empty road teaches little; the labels stay what they are,
+    #: only the mix of states changes).
+    focus_factor: float = 0.25
+    focus_range_m: float = 40.0
+    min_spacing_s: float = 1.0
+    #: No fork in the first seconds of an episode (the AV is still reaching its speed), s.
+    warmup_s: float = 2.0
+    #: A neighbour braking harder than this was braked hard (3 m/s^2: 'harsh' in SSAM practice), m/s^2.
+    hard_brake_mps2: float = 3.0
+    #: 'Without braking': the AV's acceleration is kept above minus this, m/s^2 (engine drag).
+    nobrake_decel_mps2: float = 0.5
+    #: Time to collision with the leader below which the situation is dangerous, s.
+    ttc_danger_s: float = 1.5
+    #: Distance kept from the treadmill's re-entry point beyond the horizon's reach, m.
+    wrap_margin_m: float = 20.0
+    seed: int = 0
+
+
+@dataclass
+class Rollout:
+    """What happened in one rollout (module docstring)."""
+
+    action: str
+    steps: int = 0
+    collided: bool = False
+    at_fault: bool = False
+    collision_class: str = ""
+    #: Hardest deceleration per neighbour id seen during the rollout (most negative a), m/s^2.
+    min_accel: dict[str, float] = field(default_factory=dict)
+    min_front_ttc_s: float = math.inf
+    #: Least time to collision of the vehicle behind in the AV's lane (closing only), s.
+    min_back_ttc_s: float = math.inf
+    progress_m: float = 0.0
+    #: The pluggable judge's verdict: True = a dangerous situation was found (None = no judge).
+    danger: bool | None = None
+    censored: str = ""
+
+
+@dataclass
+class LabelledState:
+    """One forked state: where, what the AV perceived, the rollouts and the labels."""
+
+    scenario: str
+    mode: str
+    direction: str
+    seed: int
+    episode: int
+    time_s: float
+    predicates: dict[str, bool]
+    features: list[float]
+    hand: dict[str, bool]
+    rollouts: dict[str, Rollout]
+    labels: dict[str, bool]
+    neighbours: str
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["rollouts"] = {k: asdict(v) for k, v in self.rollouts.items()}
+        for r in d["rollouts"].values():
+            for k in ("min_front_ttc_s", "min_back_ttc_s"):
+                r[k] = None if math.isinf(r[k]) else r[k]
+        return d
+
+
+# ----------------------------------------------------------------------------- fork / restore
+def _shared(ep: Episode) -> dict[int, Any]:
+    """Objects a snapshot must share, not copy: SUMO, the world, the read-only traffic data."""
+    data = ep.world.traffic_data
+    keep: list[Any] = [ep.conn, ep.world, ep.policy, ep.road, ep.sc, data, data.schedule,
+                       ep.world.carriageways, ep.on_step]
+    keep.extend(vars(data).values())
+    keep.extend(vars(data.schedule).values())
+    keep.extend(v for k, v in vars(ep.traffic).items()
+                if isinstance(v, np.ndarray) or k in ("data", "conn", "_rows", "_offsets"))
+    return {id(o): o for o in keep}
+
+
+class Fork:
+    """A saved point of an episode: SUMO state file + a deep copy of the episode's Python state."""
+
+    def __init__(self, ep: Episode, folder: str) -> None:
+        self.ep = ep
+        self.path = os.path.join(folder, "fork.xml")
+        ep.conn.simulation.saveState(self.path)
+        self.snapshot = copy.deepcopy(ep.__dict__, _shared(ep))
+
+    def restore(self) -> None:
+        """Put SUMO and the episode back to the saved point (see the module docstring)."""
+        ep = self.ep
+        conn = ep.conn
+        conn.simulation.loadState(self.path)
+        ep.__dict__.update(copy.deepcopy(self.snapshot, _shared(ep)))
+        ids = set(conn.vehicle.getIDList())
+        rep = ep.traffic.replay
+        for vid in rep._entered:   # TraCI modes are not part of a saved state
+            if vid in ids and vid not in rep.released:
+                conn.vehicle.setSpeedMode(vid, 0)
+                conn.vehicle.setLaneChangeMode(vid, 0)
+        if AV_ID in ids and not ep.policy.sumo_driven:
+            conn.vehicle.setSpeedMode(AV_ID, 0)
+            conn.vehicle.setLaneChangeMode(AV_ID, 0)
+        if ep.traffic.subscribed:   # nor is a context subscription
+            ep.traffic.unsubscribed()
+            ep.traffic.subscribe(conn, ep._reach)
+
+
+# ----------------------------------------------------------------------------- rollouts
+def _forced(decision: Decision, action: str, first: bool, p: OutcomeParams) -> Decision:
+    """The decision of a rollout: ``action``'s lane behaviour, SIL's longitudinal control."""
+    lane = LK
+    mandatory = False
+    if action in ("llc", "rlc") and first:
+        lane, mandatory = (LLC if action == "llc" else RLC), True   # no cooldown: start it now
+    accel = decision.accel_mps2
+    if action == "nobrake":
+        accel = max(accel, -p.nobrake_decel_mps2)
+    return replace(decision, lane_action=lane, abort=False, mandatory=mandatory, accel_mps2=accel)
+
+
+def run_rollout(ep: Episode, action: str, p: OutcomeParams,
+                judge: Callable[[Episode], bool] | None = None) -> Rollout:
+    """Drive the restored episode ``horizon_s`` with ``action`` (module docstring)."""
+    out = Rollout(action)
+    n = max(1, round(p.horizon_s / ep.dt))
+    obs = ep._obs
+    wraps0 = ep.res.extra.get("wraps", 0)
+    d0 = ep.distance
+    policy = ep.policy
+    conn = ep.conn
+    if judge is not None:
+        out.danger = False
+    for i in range(n):
+        dec = _forced(policy.decide(obs.perception, obs.ego), action, i == 0, p)
+        ep.act(dec)
+        if ep.res.extra.get("wraps", 0) != wraps0 or ep.end:
+            out.censored = ep.end or "wrap"
+            break
+        obs = ep.observe()
+        out.steps = i + 1
+        if obs is None:
+            if ep.end == "collision":
+                out.collided, out.at_fault = True, bool(ep.res.at_fault)
+                out.collision_class = ep.res.collision_class
+            else:
+                out.censored = ep.end
+            break
+        perc = obs.perception
+        if perc.present[0]:
+            closing = obs.ego.speed_mps - float(perc.speed_mps[0])
+            if closing > 0:
+                out.min_front_ttc_s = min(out.min_front_ttc_s, max(float(perc.gap_m[0]), 0.0) / closing)
+        if perc.present[4]:
+            closing = float(perc.speed_mps[4]) - obs.ego.speed_mps
+            if closing > 0:
+                out.min_back_ttc_s = min(out.min_back_ttc_s, max(float(perc.gap_m[4]), 0.0) / closing)
+        for k in np.flatnonzero(perc.present).tolist():
+            vid = perc.ids[int(perc.index[k])] if perc.ids else ""
+            if not vid:
+                continue
+            try:
+                a = float(conn.vehicle.getAcceleration(vid))
+            except Exception:  # noqa: BLE001 - left the simulation
+                continue
+            if a < out.min_accel.get(vid, math.inf):
+                out.min_accel[vid] = a
+        if judge is not None and judge(ep):
+            out.danger = True
+    out.progress_m = ep.distance - d0
+    return out
+
+
+def label_state(predicates: dict[str, bool], ro: dict[str, Rollout], p: OutcomeParams
+                ) -> dict[str, bool]:
+    """The outcome labels of one state (module docstring)."""
+    base = ro["lk"]
+
+    def induced(r: Rollout) -> bool:
+        return any(a <= -p.hard_brake_mps2 and base.min_accel.get(v, 0.0) > -p.hard_brake_mps2
+                   for v, a in r.min_accel.items())
+
+    def close_call(r: Rollout) -> bool:
+        return (r.min_front_ttc_s < p.ttc_danger_s and r.min_front_ttc_s < base.min_front_ttc_s) or \
+            (r.min_back_ttc_s < p.ttc_danger_s and r.min_back_ttc_s < base.min_back_ttc_s)
+
+    def safe(side: str) -> bool:
+        if not predicates[f"{side}_isValid"]:
+            return False
+        r = ro[side[0] + "lc"]
+        crash = r.collided and (r.at_fault or not base.collided)
+        return not crash and not induced(r) and not close_call(r) and not r.danger
+
+    nb = ro["nobrake"]
+    return {"llc_isSafe": safe("left"), "rlc_isSafe": safe("right"),
+            "brake_isNeeded": (nb.collided and nb.at_fault) or nb.min_front_ttc_s < p.ttc_danger_s}
+
+
+def hand_labels(truth: dict[str, bool]) -> dict[str, bool]:
+    """What the hand-labelled rule base (h1-h18, SIL's aggregation) says on the same state:
+    a change is safe when no fatal or risky rule removes it; brake = h10."""
+    llc = not (truth["llc_isFatal"] or truth["llcGap_isFatal"] or truth["llc_isRisky"]
+               or truth["llcLaneEnd_isRisky"] or truth["lc_isTooLate"])
+    rlc = not (truth["rlc_isFatal"] or truth["rlcGap_isFatal"] or truth["rlc_isRisky"]
+               or truth["rlcLaneEnd_isRisky"] or truth["lc_isTooLate"])
+    return {"llc_isSafe": llc, "rlc_isSafe": rlc, "brake_isNeeded": truth["brake"]}
+
+
+# ----------------------------------------------------------------------------- sampling
+@dataclass
+class Sampler:
+    """Forked, labelled states of one scenario and traffic mode."""
+
+    scenario: str
+    mode: str = "hybrid"
+    params: OutcomeParams = OutcomeParams()
+    judge: Callable[[Episode], bool] | None = None
+    #: Seconds spent per part: 'episodes' (the main loop), 'fork' (save/copy), 'rollouts'.
+    timing: dict[str, float] = field(default_factory=lambda: {"episodes": 0.0, "fork": 0.0,
+                                                              "restore": 0.0, "rollouts": 0.0})
+
+    def states(self, seeds: list[int], episodes: int, directions: tuple[str, ...] = ("l2r",),
+               max_states: int | None = None) -> Iterator[LabelledState]:
+        world = World.get(self.scenario)
+        scenario = protocol_scenario(world.scenario, "strict")
+        policy = make_policy("sil", scenario)
+        count = 0
+        with tempfile.TemporaryDirectory(prefix="sil_fork_") as tmp:
+            for seed in seeds:
+                for e in range(episodes):
+                    for direction in directions:
+                        if direction not in world.carriageways:
+                            continue
+                        spec = EpisodeSpec(self.scenario, direction, self.mode, "sil", seed, e)
+                        for st in self._episode(world, spec, policy, tmp):
+                            yield st
+                            count += 1
+                            if max_states is not None and count >= max_states:
+                                return
+
+    def _episode(self, world: World, spec: EpisodeSpec, policy: Any, tmp: str
+                 ) -> Iterator[LabelledState]:
+        p = self.params
+        rng = random.Random(hash((p.seed, spec.seed, spec.episode, spec.direction, spec.mode)) & 0xFFFFFFFF)
+        ep = Episode(world, spec, policy)
+        ep.sumo_extra = FORK_SUMO_ARGS
+        t0 = time.perf_counter()
+        obs = ep.start()
+        last = -math.inf
+        n_h = round(p.horizon_s / ep.dt)
+        while obs is not None:
+            t = obs.time_s
+            if (t - ep.t_start >= p.warmup_s and t - last >= p.min_spacing_s
+                    and not obs.ego.changing_lanes and rng.random() < p.fork_probability * (
+                        1.0 if bool((obs.perception.present & (obs.perception.gap_m < p.focus_range_m)).any())
+                        else p.focus_factor)
+                    and self._room(ep, n_h)):
+                last = t
+                self.timing["episodes"] += time.perf_counter() - t0
+                yield self._label(ep, obs, tmp, spec)
+                t0 = time.perf_counter()
+            ep.act(policy.decide(obs.perception, obs.ego))
+            obs = ep.observe()
+        ep.finish()
+        self.timing["episodes"] += time.perf_counter() - t0
+
+    def _room(self, ep: Episode, n_h: int) -> bool:
+        """The horizon reaches neither the treadmill's re-entry nor the recording's end."""
+        av, sign = ep.av, ep.road.sign
+        front = (av.x + sign * ep.av_params.length_m / 2) * sign
+        reach = av.speed * self.params.horizon_s + 0.5 * 3.0 * self.params.horizon_s ** 2
+        return ep.entry.wrap_front_x * sign - front > reach + self.params.wrap_margin_m \
+            and ep.traffic.has_frame(ep.k + n_h + 1)
+
+    def _label(self, ep: Episode, obs: Any, tmp: str, spec: EpisodeSpec) -> LabelledState:
+        p = self.params
+        t0 = time.perf_counter()
+        fork = Fork(ep, tmp)
+        t1 = time.perf_counter()
+        self.timing["fork"] += t1 - t0
+        ro: dict[str, Rollout] = {}
+        preds = obs.perception.as_dict()
+        for action in ROLLOUTS:
+            if action in ("llc", "rlc") and not preds["left_isValid" if action == "llc" else "right_isValid"]:
+                ro[action] = Rollout(action, censored="no lane")
+                continue
+            t2 = time.perf_counter()
+            fork.restore()
+            t3 = time.perf_counter()
+            ro[action] = run_rollout(ep, action, p, self.judge)
+            self.timing["restore"] += t3 - t2
+            self.timing["rollouts"] += time.perf_counter() - t3
+        t2 = time.perf_counter()
+        fork.restore()
+        self.timing["restore"] += time.perf_counter() - t2
+        truth = dict(zip(ALL_HEADS, ep.policy.rules.evaluate(obs.perception.predicates.tolist())))
+        return LabelledState(spec.scenario, spec.mode, spec.direction, spec.seed, spec.episode,
+                             obs.time_s, preds, feature_vector(obs.perception, obs.ego.speed_mps),
+                             hand_labels(truth), ro, label_state(preds, ro, p),
+                             obs.perception.describe())

@@ -1,0 +1,245 @@
+"""Rules learned from simulated outcomes (issue 26): labelled states -> Popper tasks with built
+biases -> our learner -> a rule per head, its thresholds, and its agreement with the hand rule;
+and the SIL rule base that drives with them (``write_outcome_rule_base``).
+
+States come from ``sil_sumo.episode.outcomes`` (forked closed-loop episodes); they are kept in
+``states.jsonl`` (one state a line: where, the predicates, the numeric features, every rollout's
+outcome, the outcome labels and the hand rule's verdict) so that a run can be inspected and the
+tasks re-learned without simulating again.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.features import FEATURE_INDEX, parse_threshold
+from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
+from sil_sumo.episode.outcomes import OUTCOME_HEADS, OutcomeParams, Sampler
+from sil_sumo.logic.ilp import learn
+from sil_sumo.logic.knowledge import _derived, files_sha256, write_task
+from sil_sumo.logic.prolog import parse_program
+from sil_sumo.logic.result import Hypothesis, LearnResult
+from sil_sumo.logic.task import load_task
+from sil_sumo.logic.thresholds import FScoreParams, ThresholdParams, build_task, learn_fscore
+
+#: The SIL heads an outcome head replaces (module ``write_outcome_rule_base``): the outcome rule
+#: judges the whole safety of its action, so the hand-written fatal / gap / risky rules of that
+#: action are switched off; ``llc_isFatal :- not(llc_isSafe)``; ``brake :- brake_isNeeded``.
+REPLACES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "llc_isSafe": ("llc_isFatal", ("llcGap_isFatal", "llc_isRisky")),
+    "rlc_isSafe": ("rlc_isFatal", ("rlcGap_isFatal", "rlc_isRisky")),
+    "brake_isNeeded": ("brake", ()),
+}
+#: A literal pair that never holds: the body of a switched-off head (the rule loader needs every
+#: one of the paper's heads to be defined).
+NEVER = {"llc_isRisky": "left_isBusy", "rlc_isRisky": "right_isBusy",
+         "llcGap_isFatal": "left_isBusy", "rlcGap_isFatal": "right_isBusy"}
+
+
+@dataclass(frozen=True)
+class OutcomeLearnParams:
+    """How an outcome head is learned."""
+
+    #: 'mdl' (the noisy learner, two-part code) or 'fscore' (best F_beta within a size bound).
+    objective: str = "mdl"
+    beta: float = 1.0
+    max_body: int = 3
+    max_clauses: int = 3
+    timeout_s: float = 60.0
+    thresholds: ThresholdParams = ThresholdParams()
+
+
+# ----------------------------------------------------------------------------- states
+def collect_states(scenarios: Sequence[str], mode: str, seeds: list[int], episodes: int,
+                   max_states: int, params: OutcomeParams, out: Path) -> tuple[list[dict], dict]:
+    """Fork and label up to ``max_states`` states per scenario; write them to ``out`` (a
+    temporary file renamed into place); (states, info with timings)."""
+    states: list[dict] = []
+    info: dict[str, Any] = {"params": asdict(params), "mode": mode, "seeds": seeds,
+                            "episodes": episodes, "scenarios": {}}
+    for sc in scenarios:
+        sampler = Sampler(sc, mode, params)
+        t0 = time.perf_counter()
+        n0 = len(states)
+        dirs = ("l2r", "r2l")
+        for st in sampler.states(seeds, episodes, dirs, max_states):
+            states.append(st.as_dict())
+        info["scenarios"][sc] = {"states": len(states) - n0, "wall_s": round(time.perf_counter() - t0, 1),
+                                 "timing_s": {k: round(v, 1) for k, v in sampler.timing.items()}}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        fh.write(json.dumps({"info": info}) + "\n")
+        for s in states:
+            fh.write(json.dumps(s) + "\n")
+    os.replace(tmp, out)
+    return states, info
+
+
+def read_states(path: Path) -> tuple[list[dict], dict]:
+    """States and info from a ``states.jsonl`` written by ``collect_states``."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    if not lines:
+        raise SilSumoError(f"{path}: empty states file")
+    try:
+        info = json.loads(lines[0])["info"]
+        states = [json.loads(x) for x in lines[1:]]
+    except (json.JSONDecodeError, KeyError) as exc:
+        raise SilSumoError(f"{path}: not a states file ({exc})") from None
+    return states, info
+
+
+# ----------------------------------------------------------------------------- learning
+def _counts(pred: Iterable[bool], truth: Iterable[bool]) -> dict[str, float]:
+    tp = fp = tn = fn = 0
+    for p, t in zip(pred, truth):
+        tp += p and t
+        fp += p and not t
+        tn += (not p) and (not t)
+        fn += (not p) and t
+    n = tp + fp + tn + fn
+    prec = tp / (tp + fp) if tp + fp else 0.0
+    rec = tp / (tp + fn) if tp + fn else 0.0
+    return {"tp": tp, "fp": fp, "tn": tn, "fn": fn, "precision": round(prec, 3),
+            "recall": round(rec, 3), "f1": round(2 * prec * rec / (prec + rec), 3) if prec + rec else 0.0,
+            "accuracy": round((tp + tn) / n, 3) if n else 0.0}
+
+
+def learn_head(head: str, states: list[dict], folder: Path, p: OutcomeLearnParams = OutcomeLearnParams()
+               ) -> dict[str, Any]:
+    """Build the task of ``head`` from the states, learn it, compare with the hand rule."""
+    if head not in OUTCOME_HEADS:
+        raise SilSumoError(f"unknown outcome head {head!r}; expected one of {', '.join(OUTCOME_HEADS)}")
+    t0 = time.perf_counter()
+    samples = [s["predicates"] for s in states]
+    values = [s["features"] for s in states]
+    labels = [bool(s["labels"][head]) for s in states]
+    if not any(labels) or all(labels):
+        raise SilSumoError(f"{head}: every one of the {len(labels)} states is labelled "
+                           f"{labels[0] if labels else '-'}; sample more states (--episodes, --states)")
+    files, bias = build_task(head, samples, values, labels, "simulated outcomes", p.thresholds)
+    path = write_task(folder, files)
+    task = load_task(path)
+    if p.objective == "fscore":
+        res = learn_fscore(task, FScoreParams(beta=p.beta, max_body=p.max_body,
+                                              max_clauses=p.max_clauses), timeout_s=p.timeout_s)
+    elif p.objective == "mdl":
+        res = learn(task, noisy=True, max_body=p.max_body, max_clauses=p.max_clauses,
+                    timeout_s=p.timeout_s)
+    else:
+        raise SilSumoError(f"objective must be 'mdl' or 'fscore', got {p.objective!r}")
+    h = res.hypothesis
+    columns = {n: [t.holds(float(v[FEATURE_INDEX[t.feature]])) for v in values] for n, t in bias.thresholds.items()}
+    learned = [_holds(h, s, columns, i) for i, s in enumerate(samples)]
+    hand = [bool(s["hand"][head]) for s in states]
+    majority = sum(labels) * 2 >= len(labels)
+    used = sorted({l.predicate for c in (h.clauses if h else ()) for l in c})
+    return {"head": head, "states": len(states), "n_pos": sum(labels), "n_neg": len(labels) - sum(labels),
+            "dataset_sha256": files_sha256(files), "task": str(path),
+            "rule": res.to_prolog(), "status": res.status, "objective": p.objective,
+            "thresholds": bias.describe(used),
+            "candidates": bias.n_candidates, "kept": [n for n, _ in bias.kept],
+            "learned_vs_outcome": _counts(learned, labels),
+            "hand_vs_outcome": _counts(hand, labels),
+            "majority_vs_outcome": _counts([majority] * len(labels), labels) | {"predicts": majority},
+            "agreement_learned_hand": round(sum(a == b for a, b in zip(learned, hand)) / max(1, len(hand)), 3),
+            "learn_s": round(time.perf_counter() - t0, 2), "limited_by": res.limited_by,
+            "hypothesis": h}
+
+
+def _holds(h: Hypothesis | None, sample: dict[str, bool], columns: dict[str, list[bool]], i: int) -> bool:
+    """A learned program on one state (catalogue predicates and threshold columns)."""
+    if h is None:
+        return False
+    for conj in h.clauses:
+        ok = True
+        for l in conj:
+            v = columns[l.predicate][i] if l.predicate in columns else \
+                _derived_value(l.predicate, sample, columns, i)
+            if v != l.positive:
+                ok = False
+                break
+        if ok:
+            return True
+    return False
+
+
+def _derived_value(name: str, sample: dict[str, bool], columns: dict[str, list[bool]], i: int) -> bool:
+    """Value of a base, derived-negation or ``_ge_`` threshold predicate on state ``i``."""
+    if name in sample:
+        return bool(sample[name])
+    t = parse_threshold(name)
+    if t is not None:
+        return not columns[t.negation.name][i]
+    for suffix, base_suffix in (("_isFree", "_isBusy"), ("_isInvalid", "_isValid"),
+                                ("_isUnsafe", "_isSafe"), ("_isContinuing", "_isEnding")):
+        if name.endswith(suffix):
+            return not sample[name[: -len(suffix)] + base_suffix]
+    raise SilSumoError(f"unknown predicate {name!r} in a learned rule")
+
+
+# ----------------------------------------------------------------------------- the rule base
+def _helpers(h: Hypothesis | None) -> list[tuple[str, str]]:
+    """(derived name, base) of the catalogue's derived negations a learned rule uses (the rule
+    loader knows the base predicates; ``_ge_`` thresholds it evaluates itself)."""
+    out: dict[str, str] = {}
+    derived = {d[0]: d[1] for d in map(_derived, PREDICATES) if d}
+    for c in (h.clauses if h else ()):
+        for l in c:
+            if l.predicate in derived:
+                out[l.predicate] = derived[l.predicate]
+    return list(out.items())
+
+
+def write_outcome_rule_base(learned: dict[str, dict[str, Any]], hand_rules: Path, out: Path) -> Path:
+    """A SIL rule base: the hand rule base with the heads each outcome head replaces
+    (``REPLACES``) defined through it; written to a temporary file and renamed."""
+    replaced = {REPLACES[h][0] for h in learned} | {x for h in learned for x in REPLACES[h][1]}
+    text = hand_rules.read_text(encoding="utf-8")
+    prog = parse_program(text, str(hand_rules))
+    lines = text.splitlines()
+    keep = [lines[c.line - 1] for c in prog.clauses if c.head.predicate not in replaced]
+    blocks = ["% SIL rule base with outcome-learned heads (issue 26), written by",
+              "% python -m sil_sumo learn --from-outcomes ... --rules-out FILE.",
+              f"% The hand rules of {hand_rules.name} except: "
+              + "; ".join(f"{REPLACES[h][0]} := not {h}" if REPLACES[h][0] != "brake" else f"brake := {h}"
+                          for h in learned)
+              + (f"; switched off (the outcome rule judges the action): {', '.join(sorted(x for h in learned for x in REPLACES[h][1]))}."
+                 if any(REPLACES[h][1] for h in learned) else "."), ""]
+    for head, r in learned.items():
+        blocks.append(f"% {head}: {r['states']} states (+{r['n_pos']}/-{r['n_neg']}), dataset sha256="
+                      f"{r['dataset_sha256']}, objective {r['objective']}, {r['status']}")
+        for t in r["thresholds"]:
+            blocks.append(f"%   threshold {t}")
+        blocks.append(r["rule"] if r["rule"] else f"% (empty program: {head} never holds)")
+        for name, base in _helpers(r["hypothesis"]):
+            blocks.append(f"{name}(S) :- not({base}(S)).")
+        target, off = REPLACES[head]
+        if target == "brake":
+            blocks.append(f"brake(S) :- {head}(S).")
+        else:
+            blocks.append(f"{target}(S) :- not({head}(S)).")
+        for o in off:
+            blocks.append(f"{o}(S) :- {NEVER[o]}(S), not({NEVER[o]}(S)).   % never true (switched off)")
+        if not r["rule"]:   # an empty program: the head is never true, say so to the loader
+            blocks.append(f"{head}(S) :- front_isBusy(S), not(front_isBusy(S)).   % never true (empty program)")
+        blocks.append("")
+    blocks.append("% The hand-labelled rules kept:")
+    blocks.extend(keep)
+    body = "\n".join(blocks) + "\n"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+        fh.write(body)
+    os.replace(tmp, out)
+    return out
+
+
+__all__ = ["OutcomeLearnParams", "collect_states", "read_states", "learn_head",
+           "write_outcome_rule_base", "REPLACES", "ALL_HEADS", "LearnResult"]
