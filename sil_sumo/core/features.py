@@ -16,7 +16,6 @@ and ``ego_speed_mps``.
 """
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -36,7 +35,7 @@ FEATURE_INDEX: dict[str, int] = {f: i for i, f in enumerate(FEATURES)}
 UNIT: dict[str, str] = {f: ("m" if f.endswith("_m") else "m/s" if f.endswith("_mps") else "s")
                         for f in FEATURES}
 
-_NAME = re.compile(r"^(?P<feat>[A-Za-z]+_(?:m|mps|s))_(?P<op>lt|ge)_(?P<val>m?\d+(?:p\d+)?)$")
+_NAME = re.compile(r"^(?P<feat>[A-Za-z_]+_(?:m|mps|s))_(?P<op>lt|ge)_(?P<val>m?\d+(?:p\d+)?)$")
 
 
 def feature_vector(perception: Any, ego_speed_mps: float | None = None) -> list[float]:
@@ -99,9 +98,3 @@ def threshold_values(thresholds: Sequence[Threshold], features: Sequence[float])
     """Truth value of each threshold predicate on one feature vector."""
     return [t.holds(features[FEATURE_INDEX[t.feature]]) for t in thresholds]
 
-
-def finite(x: float) -> float:
-    """``x`` with +-inf / NaN replaced by the caps used above (for tables and files)."""
-    if math.isnan(x):
-        return 0.0
-    return max(min(x, 1e6), -1e6)

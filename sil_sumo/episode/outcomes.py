@@ -6,7 +6,7 @@ steps (``OutcomeParams.fork_probability`` per step, at least ``min_spacing_s`` a
 ``warmup_s``, never while a lane change is in progress, never when the horizon would reach the
 treadmill's re-entry or the recording's end) the state is *forked*.
 
-Fork. SUMO's state is written with ``simulation.saveState`` (positions at 12 decimals, RNG
+Fork. SUMO's state is written with ``simulation.saveState`` (positions at 17 decimals, RNG
 included) and the episode's Python state (AV, manoeuvre, traffic, monitor, controllers, result)
 is deep-copied; each rollout restores both (``simulation.loadState``), re-applies the TraCI
 state that SUMO does not save (replayed vehicles' and the AV's speed / lane-change modes, the
@@ -43,7 +43,6 @@ import random
 import tempfile
 import time
 from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import numpy as np
@@ -62,7 +61,7 @@ ROLLOUTS: tuple[str, ...] = ("lk", "llc", "rlc", "nobrake")
 #: Heads labelled from the rollouts.
 OUTCOME_HEADS: tuple[str, ...] = ("llc_isSafe", "rlc_isSafe", "brake_isNeeded")
 #: SUMO options that make a saved state restore exactly (positions at full precision, RNG).
-FORK_SUMO_ARGS: tuple[str, ...] = ("--save-state.precision", "12", "--save-state.rng")
+FORK_SUMO_ARGS: tuple[str, ...] = ("--save-state.precision", "17", "--save-state.rng")
 
 
 @dataclass(frozen=True)
@@ -72,7 +71,7 @@ class OutcomeParams:
     #: Rollout horizon, s (a lane change takes ~2.5 s; its consequences show within ~1.5 s more).
     horizon_s: float = 4.0
     #: Chance that a step is forked (seeded per episode), and the least time between forks, s.
-    fork_probability: float = 0.02
+    fork_probability: float = 0.01
     #: States with no vehicle within ``focus_range_m`` in any sector are forked with this
     #: fraction of the chance (an empty road teaches little; the labels stay what they are,
     #: only the mix of states changes).

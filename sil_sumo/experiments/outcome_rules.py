@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.core.features import FEATURE_INDEX, parse_threshold
 from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
 from sil_sumo.episode.outcomes import OUTCOME_HEADS, OutcomeParams, Sampler
 from sil_sumo.logic.ilp import learn
@@ -26,7 +25,7 @@ from sil_sumo.logic.knowledge import _derived, files_sha256, write_task
 from sil_sumo.logic.prolog import parse_program
 from sil_sumo.logic.result import Hypothesis, LearnResult
 from sil_sumo.logic.task import load_task
-from sil_sumo.logic.thresholds import FScoreParams, ThresholdParams, build_task, learn_fscore
+from sil_sumo.logic.thresholds import FScoreParams, ThresholdParams, build_task, holds_on, learn_fscore
 
 #: The SIL heads an outcome head replaces (module ``write_outcome_rule_base``): the outcome rule
 #: judges the whole safety of its action, so the hand-written fatal / gap / risky rules of that
@@ -135,8 +134,7 @@ def learn_head(head: str, states: list[dict], folder: Path, p: OutcomeLearnParam
     else:
         raise SilSumoError(f"objective must be 'mdl' or 'fscore', got {p.objective!r}")
     h = res.hypothesis
-    columns = {n: [t.holds(float(v[FEATURE_INDEX[t.feature]])) for v in values] for n, t in bias.thresholds.items()}
-    learned = [_holds(h, s, columns, i) for i, s in enumerate(samples)]
+    learned = [holds_on(h, s, v) for s, v in zip(samples, values)]
     hand = [bool(s["hand"][head]) for s in states]
     majority = sum(labels) * 2 >= len(labels)
     used = sorted({l.predicate for c in (h.clauses if h else ()) for l in c})
@@ -151,37 +149,6 @@ def learn_head(head: str, states: list[dict], folder: Path, p: OutcomeLearnParam
             "agreement_learned_hand": round(sum(a == b for a, b in zip(learned, hand)) / max(1, len(hand)), 3),
             "learn_s": round(time.perf_counter() - t0, 2), "limited_by": res.limited_by,
             "hypothesis": h}
-
-
-def _holds(h: Hypothesis | None, sample: dict[str, bool], columns: dict[str, list[bool]], i: int) -> bool:
-    """A learned program on one state (catalogue predicates and threshold columns)."""
-    if h is None:
-        return False
-    for conj in h.clauses:
-        ok = True
-        for l in conj:
-            v = columns[l.predicate][i] if l.predicate in columns else \
-                _derived_value(l.predicate, sample, columns, i)
-            if v != l.positive:
-                ok = False
-                break
-        if ok:
-            return True
-    return False
-
-
-def _derived_value(name: str, sample: dict[str, bool], columns: dict[str, list[bool]], i: int) -> bool:
-    """Value of a base, derived-negation or ``_ge_`` threshold predicate on state ``i``."""
-    if name in sample:
-        return bool(sample[name])
-    t = parse_threshold(name)
-    if t is not None:
-        return not columns[t.negation.name][i]
-    for suffix, base_suffix in (("_isFree", "_isBusy"), ("_isInvalid", "_isValid"),
-                                ("_isUnsafe", "_isSafe"), ("_isContinuing", "_isEnding")):
-        if name.endswith(suffix):
-            return not sample[name[: -len(suffix)] + base_suffix]
-    raise SilSumoError(f"unknown predicate {name!r} in a learned rule")
 
 
 # ----------------------------------------------------------------------------- the rule base

@@ -22,6 +22,9 @@ from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.logic.ilp import Hypothesis, LearnResult, learn_task
 from sil_sumo.logic.knowledge import files_sha256, write_task
+from sil_sumo.logic.task import load_task
+from sil_sumo.logic.thresholds import FScoreParams, build_task, holds_on, learn_fscore
+from sil_sumo.core.features import feature_vector
 from sil_sumo.core.perception import Ego, neighbours_from_frame, perceive
 from sil_sumo.core.predicates import PREDICATES
 
@@ -86,6 +89,24 @@ def _lane_counts(files: ScenarioFiles, tracks) -> dict[str, int]:
 def extract_samples(folder: str | Path, params: DemoParams = DemoParams()
                     ) -> tuple[list[dict[str, bool]], dict[str, list[bool]], dict[str, Any]]:
     """(predicate dicts, labels per demo head, info) from a converted scenario folder."""
+    d = extract_demonstrations(folder, params)
+    return d.samples, d.labels, d.info
+
+
+@dataclass
+class Demonstrations:
+    """Recorded states: predicates, numeric features (``sil_sumo.core.features.FEATURES``), the
+    recorded vehicle each state belongs to (for held-out splits), labels per demo head."""
+
+    samples: list[dict[str, bool]]
+    features: list[list[float]]
+    vehicles: list[str]
+    labels: dict[str, list[bool]]
+    info: dict[str, Any]
+
+
+def extract_demonstrations(folder: str | Path, params: DemoParams = DemoParams()) -> Demonstrations:
+    """The states of a converted scenario folder (module docstring)."""
     import pandas as pd  # noqa: PLC0415  # lazy: 0.25-0.45 s, only to read recorded tracks
 
     files = ScenarioFiles(Path(folder))
@@ -121,6 +142,8 @@ def extract_samples(folder: str | Path, params: DemoParams = DemoParams()
     by_frame = np.argsort(col["frame"], kind="stable")
     fr_sorted = col["frame"][by_frame]
     samples: list[dict[str, bool]] = []
+    feats: list[list[float]] = []
+    owners: list[str] = []
     labels: dict[str, list[bool]] = {h: [] for h in DEMO_HEADS}
     for i in cand:
         lo, hi = np.searchsorted(fr_sorted, col["frame"][i], "left"), \
@@ -136,7 +159,10 @@ def extract_samples(folder: str | Path, params: DemoParams = DemoParams()
             np.column_stack((col["x_m"][g], col["y_m"][g])), col["lane_index"][g],
             edge[g] == edge[i], lane_width, col["speed_mps"][g], col["length_m"][g],
             col["width_m"][g], col["heading_deg"][g])
-        samples.append(perceive(ego, nb).as_dict())
+        perc = perceive(ego, nb)
+        samples.append(perc.as_dict())
+        feats.append(feature_vector(perc))
+        owners.append(str(vid[i]))
         d_lane = int(future[i]) - li
         labels["llc_taken"].append(d_lane > 0)
         labels["rlc_taken"].append(d_lane < 0)
@@ -144,7 +170,7 @@ def extract_samples(folder: str | Path, params: DemoParams = DemoParams()
     info = {"scenario": files.name, "rows": int(len(t)), "samples": len(samples),
             "vehicles": int(t["vehicle_id"].nunique()), "params": asdict(params),
             "synthetic": bool(meta.get("synthetic", False))}
-    return samples, labels, info
+    return Demonstrations(samples, feats, owners, labels, info)
 
 
 def task_files(head: str, samples: list[dict[str, bool]], labels: list[bool],
@@ -208,5 +234,81 @@ def learn_from_tracks(folder: str | Path, tasks_dir: str | Path,
     return out, info
 
 
-__all__ = ["DemoParams", "DEMO_HEADS", "DemoResult", "extract_samples", "task_files",
+# ----------------------------------------------------------------------------- held-out vehicles
+@dataclass(frozen=True)
+class HeldOutParams:
+    """Held-out evaluation of rules from demonstrations (issue 26)."""
+
+    #: Folds over the recorded vehicles: every state of a vehicle is in the same fold.
+    folds: int = 5
+    seed: int = 42
+    #: The learner: best F_beta within the size bound (labels too rare for MDL, see docs).
+    beta: float = 1.0
+    max_body: int = 3
+    max_clauses: int = 2
+
+
+def _prf(pred: list[bool], truth: list[bool]) -> tuple[float, float, float]:
+    tp = sum(1 for p, t in zip(pred, truth) if p and t)
+    fp = sum(1 for p, t in zip(pred, truth) if p and not t)
+    fn = sum(1 for p, t in zip(pred, truth) if not p and t)
+    prec = tp / (tp + fp) if tp + fp else 0.0
+    rec = tp / (tp + fn) if tp + fn else 0.0
+    return prec, rec, (2 * prec * rec / (prec + rec) if prec + rec else 0.0)
+
+
+def _mean_ci(xs: list[float]) -> tuple[float, float]:
+    """Mean and the half-width of its 95 % t-interval over folds."""
+    n = len(xs)
+    m = sum(xs) / n if n else 0.0
+    if n < 2:
+        return m, 0.0
+    sd = (sum((x - m) ** 2 for x in xs) / (n - 1)) ** 0.5
+    t = {2: 12.71, 3: 4.30, 4: 3.18, 5: 2.78, 6: 2.57, 7: 2.45, 8: 2.36, 9: 2.31, 10: 2.26}.get(n, 2.0)
+    return m, t * sd / n ** 0.5
+
+
+def heldout_evaluation(demo: Demonstrations, tasks_dir: str | Path,
+                       params: HeldOutParams = HeldOutParams()) -> dict[str, Any]:
+    """Per demo head: rules learned on the vehicles of k-1 folds (thresholds and relevance
+    filter from those vehicles only), scored on the held-out fold's vehicles, beside the paper's
+    h1-h10 decision and the majority-class baseline on the same states; mean +- 95 % CI over
+    folds of precision, recall and F1; and the rule learned from every vehicle."""
+    vehicles = sorted(set(demo.vehicles))
+    random.Random(params.seed).shuffle(vehicles)
+    fold_of = {v: i % params.folds for i, v in enumerate(vehicles)}
+    paper = [_paper_decisions(s) for s in demo.samples]
+    fp = FScoreParams(beta=params.beta, max_body=params.max_body, max_clauses=params.max_clauses)
+    out: dict[str, Any] = {"folds": params.folds, "vehicles": len(vehicles), "heads": {}}
+    for head in DEMO_HEADS:
+        ys = demo.labels[head]
+        scores: dict[str, list[tuple[float, float, float]]] = {"learned": [], "paper": [], "majority": []}
+        for k in range(params.folds):
+            tr = [i for i, v in enumerate(demo.vehicles) if fold_of[v] != k]
+            te = [i for i, v in enumerate(demo.vehicles) if fold_of[v] == k]
+            ytr = [ys[i] for i in tr]
+            if not any(ytr) or not te:
+                continue
+            files, _ = build_task(head, [demo.samples[i] for i in tr], [demo.features[i] for i in tr],
+                                  ytr, f"{demo.info['scenario']} fold {k}")
+            res = learn_fscore(load_task(write_task(Path(tasks_dir) / f"{head}_fold{k}", files)), fp)
+            yte = [ys[i] for i in te]
+            majority = sum(ytr) * 2 >= len(ytr)
+            scores["learned"].append(_prf([holds_on(res.hypothesis, demo.samples[i], demo.features[i])
+                                           for i in te], yte))
+            scores["paper"].append(_prf([paper[i][head] for i in te], yte))
+            scores["majority"].append(_prf([majority] * len(te), yte))
+        files, bias = build_task(head, demo.samples, demo.features, ys, demo.info["scenario"])
+        full = learn_fscore(load_task(write_task(Path(tasks_dir) / f"{head}_all", files)), fp)
+        used = [l.predicate for c in (full.hypothesis.clauses if full.hypothesis else ()) for l in c]
+        out["heads"][head] = {
+            "n_pos": sum(ys), "n": len(ys), "rule": full.to_prolog(), "thresholds": bias.describe(used),
+            **{name: {m: dict(zip(("mean", "ci95"), _mean_ci([x[j] for x in sc])))
+                      for j, m in enumerate(("precision", "recall", "f1"))}
+               for name, sc in scores.items()}}
+    return out
+
+
+__all__ = ["DemoParams", "HeldOutParams", "Demonstrations", "extract_demonstrations",
+           "heldout_evaluation", "DEMO_HEADS", "DemoResult", "extract_samples", "task_files",
            "learn_from_tracks", "Hypothesis"]

@@ -20,10 +20,10 @@ import math
 import time
 from bisect import bisect_left
 from dataclasses import dataclass
-from itertools import combinations
 from typing import Sequence
 
-from sil_sumo.core.features import FEATURES, Threshold
+from sil_sumo.core.features import FEATURE_INDEX, FEATURES, Threshold, parse_threshold
+from sil_sumo.core.predicates import PREDICATES
 from sil_sumo.logic.ilp import _literals, evaluate
 from sil_sumo.logic.knowledge import _derived
 from sil_sumo.logic.prolog import Literal
@@ -346,3 +346,30 @@ def build_task(head: str, samples: Sequence[dict[str, bool]], values: Sequence[S
              "exs.pl": "\n".join(exs) + "\n"}
     return files, BuiltBias(kept, {n: thresholds[n] for n in names if n in thresholds},
                             len(columns))
+
+
+_DERIVED_BASE: dict[str, str] = {}
+
+
+def literal_value(name: str, sample: dict[str, bool], features: Sequence[float]) -> bool:
+    """Value of a body predicate on one state: a catalogue predicate, a catalogue derived
+    negation (``right_isFree``), or a threshold predicate over ``features`` (``FEATURES``)."""
+    if name in sample:
+        return bool(sample[name])
+    t = parse_threshold(name)
+    if t is not None:
+        return t.holds(float(features[FEATURE_INDEX[t.feature]]))
+    if not _DERIVED_BASE:
+        _DERIVED_BASE.update({d[0]: d[1] for d in map(_derived, PREDICATES) if d})
+    base = _DERIVED_BASE.get(name)
+    if base is None:
+        raise KeyError(f"unknown body predicate {name!r}")
+    return not sample[base]
+
+
+def holds_on(h: Hypothesis | None, sample: dict[str, bool], features: Sequence[float]) -> bool:
+    """A learned program (catalogue and threshold predicates) on one state."""
+    if h is None:
+        return False
+    return any(all(literal_value(l.predicate, sample, features) == l.positive for l in conj)
+               for conj in h.clauses)

@@ -1,0 +1,153 @@
+"""Issue 26, the learning side: learned thresholds, the relevance filter, the best-F-score
+objective on a rare-positive task, threshold predicates in a SIL rule base."""
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+from sil_sumo.core.features import FEATURES, FEATURE_INDEX, Threshold, feature_vector, parse_threshold
+from sil_sumo.core.perception import Ego, Neighbours, perceive
+from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
+from sil_sumo.logic.ilp import learn
+from sil_sumo.logic.knowledge import write_task
+from sil_sumo.logic.task import load_task
+from sil_sumo.logic.thresholds import (
+    FScoreParams, ThresholdParams, build_task, entropy_bits, f_beta, holds_on, learn_fscore,
+    learn_thresholds, mutual_information_bits, relevance_filter,
+)
+
+GAP = FEATURE_INDEX["frontGap_m"]
+
+
+def _data(n: int, boundary_m: float, noise: float, seed: int, busy_too: bool = True):
+    """States with random features and predicates; label = front gap below ``boundary_m``
+    (and front_isBusy if ``busy_too``), each label flipped with probability ``noise``."""
+    rng = random.Random(seed)
+    samples, values, labels = [], [], []
+    for _ in range(n):
+        v = [rng.uniform(0.0, 100.0) for _ in FEATURES]
+        s = {p: rng.random() < 0.5 for p in PREDICATES}
+        y = v[GAP] < boundary_m and (s["front_isBusy"] or not busy_too)
+        if rng.random() < noise:
+            y = not y
+        samples.append(s)
+        values.append(v)
+        labels.append(y)
+    return samples, values, labels
+
+
+def test_threshold_name_round_trip_and_units():
+    for t in (Threshold("frontGap_m", "lt", 23.5), Threshold("backDv_mps", "ge", -1.2),
+              Threshold("frontTtc_s", "lt", 3.0), Threshold("ego_speed_mps", "ge", 30.8)):
+        assert parse_threshold(t.name) == t
+        assert t.negation.negation == t
+    assert Threshold("frontGap_m", "lt", 23.5).name == "frontGap_m_lt_23p5"
+    assert "m" in Threshold("frontGap_m", "lt", 23.5).describe()
+    assert parse_threshold("front_isBusy") is None and parse_threshold("fooGap_m_lt_3") is None
+
+
+def test_threshold_learned_at_the_generating_boundary():
+    boundary = 23.4
+    _, values, labels = _data(3000, boundary, 0.02, seed=1, busy_too=False)
+    cuts = learn_thresholds(values, labels, ThresholdParams(cuts_per_feature=1))
+    best, gain = max(cuts, key=lambda c: c[1])
+    assert best.feature == "frontGap_m"
+    assert abs(best.value - boundary) <= ThresholdParams().grid_m
+    # the chosen cut's gain is the entropy drop computed directly
+    below = [y for v, y in zip(values, labels) if v[GAP] < best.value]
+    above = [y for v, y in zip(values, labels) if v[GAP] >= best.value]
+    n = len(labels)
+    direct = entropy_bits(sum(labels), n) - len(below) / n * entropy_bits(sum(below), len(below)) \
+        - len(above) / n * entropy_bits(sum(above), len(above))
+    assert gain == pytest.approx(direct)
+
+
+def test_relevance_filter_keeps_the_informative_and_drops_noise_columns():
+    rng = random.Random(3)
+    n = 2000
+    labels = [rng.random() < 0.3 for _ in range(n)]
+    columns = {"signal": [y if rng.random() < 0.9 else not y for y in labels]}
+    for j in range(30):
+        columns[f"noise{j}"] = [rng.random() < 0.5 for _ in range(n)]
+    columns["constant"] = [True] * n
+    kept = dict(relevance_filter(columns, labels))
+    assert "signal" in kept and "constant" not in kept
+    assert not any(k.startswith("noise") for k in kept)
+    assert kept["signal"] == pytest.approx(mutual_information_bits(columns["signal"], labels))
+    # MI of the label with itself is its entropy
+    assert mutual_information_bits(labels, labels) == pytest.approx(entropy_bits(sum(labels), n))
+
+
+def test_build_task_learns_the_threshold_rule(tmp_path):
+    samples, values, labels = _data(2000, 23.4, 0.0, seed=5)
+    files, bias = build_task("h", samples, values, labels, "test")
+    res = learn(load_task(write_task(tmp_path / "t", files)), noisy=True, max_body=3, max_clauses=2,
+                timeout_s=30)
+    lits = {(l.predicate, l.positive) for c in res.hypothesis.clauses for l in c}
+    assert ("front_isBusy", True) in lits
+    thr = [parse_threshold(p) for p, _ in lits if parse_threshold(p)]
+    assert thr and all(t.feature == "frontGap_m" and abs(t.value - 23.4) <= 0.5 for t in thr)
+    assert res.fp + res.fn <= 0.01 * len(labels)
+    # holds_on evaluates the learned program on the states as the learner counted it
+    pred = [holds_on(res.hypothesis, s, v) for s, v in zip(samples, values)]
+    assert sum(p and y for p, y in zip(pred, labels)) == res.tp
+    assert bias.describe([p for p, _ in lits])
+
+
+def test_fscore_objective_learns_a_rare_rule_mdl_leaves_out(tmp_path):
+    """2 % positives (a conjunction) with label noise: the MDL optimum is the empty program or
+    weaker; the best-F1 program within 3 x 3 recovers the conjunction; the majority baseline
+    predicts 'never' and scores F1 = 0."""
+    rng = random.Random(11)
+    n = 3000
+    samples, values, labels = [], [], []
+    for _ in range(n):
+        s = {p: rng.random() < 0.5 for p in PREDICATES}
+        s["frontLeft_isBusy"] = rng.random() < 0.2
+        s["backLeft_isBusy"] = rng.random() < 0.2
+        y = s["frontLeft_isBusy"] and s["backLeft_isBusy"] and s["left_isBusy"]
+        if rng.random() < 0.01:
+            y = not y
+        samples.append(s)
+        values.append([0.0] * len(FEATURES))
+        labels.append(y)
+    pos = sum(labels)
+    assert pos < 0.05 * n
+    files, _ = build_task("rare", samples, values, labels, "test")
+    task = load_task(write_task(tmp_path / "rare", files))
+    res = learn_fscore(task, FScoreParams(beta=1.0, max_body=3, max_clauses=3))
+    learned = {(l.predicate, l.positive) for c in res.hypothesis.clauses for l in c}
+    assert {("frontLeft_isBusy", True), ("backLeft_isBusy", True), ("left_isBusy", True)} <= learned
+    assert f_beta(res.tp, res.fp, res.fn, 1.0) > 0.6
+    assert f_beta(0, 0, pos, 1.0) == 0.0      # the majority baseline ('never')
+    assert res.stats["f_beta"] == pytest.approx(f_beta(res.tp, res.fp, res.fn, 1.0), abs=1e-4)
+
+
+def test_feature_vector_and_rule_base_with_thresholds(tmp_path):
+    from sil_sumo.policies.sil import RuleBase
+    from sil_sumo.core.paths import default_rules
+
+    nb = Neighbours.of_arrays(np.array([20.0]), np.array([0.0]), np.array([0], dtype=np.intp), np.array([25.0]),
+                              np.array([4.5]), np.array([1.9]), ("lead",))
+    perc = perceive(Ego(30.0, 4.5, 1.9, True, True), nb)
+    f = feature_vector(perc)
+    gap = f[FEATURE_INDEX["frontGap_m"]]
+    assert gap == pytest.approx(20.0 - 4.5, abs=0.01)
+    assert f[FEATURE_INDEX["frontDv_mps"]] == pytest.approx(-5.0)
+    assert f[FEATURE_INDEX["frontTtc_s"]] == pytest.approx(gap / 5.0)
+    assert f[FEATURE_INDEX["backTtc_s"]] == 99.0 and f[FEATURE_INDEX["ego_speed_mps"]] == 30.0
+    # a rule base whose brake rule is a learned threshold on the front TTC
+    text = default_rules().read_text().replace(
+        "brake(S) :- front_isBusy(S), frontVel_isLower(S), not(frontDist_isSafe(S)).",
+        "brake(S) :- frontTtc_s_lt_4(S).")
+    path = tmp_path / "r.pl"
+    path.write_text(text)
+    rb = RuleBase.load(path)
+    assert [t.name for t in rb.thresholds] == ["frontTtc_s_lt_4"]
+    truth = dict(zip(ALL_HEADS,
+                     rb.evaluate(rb.vector(perc))))
+    assert truth["brake"] == (gap / 5.0 < 4.0)
+    assert math.isfinite(gap)
