@@ -65,14 +65,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     oc.add_argument("--seeds", nargs="+", type=int, default=[0], metavar="N")
     oc.add_argument("--episodes", type=int, default=20, metavar="N",
                     help="episodes per seed and direction (default 20)")
-    oc.add_argument("--states", type=int, default=300, metavar="N",
-                    help="at most N forked states per scenario (default 300)")
+    oc.add_argument("--states", type=int, default=None, metavar="N",
+                    help="at most N forked states per scenario (default 300); with "
+                         "--from-tracks: at most N recorded states (default 4000)")
     oc.add_argument("--horizon", type=float, default=None, metavar="S",
                     help="rollout horizon, s (default OutcomeParams.horizon_s)")
     oc.add_argument("--states-file", metavar="FILE",
                     help="re-learn from labelled states written before (no simulation)")
     oc.add_argument("--objective", choices=("mdl", "fscore"), default="mdl",
-                    help="mdl (two-part code, default) or fscore (best F_beta within the bounds)")
+                    help="mdl (two-part code, default) or fscore (best F_beta within the bounds); "
+                         "--from-tracks always reports both (held-out figures: fscore)")
+    oc.add_argument("--folds", type=int, default=5, metavar="K",
+                    help="with --from-tracks: held-out folds over the recorded vehicles (default 5)")
     oc.add_argument("--beta", type=float, default=1.0, help="F_beta's beta for --objective fscore")
     oc.add_argument("--rules-out", metavar="FILE",
                     help="write a SIL rule base driving with the outcome-learned heads")
@@ -209,16 +213,27 @@ def _scenario_folder(arg: str) -> Path:
 def _run_tracks(args: argparse.Namespace) -> int:
     # --from-tracks only: demonstrations imports numpy and pandas (via core.perception and the
     # track reader), 0.2 s that learn --task must not pay at start-up
-    from sil_sumo.logic.demonstrations import DEMO_HEADS, DemoParams, learn_from_tracks  # noqa: PLC0415, E501  # lazy: numpy/pandas
+    from sil_sumo.logic.demonstrations import (  # noqa: PLC0415  # lazy: numpy/pandas
+        DEMO_HEADS, DemoParams, HeldOutParams, extract_demonstrations, heldout_evaluation,
+        learn_from_tracks)
 
     folder = _scenario_folder(args.from_tracks)
+    if args.states is not None and args.states < 1:
+        raise SilSumoError(f"--states must be >= 1, got {args.states}")
+    if args.folds < 2:
+        raise SilSumoError(f"--folds must be >= 2, got {args.folds}")
     params = DemoParams(**{k: v for k, v in (("max_body", args.max_body),
                                              ("max_clauses", args.max_clauses),
-                                             ("timeout_s", args.timeout)) if v is not None})
+                                             ("timeout_s", args.timeout),
+                                             ("max_samples", args.states)) if v is not None})
+    demo = extract_demonstrations(folder, params)
     with tempfile.TemporaryDirectory(prefix="sil_demo_") as tmp:
-        results, info = learn_from_tracks(folder, args.tasks_dir or tmp, params)
+        results, info = learn_from_tracks(folder, args.tasks_dir or tmp, params, demo)
+        held = heldout_evaluation(demo, Path(args.tasks_dir or tmp) / "heldout",
+                                  HeldOutParams(folds=args.folds))
     if args.json:
-        print(json.dumps({"info": info, "results": [r.to_dict() for r in results]}, indent=2))
+        print(json.dumps({"info": info, "results": [r.to_dict() for r in results],
+                          "heldout": held}, indent=2))
         return 0
     print(f"% rules from demonstrations: {info['scenario']} ({info['samples']} states of "
           f"{info['vehicles']} recorded vehicles{', SYNTHETIC data' if info['synthetic'] else ''})")
@@ -232,6 +247,18 @@ def _run_tracks(args: argparse.Namespace) -> int:
         text = lr.to_prolog()
         print(text if text else f"% (empty program: no rule pays for itself; {r.head} is "
                                 f"predicted false everywhere)")
+    print(f"\n% held out: best-F1 rules (<= 2 clauses of <= 3 literals, learned thresholds) "
+          f"learned on the vehicles of {held['folds'] - 1} folds, scored on the other fold's "
+          f"vehicles ({held['vehicles']} vehicles); mean +- 95 % CI over {held['folds']} folds")
+    print("% head        | rule from        | precision     | recall        | F1            | accuracy")
+    for head, h in held["heads"].items():
+        for name, label in (("learned", "learned (F1)"), ("paper", "h1-h10"), ("majority", "majority class")):
+            c = h[name]
+            print(f"% {head:11s} | {label:16s} | " + " | ".join(
+                f"{c[m]['mean']:.2f} +- {c[m]['ci95']:.2f}" for m in ("precision", "recall", "f1", "accuracy")))
+        print(f"%   {head} from every vehicle ({h['n_pos']} positive of {h['n']}):")
+        print("\n".join(f"%     threshold {t}" for t in h["thresholds"]))
+        print(h["rule"] if h["rule"] else f"% (empty program for {head})")
     for s in info.get("skipped", []):
         print(f"% skipped {s}")
     return 0
@@ -242,7 +269,8 @@ def _run_outcomes(args: argparse.Namespace) -> int:
     # lazy: the labeller imports libsumo, numpy and the episode loop; learn --task must not
     from sil_sumo.episode.outcomes import OUTCOME_HEADS, OutcomeParams  # noqa: PLC0415  # lazy: libsumo/numpy
     from sil_sumo.experiments.outcome_rules import (  # noqa: PLC0415  # lazy: libsumo/numpy
-        OutcomeLearnParams, collect_states, learn_head, read_states, write_outcome_rule_base)
+        OutcomeLearnParams, collect_states, disagreements, learn_head, read_states,
+        write_outcome_rule_base)
 
     heads = list(OUTCOME_HEADS) if args.from_outcomes == "all" else [args.from_outcomes]
     for h in heads:
@@ -251,6 +279,8 @@ def _run_outcomes(args: argparse.Namespace) -> int:
                                f"{', '.join(OUTCOME_HEADS)}, or all)")
     if args.states_file is None and not args.scenario:
         raise SilSumoError("--from-outcomes needs --scenario S [S ...] or --states-file FILE")
+    if args.states is None:
+        args.states = 300
     if args.episodes < 1 or args.states < 1:
         raise SilSumoError("--episodes and --states must be >= 1")
     if args.horizon is not None and args.horizon <= 0:
@@ -274,10 +304,11 @@ def _run_outcomes(args: argparse.Namespace) -> int:
                                                  ("max_clauses", args.max_clauses),
                                                  ("timeout_s", args.timeout)) if v is not None})
     results = {h: learn_head(h, states, root / h, lp) for h in heads}
-    if args.rules_out:
-        write_outcome_rule_base(results, default_rules(), Path(args.rules_out))
     report = {"info": info, "labelling_s": round(label_s, 1), "states_file": str(root / "states.jsonl"),
               "results": [{k: v for k, v in r.items() if k != "hypothesis"} for r in results.values()]}
+    if args.rules_out:
+        write_outcome_rule_base(results, default_rules(), Path(args.rules_out))
+        report["disagreements"] = disagreements(states, default_rules(), Path(args.rules_out))
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
@@ -296,5 +327,13 @@ def _run_outcomes(args: argparse.Namespace) -> int:
                   f"{c['recall']:.2f} F1 {c['f1']:.2f} accuracy {c['accuracy']:.2f}")
         print(f"%   agreement learned/hand rule on the same states: {r['agreement_learned_hand']:.2f}")
     if args.rules_out:
-        print(f"\n% wrote {args.rules_out}")
+        dis = report["disagreements"]
+        print(f"\n% wrote {args.rules_out}; where it and the hand rule base decide differently "
+              f"on these {dis['states']} states:")
+        for name, c in dis["decisions"].items():
+            print(f"%   {name}: {c['disagree']} states; the simulated outcome supports the hand "
+                  f"rules on {c['outcome_supports_hand']}, the learned on {c['outcome_supports_learned']}")
+        for ex in dis["examples"][:6]:
+            print(f"%   e.g. {ex['decision']} at {ex['where']}: hand {ex['hand']} ({ex['hand_why']}) / "
+                  f"learned {ex['learned']} ({ex['learned_why']}); outcome {ex['outcome_label']}")
     return 0

@@ -18,13 +18,15 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.features import FEATURE_INDEX
 from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
 from sil_sumo.episode.outcomes import OUTCOME_HEADS, OutcomeParams, Sampler
 from sil_sumo.logic.ilp import learn
 from sil_sumo.logic.knowledge import _derived, files_sha256, write_task
 from sil_sumo.logic.prolog import parse_program
-from sil_sumo.logic.result import Hypothesis, LearnResult
+from sil_sumo.logic.result import Hypothesis
 from sil_sumo.logic.task import load_task
+from sil_sumo.policies.sil import RuleBase
 from sil_sumo.logic.thresholds import FScoreParams, ThresholdParams, build_task, holds_on, learn_fscore
 
 #: The SIL heads an outcome head replaces (module ``write_outcome_rule_base``): the outcome rule
@@ -62,22 +64,29 @@ def collect_states(scenarios: Sequence[str], mode: str, seeds: list[int], episod
     states: list[dict] = []
     info: dict[str, Any] = {"params": asdict(params), "mode": mode, "seeds": seeds,
                             "episodes": episodes, "scenarios": {}}
-    for sc in scenarios:
-        sampler = Sampler(sc, mode, params)
-        t0 = time.perf_counter()
-        n0 = len(states)
-        dirs = ("l2r", "r2l")
-        for st in sampler.states(seeds, episodes, dirs, max_states):
-            states.append(st.as_dict())
-        info["scenarios"][sc] = {"states": len(states) - n0, "wall_s": round(time.perf_counter() - t0, 1),
-                                 "timing_s": {k: round(v, 1) for k, v in sampler.timing.items()}}
     out.parent.mkdir(parents=True, exist_ok=True)
+    part = out.with_name(out.name + ".part")   # states as they come (inspectable while running)
+    with part.open("w", encoding="utf-8") as fh:
+        for sc in scenarios:
+            sampler = Sampler(sc, mode, params)
+            t0 = time.perf_counter()
+            c0 = time.process_time()
+            n0 = len(states)
+            for st in sampler.states(seeds, episodes, ("l2r", "r2l"), max_states):
+                states.append(st.as_dict())
+                fh.write(json.dumps(states[-1]) + "\n")
+                fh.flush()
+            info["scenarios"][sc] = {"states": len(states) - n0,
+                                     "wall_s": round(time.perf_counter() - t0, 1),
+                                     "cpu_s": round(time.process_time() - c0, 1),
+                                     "timing_s": {k: round(v, 1) for k, v in sampler.timing.items()}}
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
     with os.fdopen(fd, "w", encoding="utf-8") as fh:
         fh.write(json.dumps({"info": info}) + "\n")
         for s in states:
             fh.write(json.dumps(s) + "\n")
     os.replace(tmp, out)
+    part.unlink(missing_ok=True)
     return states, info
 
 
@@ -208,5 +217,64 @@ def write_outcome_rule_base(learned: dict[str, dict[str, Any]], hand_rules: Path
     return out
 
 
-__all__ = ["OutcomeLearnParams", "collect_states", "read_states", "learn_head",
-           "write_outcome_rule_base", "REPLACES", "ALL_HEADS", "LearnResult"]
+
+
+# ----------------------------------------------------------------------------- disagreements
+#: What each compared decision is made of: (label, heads whose truth removes / chooses it).
+DECISIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("LLC removed", ("llc_isFatal", "llcGap_isFatal", "llc_isRisky", "llcLaneEnd_isRisky", "lc_isTooLate")),
+    ("RLC removed", ("rlc_isFatal", "rlcGap_isFatal", "rlc_isRisky", "rlcLaneEnd_isRisky", "lc_isTooLate")),
+    ("brake", ("brake",)),
+)
+#: The outcome label that says whether each decision was right (True = it should hold).
+DECISION_LABEL = {"LLC removed": ("llc_isSafe", False), "RLC removed": ("rlc_isSafe", False),
+                  "brake": ("brake_isNeeded", True)}
+
+
+def _vector(rb: Any, state: dict) -> list[bool]:
+    """A rule base's evaluation vector from a stored state (predicates, then its thresholds)."""
+    vec = [bool(state["predicates"][n]) for n in PREDICATES]
+    return vec + [t.holds(float(state["features"][FEATURE_INDEX[t.feature]])) for t in rb.thresholds]
+
+
+def _why(rb: Any, heads: Sequence[str], vec: list[bool]) -> str:
+    """The heads that fired and the clause that made each fire (SIL's explanation style)."""
+    parts = []
+    for h in heads:
+        conj = rb.rules[h].fired_clause(vec)
+        if conj is not None:
+            parts.append(f"{h}: " + (" ∧ ".join(l.predicate if l.positive else f"¬{l.predicate}"
+                                                for l in conj) or "true"))
+    return "; ".join(parts) or "no rule fired"
+
+
+def disagreements(states: list[dict], hand_rules: Path, outcome_rules: Path) -> dict[str, Any]:
+    """Where the two rule bases decide differently on the same states: per decision (LLC / RLC
+    removed, brake) the count, which one the simulated outcome supports, and each state with
+    both explanations and its rollouts."""
+    a, b = RuleBase.load(hand_rules), RuleBase.load(outcome_rules)
+    out: dict[str, Any] = {"states": len(states), "decisions": {}, "examples": []}
+    for name, heads in DECISIONS:
+        label, want = DECISION_LABEL[name]
+        rows = {"disagree": 0, "outcome_supports_hand": 0, "outcome_supports_learned": 0}
+        for i, s in enumerate(states):
+            va, vb = _vector(a, s), _vector(b, s)
+            ta = dict(zip(ALL_HEADS, a.evaluate(va)))
+            tb = dict(zip(ALL_HEADS, b.evaluate(vb)))
+            da, db = any(ta[h] for h in heads), any(tb[h] for h in heads)
+            if da == db:
+                continue
+            rows["disagree"] += 1
+            right = s["labels"][label] == want   # the decision should hold
+            rows["outcome_supports_hand" if da == right else "outcome_supports_learned"] += 1
+            out["examples"].append({
+                "state": i, "decision": name, "where": f"{s['scenario']} {s['mode']} {s['direction']} "
+                f"seed {s['seed']} episode {s['episode']} t={s['time_s']:.2f} s",
+                "hand": da, "learned": db, "outcome_label": {label: s["labels"][label]},
+                "hand_why": _why(a, heads, va), "learned_why": _why(b, heads, vb),
+                "neighbours": s["neighbours"],
+                "rollouts": {k: {x: r[x] for x in ("collided", "at_fault", "collision_class",
+                                                   "min_front_ttc_s", "min_back_ttc_s", "censored")}
+                             for k, r in s["rollouts"].items()}})
+        out["decisions"][name] = rows
+    return out

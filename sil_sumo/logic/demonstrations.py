@@ -210,9 +210,12 @@ class DemoResult:
 
 
 def learn_from_tracks(folder: str | Path, tasks_dir: str | Path,
-                      params: DemoParams = DemoParams()) -> tuple[list[DemoResult], dict]:
-    """Extract demonstrations, write one task per head under ``tasks_dir``, learn each."""
-    samples, labels, info = extract_samples(folder, params)
+                      params: DemoParams = DemoParams(), demo: Demonstrations | None = None
+                      ) -> tuple[list[DemoResult], dict]:
+    """Extract demonstrations (or use ``demo``), write one task per head under ``tasks_dir``,
+    learn each."""
+    d = demo if demo is not None else extract_demonstrations(folder, params)
+    samples, labels, info = d.samples, d.labels, d.info
     if not samples:
         raise SilSumoError(f"{folder}: no usable states in the tracks")
     paper = [_paper_decisions(s) for s in samples]
@@ -248,13 +251,15 @@ class HeldOutParams:
     max_clauses: int = 2
 
 
-def _prf(pred: list[bool], truth: list[bool]) -> tuple[float, float, float]:
+def _prf(pred: list[bool], truth: list[bool]) -> tuple[float, float, float, float]:
+    """Precision, recall, F1 and accuracy of predictions against the recorded actions."""
     tp = sum(1 for p, t in zip(pred, truth) if p and t)
     fp = sum(1 for p, t in zip(pred, truth) if p and not t)
     fn = sum(1 for p, t in zip(pred, truth) if not p and t)
     prec = tp / (tp + fp) if tp + fp else 0.0
     rec = tp / (tp + fn) if tp + fn else 0.0
-    return prec, rec, (2 * prec * rec / (prec + rec) if prec + rec else 0.0)
+    acc = sum(1 for p, t in zip(pred, truth) if p == t) / len(truth) if truth else 0.0
+    return prec, rec, (2 * prec * rec / (prec + rec) if prec + rec else 0.0), acc
 
 
 def _mean_ci(xs: list[float]) -> tuple[float, float]:
@@ -282,7 +287,7 @@ def heldout_evaluation(demo: Demonstrations, tasks_dir: str | Path,
     out: dict[str, Any] = {"folds": params.folds, "vehicles": len(vehicles), "heads": {}}
     for head in DEMO_HEADS:
         ys = demo.labels[head]
-        scores: dict[str, list[tuple[float, float, float]]] = {"learned": [], "paper": [], "majority": []}
+        scores: dict[str, list[tuple[float, float, float, float]]] = {"learned": [], "paper": [], "majority": []}
         for k in range(params.folds):
             tr = [i for i, v in enumerate(demo.vehicles) if fold_of[v] != k]
             te = [i for i, v in enumerate(demo.vehicles) if fold_of[v] == k]
@@ -304,7 +309,7 @@ def heldout_evaluation(demo: Demonstrations, tasks_dir: str | Path,
         out["heads"][head] = {
             "n_pos": sum(ys), "n": len(ys), "rule": full.to_prolog(), "thresholds": bias.describe(used),
             **{name: {m: dict(zip(("mean", "ci95"), _mean_ci([x[j] for x in sc])))
-                      for j, m in enumerate(("precision", "recall", "f1"))}
+                      for j, m in enumerate(("precision", "recall", "f1", "accuracy"))}
                for name, sc in scores.items()}}
     return out
 
