@@ -70,14 +70,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          "--from-tracks: at most N recorded states (default 4000)")
     oc.add_argument("--horizon", type=float, default=None, metavar="S",
                     help="rollout horizon, s (default OutcomeParams.horizon_s)")
-    oc.add_argument("--states-file", metavar="FILE",
-                    help="re-learn from labelled states written before (no simulation)")
-    oc.add_argument("--objective", choices=("mdl", "fscore"), default="mdl",
-                    help="mdl (two-part code, default) or fscore (best F_beta within the bounds); "
+    oc.add_argument("--states-file", nargs="+", metavar="FILE",
+                    help="re-learn from labelled states written before (no simulation); "
+                         "several files are pooled")
+    oc.add_argument("--focus", choices=("near", "closing"), default="near",
+                    help="states forked at the full chance: a vehicle near (default), or the AV "
+                         "closing on its leader (for brake_isNeeded)")
+    oc.add_argument("--objective", choices=("mdl", "fscore"), default="fscore",
+                    help="fscore (best F_beta within the bounds, default) or mdl (two-part code); "
                          "--from-tracks always reports both (held-out figures: fscore)")
     oc.add_argument("--folds", type=int, default=5, metavar="K",
                     help="with --from-tracks: held-out folds over the recorded vehicles (default 5)")
-    oc.add_argument("--beta", type=float, default=1.0, help="F_beta's beta for --objective fscore")
+    oc.add_argument("--beta", type=float, default=None,
+                    help="F_beta's beta for --objective fscore (default per head: 0.25 for "
+                         "*_isSafe, 2 for brake_isNeeded)")
     oc.add_argument("--rules-out", metavar="FILE",
                     help="write a SIL rule base driving with the outcome-learned heads")
     p.add_argument("--out", metavar="FILE", help="with --all: the rule base to write "
@@ -287,10 +293,18 @@ def _run_outcomes(args: argparse.Namespace) -> int:
         raise SilSumoError(f"--horizon must be > 0, got {args.horizon}")
     root = Path(args.tasks_dir) if args.tasks_dir else Path(tempfile.mkdtemp(prefix="sil_outcomes_"))
     if args.states_file:
-        states, info = read_states(Path(args.states_file))
+        states, info = [], {"scenarios": {}, "mode": set(), "files": args.states_file}
+        for f in args.states_file:
+            st, inf = read_states(Path(f))
+            states.extend(st)
+            for k, v in inf.get("scenarios", {}).items():
+                info["scenarios"][f"{k} ({Path(f).parent.name})"] = v
+            info["mode"].add(inf.get("mode", "?"))
+        info["mode"] = "+".join(sorted(info["mode"]))
         label_s = 0.0
     else:
-        params = OutcomeParams() if args.horizon is None else OutcomeParams(horizon_s=args.horizon)
+        params = OutcomeParams(focus=args.focus, **({} if args.horizon is None
+                                                    else {"horizon_s": args.horizon}))
         for sc in args.scenario:
             _scenario_folder(sc)          # converted on demand, as --from-tracks does
         t0 = time.perf_counter()

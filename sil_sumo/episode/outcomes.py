@@ -77,6 +77,11 @@ class OutcomeParams:
     #: only the mix of states changes).
     focus_factor: float = 0.25
     focus_range_m: float = 40.0
+    #: Which states are 'in focus': 'near' (a vehicle within ``focus_range_m`` in any sector) or
+    #: 'closing' (the AV closes on its leader: front TTC below ``focus_ttc_s``; for the brake
+    #: head, whose positives are rare in SIL's own closed loop).
+    focus: str = "near"
+    focus_ttc_s: float = 8.0
     min_spacing_s: float = 1.0
     #: No fork in the first seconds of an episode (the AV is still reaching its speed), s.
     warmup_s: float = 2.0
@@ -325,8 +330,7 @@ class Sampler:
             t = obs.time_s
             if (t - ep.t_start >= p.warmup_s and t - last >= p.min_spacing_s
                     and not obs.ego.changing_lanes and rng.random() < p.fork_probability * (
-                        1.0 if bool((obs.perception.present & (obs.perception.gap_m < p.focus_range_m)).any())
-                        else p.focus_factor)
+                        1.0 if self._in_focus(obs) else p.focus_factor)
                     and self._room(ep, n_h)):
                 last = t
                 self.timing["episodes"] += time.perf_counter() - t0
@@ -336,6 +340,14 @@ class Sampler:
             obs = ep.observe()
         ep.finish()
         self.timing["episodes"] += time.perf_counter() - t0
+
+    def _in_focus(self, obs: Any) -> bool:
+        """Whether a state is forked at the full chance (``OutcomeParams.focus``)."""
+        perc, p = obs.perception, self.params
+        if p.focus == "closing":
+            closing = obs.ego.speed_mps - float(perc.speed_mps[0])
+            return bool(perc.present[0]) and closing > 0 and float(perc.gap_m[0]) < p.focus_ttc_s * closing
+        return bool((perc.present & (perc.gap_m < p.focus_range_m)).any())
 
     def _room(self, ep: Episode, n_h: int) -> bool:
         """The horizon reaches neither the treadmill's re-entry nor the recording's end."""

@@ -43,13 +43,20 @@ NEVER = {"llc_isRisky": "left_isBusy", "rlc_isRisky": "right_isBusy",
          "llcGap_isFatal": "left_isBusy", "rlcGap_isFatal": "right_isBusy"}
 
 
+#: Cost-sensitive defaults of F_beta per head: a lane change called safe that is not (a false
+#: positive of ``*_isSafe``) and a missed brake (a false negative of ``brake_isNeeded``) are the
+#: costly errors, so precision weighs 4x in the first (beta 0.25), recall 2x in the second.
+DEFAULT_BETA: dict[str, float] = {"llc_isSafe": 0.25, "rlc_isSafe": 0.25, "brake_isNeeded": 2.0}
+
+
 @dataclass(frozen=True)
 class OutcomeLearnParams:
     """How an outcome head is learned."""
 
-    #: 'mdl' (the noisy learner, two-part code) or 'fscore' (best F_beta within a size bound).
-    objective: str = "mdl"
-    beta: float = 1.0
+    #: 'fscore' (best F_beta within a size bound) or 'mdl' (the noisy learner, two-part code).
+    objective: str = "fscore"
+    #: F_beta's beta; None = the head's own (``DEFAULT_BETA``).
+    beta: float | None = None
     max_body: int = 3
     max_clauses: int = 3
     timeout_s: float = 60.0
@@ -135,7 +142,8 @@ def learn_head(head: str, states: list[dict], folder: Path, p: OutcomeLearnParam
     path = write_task(folder, files)
     task = load_task(path)
     if p.objective == "fscore":
-        res = learn_fscore(task, FScoreParams(beta=p.beta, max_body=p.max_body,
+        beta = DEFAULT_BETA[head] if p.beta is None else p.beta
+        res = learn_fscore(task, FScoreParams(beta=beta, max_body=p.max_body,
                                               max_clauses=p.max_clauses), timeout_s=p.timeout_s)
     elif p.objective == "mdl":
         res = learn(task, noisy=True, max_body=p.max_body, max_clauses=p.max_clauses,
@@ -149,7 +157,9 @@ def learn_head(head: str, states: list[dict], folder: Path, p: OutcomeLearnParam
     used = sorted({l.predicate for c in (h.clauses if h else ()) for l in c})
     return {"head": head, "states": len(states), "n_pos": sum(labels), "n_neg": len(labels) - sum(labels),
             "dataset_sha256": files_sha256(files), "task": str(path),
-            "rule": res.to_prolog(), "status": res.status, "objective": p.objective,
+            "rule": res.to_prolog(), "status": res.status,
+            "objective": p.objective + (f" beta={DEFAULT_BETA[head] if p.beta is None else p.beta:g}"
+                                        if p.objective == "fscore" else ""),
             "thresholds": bias.describe(used),
             "candidates": bias.n_candidates, "kept": [n for n, _ in bias.kept],
             "learned_vs_outcome": _counts(learned, labels),

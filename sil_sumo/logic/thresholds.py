@@ -63,7 +63,7 @@ class FScoreParams:
     pool: int = 400
     beam: int = 12
     #: A clause must cover at least this many positive training examples.
-    min_pos: int = 3
+    min_pos: int = 5
 
 
 # ------------------------------------------------------------------------- information
