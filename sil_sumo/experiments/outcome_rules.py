@@ -9,6 +9,7 @@ tasks re-learned without simulating again.
 """
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import tempfile
@@ -88,6 +89,7 @@ def collect_states(scenarios: Sequence[str], mode: str, seeds: list[int], episod
                                      "cpu_s": round(time.process_time() - c0, 1),
                                      "timing_s": {k: round(v, 1) for k, v in sampler.timing.items()}}
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    os.fchmod(fd, 0o644)
     with os.fdopen(fd, "w", encoding="utf-8") as fh:
         fh.write(json.dumps({"info": info}) + "\n")
         for s in states:
@@ -99,7 +101,8 @@ def collect_states(scenarios: Sequence[str], mode: str, seeds: list[int], episod
 
 def read_states(path: Path) -> tuple[list[dict], dict]:
     """States and info from a ``states.jsonl`` written by ``collect_states``."""
-    lines = path.read_text(encoding="utf-8").splitlines()
+    raw = path.read_bytes()
+    lines = (gzip.decompress(raw) if path.suffix == ".gz" else raw).decode("utf-8").splitlines()
     if not lines:
         raise SilSumoError(f"{path}: empty states file")
     try:
@@ -221,6 +224,7 @@ def write_outcome_rule_base(learned: dict[str, dict[str, Any]], hand_rules: Path
     body = "\n".join(blocks) + "\n"
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    os.fchmod(fd, 0o644)   # a rule file others read, like the shipped one
     with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
         fh.write(body)
     os.replace(tmp, out)
