@@ -14,7 +14,7 @@ import json
 import os
 import tempfile
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -48,6 +48,11 @@ NEVER = {"llc_isRisky": "left_isBusy", "rlc_isRisky": "right_isBusy",
 #: positive of ``*_isSafe``) and a missed brake (a false negative of ``brake_isNeeded``) are the
 #: costly errors, so precision weighs 4x in the first (beta 0.25), recall 2x in the second.
 DEFAULT_BETA: dict[str, float] = {"llc_isSafe": 0.25, "rlc_isSafe": 0.25, "brake_isNeeded": 2.0}
+#: Optionally, per head, each clause must also be right with confidence: the Wilson 95 % lower
+#: bound of its training precision at least this (``FScoreParams.min_precision_lb``). Off by
+#: default: on the 276 states of results/outcomes no clause of llc_isSafe reaches 0.7, none of
+#: rlc_isSafe 0.8 (docs/learner.md), so the bound would give the empty program.
+SAFE_CLAUSE_PRECISION_LB: dict[str, float] = {}
 
 
 @dataclass(frozen=True)
@@ -62,6 +67,8 @@ class OutcomeLearnParams:
     max_clauses: int = 3
     timeout_s: float = 60.0
     thresholds: ThresholdParams = ThresholdParams()
+    #: Per head: the clause precision lower bound (``SAFE_CLAUSE_PRECISION_LB``); {} = none.
+    precision_lb: dict[str, float] = field(default_factory=lambda: dict(SAFE_CLAUSE_PRECISION_LB))
 
 
 # ----------------------------------------------------------------------------- states
@@ -146,8 +153,9 @@ def learn_head(head: str, states: list[dict], folder: Path, p: OutcomeLearnParam
     task = load_task(path)
     if p.objective == "fscore":
         beta = DEFAULT_BETA[head] if p.beta is None else p.beta
-        res = learn_fscore(task, FScoreParams(beta=beta, max_body=p.max_body,
-                                              max_clauses=p.max_clauses), timeout_s=p.timeout_s)
+        res = learn_fscore(task, FScoreParams(beta=beta, max_body=p.max_body, max_clauses=p.max_clauses,
+                                              min_precision_lb=p.precision_lb.get(head)),
+                           timeout_s=p.timeout_s)
     elif p.objective == "mdl":
         res = learn(task, noisy=True, max_body=p.max_body, max_clauses=p.max_clauses,
                     timeout_s=p.timeout_s)

@@ -64,6 +64,10 @@ class FScoreParams:
     beam: int = 12
     #: A clause must cover at least this many positive training examples.
     min_pos: int = 5
+    #: If set, a clause enters the program search only when the Wilson 95 % lower bound of its
+    #: training precision reaches it (for safety heads: a clause that calls a state 'safe' must
+    #: be right with high confidence, not on average).
+    min_precision_lb: float | None = None
 
 
 # ------------------------------------------------------------------------- information
@@ -194,6 +198,16 @@ def f_beta(tp: int, fp: int, fn: int, beta: float) -> float:
     return (1 + b2) * tp / den if den else 0.0
 
 
+def wilson_lower(k: int, n: int, z: float = 1.96) -> float:
+    """Wilson score lower bound of a proportion k / n (95 % with z = 1.96)."""
+    if n == 0:
+        return 0.0
+    p = k / n
+    den = 1 + z * z / n
+    centre = p + z * z / (2 * n)
+    return (centre - z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))) / den
+
+
 def learn_fscore(task: Task, params: FScoreParams = FScoreParams(),
                  negation: bool = True, timeout_s: float | None = None) -> LearnResult:
     """The program with the best training F_beta within the size bound (module docstring).
@@ -232,6 +246,9 @@ def learn_fscore(task: Task, params: FScoreParams = FScoreParams(),
         frontier = nxt
         if timed_out:
             break
+    if params.min_precision_lb is not None:
+        clauses = [c for c in clauses
+                   if wilson_lower((c[2] & pos).bit_count(), c[2].bit_count()) >= params.min_precision_lb]
     clauses.sort(key=lambda t: (-t[0], len(t[1]), t[1]))
     pool = clauses[: params.pool]
     # beam search over programs (sets of clauses), best F_beta, then fewer literals
