@@ -318,7 +318,8 @@ def _run_outcomes(args: argparse.Namespace) -> int:
                                                  ("max_clauses", args.max_clauses),
                                                  ("timeout_s", args.timeout)) if v is not None})
     results = {h: learn_head(h, states, root / h, lp) for h in heads}
-    report = {"info": info, "labelling_s": round(label_s, 1), "states_file": str(root / "states.jsonl"),
+    states_src = ", ".join(args.states_file) if args.states_file else str(root / "states.jsonl")
+    report = {"info": info, "labelling_s": round(label_s, 1), "states_file": states_src,
               "results": [{k: v for k, v in r.items() if k != "hypothesis"} for r in results.values()]}
     if args.rules_out:
         write_outcome_rule_base(results, default_rules(), Path(args.rules_out))
@@ -328,7 +329,8 @@ def _run_outcomes(args: argparse.Namespace) -> int:
         return 0
     print(f"% rules from simulated outcomes: {len(states)} states "
           f"({', '.join(k + ': ' + str(v['states']) for k, v in info['scenarios'].items())}; "
-          f"mode {info['mode']}), labelled in {label_s:.0f} s; states: {report['states_file']}")
+          f"mode {info['mode']}), " + (f"labelled in {label_s:.0f} s; states: " if not args.states_file
+                                        else "read from ") + report["states_file"])
     for r in results.values():
         print(f"\n% {r['head']}: +{r['n_pos']}/-{r['n_neg']} ({r['objective']}, {r['status']}, "
               f"learned in {r['learn_s']} s; {len(r['kept'])} of {r['candidates']} candidates kept)")
