@@ -151,3 +151,17 @@ def test_feature_vector_and_rule_base_with_thresholds(tmp_path):
                      rb.evaluate(rb.vector(perc))))
     assert truth["brake"] == (gap / 5.0 < 4.0)
     assert math.isfinite(gap)
+
+
+def test_from_outcomes_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    from sil_sumo.cli import main as cli_main
+
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text('{"info": {}}\n{"predicates": {}}\n')
+    for argv, needle in ((["--from-outcomes", "all", "--states-file", str(tmp_path / "none.jsonl")], "no such states file"),
+                         (["--from-outcomes", "all", "--states-file", str(bad)], f"{bad}:2: a state without field"),
+                         (["--from-outcomes", "foo", "--states-file", str(bad)], "unknown head 'foo'"),
+                         (["--from-outcomes", "all"], "needs --scenario")):
+        assert cli_main(["learn", *argv]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0], err

@@ -107,16 +107,32 @@ def collect_states(scenarios: Sequence[str], mode: str, seeds: list[int], episod
 
 
 def read_states(path: Path) -> tuple[list[dict], dict]:
-    """States and info from a ``states.jsonl`` written by ``collect_states``."""
+    """States and info from a ``states.jsonl`` (or ``.jsonl.gz``) written by ``collect_states``;
+    a missing or malformed file is a ``SilSumoError`` naming the file and line."""
+    if not path.is_file():
+        raise SilSumoError(f"{path}: no such states file")
     raw = path.read_bytes()
-    lines = (gzip.decompress(raw) if path.suffix == ".gz" else raw).decode("utf-8").splitlines()
+    try:
+        lines = (gzip.decompress(raw) if path.suffix == ".gz" else raw).decode("utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SilSumoError(f"{path}: not a states file ({exc})") from None
     if not lines:
         raise SilSumoError(f"{path}: empty states file")
-    try:
-        info = json.loads(lines[0])["info"]
-        states = [json.loads(x) for x in lines[1:]]
-    except (json.JSONDecodeError, KeyError) as exc:
-        raise SilSumoError(f"{path}: not a states file ({exc})") from None
+    states = []
+    for no, line in enumerate(lines, start=1):
+        try:
+            obj = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise SilSumoError(f"{path}:{no}: not JSON ({exc.msg})") from None
+        if no == 1:
+            if "info" not in obj:
+                raise SilSumoError(f"{path}:1: the first line must be the {{\"info\": ...}} header")
+            info = obj["info"]
+            continue
+        for key in ("predicates", "features", "labels", "hand", "rollouts"):
+            if key not in obj:
+                raise SilSumoError(f"{path}:{no}: a state without field {key!r}")
+        states.append(obj)
     return states, info
 
 
