@@ -28,7 +28,7 @@ from sil_sumo.logic.prolog import parse_program
 from sil_sumo.logic.result import Hypothesis
 from sil_sumo.logic.task import load_task
 from sil_sumo.policies.sil import RuleBase
-from sil_sumo.logic.thresholds import FScoreParams, ThresholdParams, build_task, holds_on, learn_fscore
+from sil_sumo.logic.thresholds import FScoreParams, ThresholdParams, build_task, holds_on, learn_fscore, scores
 
 #: The SIL heads an outcome head replaces (module ``write_outcome_rule_base``): the outcome rule
 #: judges the whole safety of its action, so the hand-written fatal / gap / risky rules of that
@@ -138,18 +138,8 @@ def read_states(path: Path) -> tuple[list[dict], dict]:
 
 # ----------------------------------------------------------------------------- learning
 def _counts(pred: Iterable[bool], truth: Iterable[bool]) -> dict[str, float]:
-    tp = fp = tn = fn = 0
-    for p, t in zip(pred, truth):
-        tp += p and t
-        fp += p and not t
-        tn += (not p) and (not t)
-        fn += (not p) and t
-    n = tp + fp + tn + fn
-    prec = tp / (tp + fp) if tp + fp else 0.0
-    rec = tp / (tp + fn) if tp + fn else 0.0
-    return {"tp": tp, "fp": fp, "tn": tn, "fn": fn, "precision": round(prec, 3),
-            "recall": round(rec, 3), "f1": round(2 * prec * rec / (prec + rec), 3) if prec + rec else 0.0,
-            "accuracy": round((tp + tn) / n, 3) if n else 0.0}
+    """``scores`` rounded for the report."""
+    return {k: round(v, 3) for k, v in scores(list(pred), list(truth)).items()}
 
 
 def learn_head(head: str, states: list[dict], folder: Path, p: OutcomeLearnParams = OutcomeLearnParams()

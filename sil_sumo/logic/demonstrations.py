@@ -23,7 +23,7 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.logic.ilp import Hypothesis, LearnResult, learn_task
 from sil_sumo.logic.knowledge import files_sha256, write_task
 from sil_sumo.logic.task import load_task
-from sil_sumo.logic.thresholds import FScoreParams, build_task, holds_on, learn_fscore
+from sil_sumo.logic.thresholds import FScoreParams, build_task, holds_on, learn_fscore, scores
 from sil_sumo.core.features import feature_vector
 from sil_sumo.core.perception import Ego, neighbours_from_frame, perceive
 from sil_sumo.core.predicates import PREDICATES
@@ -251,17 +251,6 @@ class HeldOutParams:
     max_clauses: int = 2
 
 
-def _prf(pred: list[bool], truth: list[bool]) -> tuple[float, float, float, float]:
-    """Precision, recall, F1 and accuracy of predictions against the recorded actions."""
-    tp = sum(1 for p, t in zip(pred, truth) if p and t)
-    fp = sum(1 for p, t in zip(pred, truth) if p and not t)
-    fn = sum(1 for p, t in zip(pred, truth) if not p and t)
-    prec = tp / (tp + fp) if tp + fp else 0.0
-    rec = tp / (tp + fn) if tp + fn else 0.0
-    acc = sum(1 for p, t in zip(pred, truth) if p == t) / len(truth) if truth else 0.0
-    return prec, rec, (2 * prec * rec / (prec + rec) if prec + rec else 0.0), acc
-
-
 def _mean_ci(xs: list[float]) -> tuple[float, float]:
     """Mean and the half-width of its 95 % t-interval over folds."""
     n = len(xs)
@@ -287,7 +276,7 @@ def heldout_evaluation(demo: Demonstrations, tasks_dir: str | Path,
     out: dict[str, Any] = {"folds": params.folds, "vehicles": len(vehicles), "heads": {}}
     for head in DEMO_HEADS:
         ys = demo.labels[head]
-        scores: dict[str, list[tuple[float, float, float, float]]] = {"learned": [], "paper": [], "majority": []}
+        per: dict[str, list[dict[str, float]]] = {"learned": [], "paper": [], "majority": []}
         for k in range(params.folds):
             tr = [i for i, v in enumerate(demo.vehicles) if fold_of[v] != k]
             te = [i for i, v in enumerate(demo.vehicles) if fold_of[v] == k]
@@ -299,18 +288,18 @@ def heldout_evaluation(demo: Demonstrations, tasks_dir: str | Path,
             res = learn_fscore(load_task(write_task(Path(tasks_dir) / f"{head}_fold{k}", files)), fp)
             yte = [ys[i] for i in te]
             majority = sum(ytr) * 2 >= len(ytr)
-            scores["learned"].append(_prf([holds_on(res.hypothesis, demo.samples[i], demo.features[i])
-                                           for i in te], yte))
-            scores["paper"].append(_prf([paper[i][head] for i in te], yte))
-            scores["majority"].append(_prf([majority] * len(te), yte))
+            per["learned"].append(scores([holds_on(res.hypothesis, demo.samples[i], demo.features[i])
+                                          for i in te], yte))
+            per["paper"].append(scores([paper[i][head] for i in te], yte))
+            per["majority"].append(scores([majority] * len(te), yte))
         files, bias = build_task(head, demo.samples, demo.features, ys, demo.info["scenario"])
         full = learn_fscore(load_task(write_task(Path(tasks_dir) / f"{head}_all", files)), fp)
         used = [l.predicate for c in (full.hypothesis.clauses if full.hypothesis else ()) for l in c]
         out["heads"][head] = {
             "n_pos": sum(ys), "n": len(ys), "rule": full.to_prolog(), "thresholds": bias.describe(used),
-            **{name: {m: dict(zip(("mean", "ci95"), _mean_ci([x[j] for x in sc])))
-                      for j, m in enumerate(("precision", "recall", "f1", "accuracy"))}
-               for name, sc in scores.items()}}
+            **{name: {m: dict(zip(("mean", "ci95"), _mean_ci([x[m] for x in sc])))
+                      for m in ("precision", "recall", "f1", "accuracy")}
+               for name, sc in per.items()}}
     return out
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Mapping
 
 from sil_sumo.core.predicates import (
-    ALL_HEADS, BUSY, DISTANCE, GAP, HEADS, LANE_END, PREDICATES, SECTORS, VALID, VELOCITY_CLASSES,
+    ALL_HEADS, BUSY, DISTANCE, GAP, LANE_END, PREDICATES, SECTORS, VALID, VELOCITY_CLASSES,
 )
 
 Scenario = Mapping[str, bool]

@@ -191,6 +191,19 @@ def relevance_filter(columns: dict[str, Sequence[bool]], labels: Sequence[bool],
 
 
 # ------------------------------------------------------------------------- F-score objective
+def scores(pred: Sequence[bool], truth: Sequence[bool]) -> dict[str, float]:
+    """Confusion counts, precision, recall, F1 and accuracy of predictions against labels
+    (precision / recall 0 when nothing is predicted / nothing is positive)."""
+    tp = sum(1 for p, t in zip(pred, truth) if p and t)
+    fp = sum(1 for p, t in zip(pred, truth) if p and not t)
+    fn = sum(1 for p, t in zip(pred, truth) if t and not p)
+    tn = len(truth) - tp - fp - fn
+    prec = tp / (tp + fp) if tp + fp else 0.0
+    rec = tp / (tp + fn) if tp + fn else 0.0
+    return {"tp": tp, "fp": fp, "tn": tn, "fn": fn, "precision": prec, "recall": rec,
+            "f1": f_beta(tp, fp, fn, 1.0), "accuracy": (tp + tn) / len(truth) if truth else 0.0}
+
+
 def f_beta(tp: int, fp: int, fn: int, beta: float) -> float:
     """F_beta of a confusion count (0 when nothing is predicted or nothing is positive)."""
     b2 = beta * beta
