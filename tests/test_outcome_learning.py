@@ -165,3 +165,29 @@ def test_from_outcomes_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
         assert cli_main(["learn", *argv]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and needle in err[0], err
+
+
+def test_heldout_evaluation_by_vehicle(tmp_path):
+    """Folds split vehicles, never states of one vehicle; a rule learned with a threshold beats
+    the majority class (F1 0) on held-out vehicles, and the figures are the mean over folds."""
+    from sil_sumo.logic.demonstrations import Demonstrations, HeldOutParams, heldout_evaluation, vehicle_folds
+
+    rng = random.Random(7)
+    samples, feats, owners, labels = [], [], [], {"llc_taken": [], "rlc_taken": [], "brake_taken": []}
+    for k in range(3000):
+        v = [rng.uniform(0.0, 100.0) for _ in FEATURES]
+        s = {p: rng.random() < 0.5 for p in PREDICATES}
+        samples.append(s)
+        feats.append(v)
+        owners.append(f"veh{k // 10}")
+        labels["brake_taken"].append(v[GAP] < 8.0 and s["front_isBusy"])
+        labels["llc_taken"].append(rng.random() < 0.02)
+        labels["rlc_taken"].append(False)
+    folds = vehicle_folds(owners, 5, 42)
+    assert set(folds) == set(owners) and set(folds.values()) == set(range(5))
+    demo = Demonstrations(samples, feats, owners, labels, {"scenario": "synthetic test"})
+    out = heldout_evaluation(demo, tmp_path, HeldOutParams(folds=5))
+    brake = out["heads"]["brake_taken"]
+    assert brake["learned"]["f1"]["mean"] > 0.8 and brake["majority"]["f1"]["mean"] == 0.0
+    assert brake["rule"] and "frontGap_m_lt_" in brake["rule"]
+    assert out["heads"]["rlc_taken"]["skipped"] == "no positive example"

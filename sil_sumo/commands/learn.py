@@ -258,6 +258,9 @@ def _run_tracks(args: argparse.Namespace) -> int:
           f"vehicles ({held['vehicles']} vehicles); mean +- 95 % CI over {held['folds']} folds")
     print("% head        | rule from        | precision     | recall        | F1            | accuracy")
     for head, h in held["heads"].items():
+        if "skipped" in h:
+            print(f"% {head:11s} | skipped: {h['skipped']}")
+            continue
         for name, label in (("learned", "learned (F1)"), ("paper", "h1-h10"), ("majority", "majority class")):
             c = h[name]
             print(f"% {head:11s} | {label:16s} | " + " | ".join(

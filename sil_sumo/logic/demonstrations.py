@@ -262,20 +262,30 @@ def _mean_ci(xs: list[float]) -> tuple[float, float]:
     return m, t * sd / n ** 0.5
 
 
+def vehicle_folds(vehicles: list[str], folds: int, seed: int) -> dict[str, int]:
+    """Fold of each recorded vehicle (seeded shuffle, round robin): a vehicle's states are all
+    in one fold, so a rule is never scored on a vehicle it was learned from."""
+    ids = sorted(set(vehicles))
+    random.Random(seed).shuffle(ids)
+    return {v: i % folds for i, v in enumerate(ids)}
+
+
 def heldout_evaluation(demo: Demonstrations, tasks_dir: str | Path,
                        params: HeldOutParams = HeldOutParams()) -> dict[str, Any]:
     """Per demo head: rules learned on the vehicles of k-1 folds (thresholds and relevance
     filter from those vehicles only), scored on the held-out fold's vehicles, beside the paper's
     h1-h10 decision and the majority-class baseline on the same states; mean +- 95 % CI over
     folds of precision, recall and F1; and the rule learned from every vehicle."""
-    vehicles = sorted(set(demo.vehicles))
-    random.Random(params.seed).shuffle(vehicles)
-    fold_of = {v: i % params.folds for i, v in enumerate(vehicles)}
+    fold_of = vehicle_folds(demo.vehicles, params.folds, params.seed)
+    vehicles = list(fold_of)
     paper = [_paper_decisions(s) for s in demo.samples]
     fp = FScoreParams(beta=params.beta, max_body=params.max_body, max_clauses=params.max_clauses)
     out: dict[str, Any] = {"folds": params.folds, "vehicles": len(vehicles), "heads": {}}
     for head in DEMO_HEADS:
         ys = demo.labels[head]
+        if not any(ys):
+            out["heads"][head] = {"n_pos": 0, "n": len(ys), "skipped": "no positive example"}
+            continue
         per: dict[str, list[dict[str, float]]] = {"learned": [], "paper": [], "majority": []}
         for k in range(params.folds):
             tr = [i for i, v in enumerate(demo.vehicles) if fold_of[v] != k]
@@ -304,5 +314,5 @@ def heldout_evaluation(demo: Demonstrations, tasks_dir: str | Path,
 
 
 __all__ = ["DemoParams", "HeldOutParams", "Demonstrations", "extract_demonstrations",
-           "heldout_evaluation", "DEMO_HEADS", "DemoResult", "extract_samples", "task_files",
+           "heldout_evaluation", "vehicle_folds", "DEMO_HEADS", "DemoResult", "extract_samples", "task_files",
            "learn_from_tracks", "Hypothesis"]
