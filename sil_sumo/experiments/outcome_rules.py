@@ -1,0 +1,308 @@
+"""Rules learned from simulated outcomes (issue 26): labelled states -> Popper tasks with built
+biases -> our learner -> a rule per head, its thresholds, and its agreement with the hand rule;
+and the SIL rule base that drives with them (``write_outcome_rule_base``).
+
+States come from ``sil_sumo.episode.outcomes`` (forked closed-loop episodes); they are kept in
+``states.jsonl`` (one state a line: where, the predicates, the numeric features, every rollout's
+outcome, the outcome labels and the hand rule's verdict) so that a run can be inspected and the
+tasks re-learned without simulating again.
+"""
+from __future__ import annotations
+
+import gzip
+import json
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.features import FEATURE_INDEX
+from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
+from sil_sumo.episode.outcomes import OUTCOME_HEADS, OutcomeParams, Sampler
+from sil_sumo.logic.ilp import learn
+from sil_sumo.logic.knowledge import _derived, files_sha256, write_task
+from sil_sumo.logic.prolog import parse_program
+from sil_sumo.logic.result import Hypothesis
+from sil_sumo.logic.task import load_task
+from sil_sumo.policies.sil import RuleBase
+from sil_sumo.logic.thresholds import FScoreParams, ThresholdParams, build_task, holds_on, learn_fscore, scores
+
+#: The SIL heads an outcome head replaces (module ``write_outcome_rule_base``): the outcome rule
+#: judges the whole safety of its action, so the hand-written fatal / gap / risky rules of that
+#: action are switched off; ``llc_isFatal :- not(llc_isSafe)``; ``brake :- brake_isNeeded``.
+REPLACES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "llc_isSafe": ("llc_isFatal", ("llcGap_isFatal", "llc_isRisky")),
+    "rlc_isSafe": ("rlc_isFatal", ("rlcGap_isFatal", "rlc_isRisky")),
+    "brake_isNeeded": ("brake", ()),
+}
+#: A literal pair that never holds: the body of a switched-off head (the rule loader needs every
+#: one of the paper's heads to be defined).
+NEVER = {"llc_isRisky": "left_isBusy", "rlc_isRisky": "right_isBusy",
+         "llcGap_isFatal": "left_isBusy", "rlcGap_isFatal": "right_isBusy"}
+
+
+#: Cost-sensitive defaults of F_beta per head: a lane change called safe that is not (a false
+#: positive of ``*_isSafe``) and a missed brake (a false negative of ``brake_isNeeded``) are the
+#: costly errors, so precision weighs 4x in the first (beta 0.25), recall 2x in the second.
+DEFAULT_BETA: dict[str, float] = {"llc_isSafe": 0.25, "rlc_isSafe": 0.25, "brake_isNeeded": 2.0}
+#: Optionally, per head, each clause must also be right with confidence: the Wilson 95 % lower
+#: bound of its training precision at least this (``FScoreParams.min_precision_lb``). Off by
+#: default: on the 276 states of results/outcomes no clause of llc_isSafe reaches 0.7, none of
+#: rlc_isSafe 0.8 (docs/learner.md), so the bound would give the empty program.
+SAFE_CLAUSE_PRECISION_LB: dict[str, float] = {}
+
+
+@dataclass(frozen=True)
+class OutcomeLearnParams:
+    """How an outcome head is learned."""
+
+    #: 'fscore' (best F_beta within a size bound) or 'mdl' (the noisy learner, two-part code).
+    objective: str = "fscore"
+    #: F_beta's beta; None = the head's own (``DEFAULT_BETA``).
+    beta: float | None = None
+    max_body: int = 3
+    max_clauses: int = 3
+    timeout_s: float = 60.0
+    thresholds: ThresholdParams = ThresholdParams()
+    #: Per head: the clause precision lower bound (``SAFE_CLAUSE_PRECISION_LB``); {} = none.
+    precision_lb: dict[str, float] = field(default_factory=lambda: dict(SAFE_CLAUSE_PRECISION_LB))
+
+
+# ----------------------------------------------------------------------------- states
+def collect_states(scenarios: Sequence[str], mode: str, seeds: list[int], episodes: int,
+                   max_states: int, params: OutcomeParams, out: Path) -> tuple[list[dict], dict]:
+    """Fork and label up to ``max_states`` states per scenario; write them to ``out`` (a
+    temporary file renamed into place); (states, info with timings)."""
+    states: list[dict] = []
+    info: dict[str, Any] = {"params": asdict(params), "mode": mode, "seeds": seeds,
+                            "episodes": episodes, "scenarios": {}}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    part = out.with_name(out.name + ".part")   # states as they come (inspectable while running)
+    with part.open("w", encoding="utf-8") as fh:
+        for sc in scenarios:
+            sampler = Sampler(sc, mode, params)
+            t0 = time.perf_counter()
+            c0 = time.process_time()
+            n0 = len(states)
+            for st in sampler.states(seeds, episodes, ("l2r", "r2l"), max_states):
+                states.append(st.as_dict())
+                fh.write(json.dumps(states[-1]) + "\n")
+                fh.flush()
+            info["scenarios"][sc] = {"states": len(states) - n0,
+                                     "wall_s": round(time.perf_counter() - t0, 1),
+                                     "cpu_s": round(time.process_time() - c0, 1),
+                                     "timing_s": {k: round(v, 1) for k, v in sampler.timing.items()}}
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    os.fchmod(fd, 0o644)
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        fh.write(json.dumps({"info": info}) + "\n")
+        for s in states:
+            fh.write(json.dumps(s) + "\n")
+    os.replace(tmp, out)
+    part.unlink(missing_ok=True)
+    return states, info
+
+
+def read_states(path: Path) -> tuple[list[dict], dict]:
+    """States and info from a ``states.jsonl`` (or ``.jsonl.gz``) written by ``collect_states``;
+    a missing or malformed file is a ``SilSumoError`` naming the file and line."""
+    if not path.is_file():
+        raise SilSumoError(f"{path}: no such states file")
+    raw = path.read_bytes()
+    try:
+        lines = (gzip.decompress(raw) if path.suffix == ".gz" else raw).decode("utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SilSumoError(f"{path}: not a states file ({exc})") from None
+    if not lines:
+        raise SilSumoError(f"{path}: empty states file")
+    states = []
+    for no, line in enumerate(lines, start=1):
+        try:
+            obj = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise SilSumoError(f"{path}:{no}: not JSON ({exc.msg})") from None
+        if no == 1:
+            if "info" not in obj:
+                raise SilSumoError(f"{path}:1: the first line must be the {{\"info\": ...}} header")
+            info = obj["info"]
+            continue
+        for key in ("predicates", "features", "labels", "hand", "rollouts"):
+            if key not in obj:
+                raise SilSumoError(f"{path}:{no}: a state without field {key!r}")
+        states.append(obj)
+    return states, info
+
+
+# ----------------------------------------------------------------------------- learning
+def _counts(pred: Iterable[bool], truth: Iterable[bool]) -> dict[str, float]:
+    """``scores`` rounded for the report."""
+    return {k: round(v, 3) for k, v in scores(list(pred), list(truth)).items()}
+
+
+def learn_head(head: str, states: list[dict], folder: Path, p: OutcomeLearnParams = OutcomeLearnParams()
+               ) -> dict[str, Any]:
+    """Build the task of ``head`` from the states, learn it, compare with the hand rule."""
+    if head not in OUTCOME_HEADS:
+        raise SilSumoError(f"unknown outcome head {head!r}; expected one of {', '.join(OUTCOME_HEADS)}")
+    t0 = time.perf_counter()
+    samples = [s["predicates"] for s in states]
+    values = [s["features"] for s in states]
+    labels = [bool(s["labels"][head]) for s in states]
+    if not any(labels) or all(labels):
+        raise SilSumoError(f"{head}: every one of the {len(labels)} states is labelled "
+                           f"{labels[0] if labels else '-'}; sample more states (--episodes, --states)")
+    files, bias = build_task(head, samples, values, labels, "simulated outcomes", p.thresholds)
+    path = write_task(folder, files)
+    task = load_task(path)
+    if p.objective == "fscore":
+        beta = DEFAULT_BETA[head] if p.beta is None else p.beta
+        res = learn_fscore(task, FScoreParams(beta=beta, max_body=p.max_body, max_clauses=p.max_clauses,
+                                              min_precision_lb=p.precision_lb.get(head)),
+                           timeout_s=p.timeout_s)
+    elif p.objective == "mdl":
+        res = learn(task, noisy=True, max_body=p.max_body, max_clauses=p.max_clauses,
+                    timeout_s=p.timeout_s)
+    else:
+        raise SilSumoError(f"objective must be 'mdl' or 'fscore', got {p.objective!r}")
+    h = res.hypothesis
+    learned = [holds_on(h, s, v) for s, v in zip(samples, values)]
+    hand = [bool(s["hand"][head]) for s in states]
+    majority = sum(labels) * 2 >= len(labels)
+    used = sorted({l.predicate for c in (h.clauses if h else ()) for l in c})
+    return {"head": head, "states": len(states), "n_pos": sum(labels), "n_neg": len(labels) - sum(labels),
+            "dataset_sha256": files_sha256(files), "task": str(path),
+            "rule": res.to_prolog(), "status": res.status,
+            "objective": p.objective + (f" beta={DEFAULT_BETA[head] if p.beta is None else p.beta:g}"
+                                        if p.objective == "fscore" else ""),
+            "thresholds": bias.describe(used),
+            "candidates": bias.n_candidates, "kept": [n for n, _ in bias.kept],
+            "learned_vs_outcome": _counts(learned, labels),
+            "hand_vs_outcome": _counts(hand, labels),
+            "majority_vs_outcome": _counts([majority] * len(labels), labels) | {"predicts": majority},
+            "agreement_learned_hand": round(sum(a == b for a, b in zip(learned, hand)) / max(1, len(hand)), 3),
+            "learn_s": round(time.perf_counter() - t0, 2), "limited_by": res.limited_by,
+            "hypothesis": h}
+
+
+# ----------------------------------------------------------------------------- the rule base
+def _helpers(h: Hypothesis | None) -> list[tuple[str, str]]:
+    """(derived name, base) of the catalogue's derived negations a learned rule uses (the rule
+    loader knows the base predicates; ``_ge_`` thresholds it evaluates itself)."""
+    out: dict[str, str] = {}
+    derived = {d[0]: d[1] for d in map(_derived, PREDICATES) if d}
+    for c in (h.clauses if h else ()):
+        for l in c:
+            if l.predicate in derived:
+                out[l.predicate] = derived[l.predicate]
+    return list(out.items())
+
+
+def write_outcome_rule_base(learned: dict[str, dict[str, Any]], hand_rules: Path, out: Path) -> Path:
+    """A SIL rule base: the hand rule base with the heads each outcome head replaces
+    (``REPLACES``) defined through it; written to a temporary file and renamed."""
+    replaced = {REPLACES[h][0] for h in learned} | {x for h in learned for x in REPLACES[h][1]}
+    text = hand_rules.read_text(encoding="utf-8")
+    prog = parse_program(text, str(hand_rules))
+    lines = text.splitlines()
+    keep = [lines[c.line - 1] for c in prog.clauses if c.head.predicate not in replaced]
+    blocks = ["% SIL rule base with outcome-learned heads (issue 26), written by",
+              "% python -m sil_sumo learn --from-outcomes ... --rules-out FILE.",
+              f"% The hand rules of {hand_rules.name} except: "
+              + "; ".join(f"{REPLACES[h][0]} := not {h}" if REPLACES[h][0] != "brake" else f"brake := {h}"
+                          for h in learned)
+              + (f"; switched off (the outcome rule judges the action): {', '.join(sorted(x for h in learned for x in REPLACES[h][1]))}."
+                 if any(REPLACES[h][1] for h in learned) else "."), ""]
+    for head, r in learned.items():
+        blocks.append(f"% {head}: {r['states']} states (+{r['n_pos']}/-{r['n_neg']}), dataset sha256="
+                      f"{r['dataset_sha256']}, objective {r['objective']}, {r['status']}")
+        for t in r["thresholds"]:
+            blocks.append(f"%   threshold {t}")
+        blocks.append(r["rule"] if r["rule"] else f"% (empty program: {head} never holds)")
+        for name, base in _helpers(r["hypothesis"]):
+            blocks.append(f"{name}(S) :- not({base}(S)).")
+        target, off = REPLACES[head]
+        if target == "brake":
+            blocks.append(f"brake(S) :- {head}(S).")
+        else:
+            blocks.append(f"{target}(S) :- not({head}(S)).")
+        for o in off:
+            blocks.append(f"{o}(S) :- {NEVER[o]}(S), not({NEVER[o]}(S)).   % never true (switched off)")
+        if not r["rule"]:   # an empty program: the head is never true, say so to the loader
+            blocks.append(f"{head}(S) :- front_isBusy(S), not(front_isBusy(S)).   % never true (empty program)")
+        blocks.append("")
+    blocks.append("% The hand-labelled rules kept:")
+    blocks.extend(keep)
+    body = "\n".join(blocks) + "\n"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    os.fchmod(fd, 0o644)   # a rule file others read, like the shipped one
+    with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+        fh.write(body)
+    os.replace(tmp, out)
+    return out
+
+
+
+
+# ----------------------------------------------------------------------------- disagreements
+#: What each compared decision is made of: (label, heads whose truth removes / chooses it).
+DECISIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("LLC removed", ("llc_isFatal", "llcGap_isFatal", "llc_isRisky", "llcLaneEnd_isRisky", "lc_isTooLate")),
+    ("RLC removed", ("rlc_isFatal", "rlcGap_isFatal", "rlc_isRisky", "rlcLaneEnd_isRisky", "lc_isTooLate")),
+    ("brake", ("brake",)),
+)
+#: The outcome label that says whether each decision was right (True = it should hold).
+DECISION_LABEL = {"LLC removed": ("llc_isSafe", False), "RLC removed": ("rlc_isSafe", False),
+                  "brake": ("brake_isNeeded", True)}
+
+
+def _vector(rb: Any, state: dict) -> list[bool]:
+    """A rule base's evaluation vector from a stored state (predicates, then its thresholds)."""
+    vec = [bool(state["predicates"][n]) for n in PREDICATES]
+    return vec + [t.holds(float(state["features"][FEATURE_INDEX[t.feature]])) for t in rb.thresholds]
+
+
+def _why(rb: Any, heads: Sequence[str], vec: list[bool]) -> str:
+    """The heads that fired and the clause that made each fire (SIL's explanation style)."""
+    parts = []
+    for h in heads:
+        conj = rb.rules[h].fired_clause(vec)
+        if conj is not None:
+            parts.append(f"{h}: " + (" ∧ ".join(l.predicate if l.positive else f"¬{l.predicate}"
+                                                for l in conj) or "true"))
+    return "; ".join(parts) or "no rule fired"
+
+
+def disagreements(states: list[dict], hand_rules: Path, outcome_rules: Path) -> dict[str, Any]:
+    """Where the two rule bases decide differently on the same states: per decision (LLC / RLC
+    removed, brake) the count, which one the simulated outcome supports, and each state with
+    both explanations and its rollouts."""
+    a, b = RuleBase.load(hand_rules), RuleBase.load(outcome_rules)
+    out: dict[str, Any] = {"states": len(states), "decisions": {}, "examples": []}
+    for name, heads in DECISIONS:
+        label, want = DECISION_LABEL[name]
+        rows = {"disagree": 0, "outcome_supports_hand": 0, "outcome_supports_learned": 0}
+        for i, s in enumerate(states):
+            va, vb = _vector(a, s), _vector(b, s)
+            ta = dict(zip(ALL_HEADS, a.evaluate(va)))
+            tb = dict(zip(ALL_HEADS, b.evaluate(vb)))
+            da, db = any(ta[h] for h in heads), any(tb[h] for h in heads)
+            if da == db:
+                continue
+            rows["disagree"] += 1
+            right = s["labels"][label] == want   # the decision should hold
+            rows["outcome_supports_hand" if da == right else "outcome_supports_learned"] += 1
+            out["examples"].append({
+                "state": i, "decision": name, "where": f"{s['scenario']} {s['mode']} {s['direction']} "
+                f"seed {s['seed']} episode {s['episode']} t={s['time_s']:.2f} s",
+                "hand": da, "learned": db, "outcome_label": {label: s["labels"][label]},
+                "hand_why": _why(a, heads, va), "learned_why": _why(b, heads, vb),
+                "neighbours": s["neighbours"],
+                "rollouts": {k: {x: r[x] for x in ("collided", "at_fault", "collision_class",
+                                                   "min_front_ttc_s", "min_back_ttc_s", "censored")}
+                             for k, r in s["rollouts"].items()}})
+        out["decisions"][name] = rows
+    return out
