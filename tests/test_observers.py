@@ -110,3 +110,27 @@ def test_lane_neighbours_and_directions() -> None:
     assert (ld.vid, fl.vid) == ("ahead", "behind")
     assert gl == pytest.approx(20.0 - L) and gf == pytest.approx(20.0 - L)
     assert math.isnan(per_km(3, 0.0))
+
+
+def test_cells_sum_over_the_measured_rows_only() -> None:
+    from sil_sumo.experiments.report import OTHERS_ROWS, ROWS, table_rows
+    from sil_sumo.metrics import aggregate, others_metrics
+
+    base = dict(scenario="s", direction="l2r", mode="reactive", protocol="strict", policy="sil", status="ok",
+                end_reason="track_length", collided=False, at_fault=False, time_s=60.0, lane_changes=0,
+                track_length_m=2000.0)
+    rows = [dict(base, seed=0, episode=0, distance_m=2000.0, tet_s=1.0, tit_s2=0.5, induced_hard_brakes=1,
+                 induced_severe_brakes=0),
+            dict(base, seed=0, episode=1, distance_m=1000.0, tet_s=2.0, tit_s2=0.1, induced_hard_brakes=2,
+                 induced_severe_brakes=1),
+            dict(base, seed=0, episode=2, distance_m=500.0, tet_s=None, tit_s2=None)]   # not measured
+    m = others_metrics(rows)
+    assert m["TET_per_km"] == pytest.approx(3.0 / 3.0) and m["TET_per_episode"] == pytest.approx(1.5)
+    assert m["induced_hard_per_km"] == pytest.approx(1.0) and m["induced_severe_per_episode"] == 0.5
+    assert "RSS_created_per_km" not in m
+    (cell,) = aggregate(rows)
+    assert cell["TIT_per_km"] == pytest.approx(0.2)
+    shown = table_rows([cell])
+    assert shown[:len(ROWS)] == ROWS
+    assert {r[0] for r in shown[len(ROWS):]} == {r[0] for r in OTHERS_ROWS if not r[0].startswith("RSS")}
+    assert table_rows([{"TET_per_km": math.nan}]) == ROWS
