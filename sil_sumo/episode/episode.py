@@ -230,6 +230,20 @@ class Episode:
 
     def __init__(self, world: World, spec: EpisodeSpec, policy: Policy, gui: bool = False,
                  on_step: Callable[..., None] | None = None) -> None:
+        paper = PaperProtocolParams() if spec.protocol == "paper" else None
+        sc = protocol_scenario(world.scenario, spec.protocol)
+        road = world.carriageways[spec.direction]
+        self.entry = Entry(road, world.traffic_data, spec.direction, sc, paper)
+        self.window = self.entry.window
+        self.init_av_side(world, spec, policy, sc, road, world.step_length_s, paper, self.window[0],
+                          gui, on_step)
+
+    def init_av_side(self, world: Any, spec: EpisodeSpec, policy: Policy, sc: Scenario, road: Carriageway,
+                     dt: float, paper: PaperProtocolParams | None, window_start_x_m: float,
+                     gui: bool = False, on_step: Callable[..., None] | None = None) -> None:
+        """The AV side of the loop (``observe``/``act``): controllers, monitor, recorder and caches
+        for ``policy`` on ``road`` with the parameters of ``sc``, one step ``dt`` s long. Shared
+        with the critical-scenario suite (``sil_sumo.suite``), whose traffic is scripted."""
         #: Optional ``on_step(episode, conn, traffic, av)`` called after each simulation step
         #: (for tools and tests that inspect the running simulation).
         self.on_step = on_step
@@ -238,19 +252,16 @@ class Episode:
         self.policy = policy
         self.protocol = spec.protocol
         #: The authors' loop, or None under the strict protocol.
-        self.paper: PaperProtocolParams | None = PaperProtocolParams() if self.protocol == "paper" else None
-        sc = protocol_scenario(world.scenario, self.protocol)
-        self.dt = dt = world.step_length_s
+        self.paper: PaperProtocolParams | None = paper
+        self.dt = dt
         self.sc = sc
         self.lon_params = replace(sc.longitudinal, dt_s=dt)
         self.lon = LongitudinalController(self.lon_params)
         self.lat = LateralController(sc.lateral)
-        self.road = world.carriageways[spec.direction]
+        self.road = road
         self.av_params = sc.av
-        self.entry = Entry(self.road, world.traffic_data, spec.direction, sc, self.paper)
-        self.window = self.entry.window
         self.monitor = CollisionMonitor(sc.av, sc.perception.safe_distance_m, self.lon_params, self.road.sign,
-                                        self.paper, self.window[0], dt)
+                                        self.paper, window_start_x_m, dt)
         self.recorder = Recorder(spec, self.protocol, dt)
         #: Paper protocol: the policy's longitudinal parameters with V_d = the lane's maximum,
         #: per (lane, lanes of the segment).
@@ -315,16 +326,21 @@ class Episode:
         res.start_time_s, res.start_lane, res.start_speed_mps = t0, lane, v0
         res.regime, res.start_space_mean_speed_mps, res.start_density_veh_km_lane = start_regime(
             self.world.traffic_data, self.road, self.k, self.window, self.world.dropped)
-        # Inserted at its place and speed; ``act`` moves it (moveToXY) before the next step.
+        self.place_av(conn, av)
+        return self.observe()
+
+    def place_av(self, conn: Any, av: AVState) -> None:
+        """Insert the AV at its state ``av`` and reset the controllers and counters (the start of
+        the AV side, shared with the suite); ``act`` moves it (moveToXY) before the next step."""
+        sc = self.sc
         add_av(conn, self.road, av, self.av_params, self.policy.sumo_driven)
-        self.lon.reset(v0)
+        self.lon.reset(av.speed)
         self.lat.reset()
         self.distance = 0.0
         self.t_start = conn.simulation.getTime()
         self.prev_accel = 0.0
         self.end = ""
         self._reach = max(sc.perception.radar_range_m, sc.perception.gap_range_m) + NEARBY_MARGIN_M
-        return self.observe()
 
     @property
     def done(self) -> bool:
