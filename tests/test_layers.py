@@ -21,7 +21,7 @@ LAYERS: tuple[tuple[int, tuple[str, ...]], ...] = (
     (2, ("sil_sumo.sim", "sil_sumo.cache", "sil_sumo.cache", "sil_sumo.traffic_stats")),
     (3, ("sil_sumo.policies",)),
     (4, ("sil_sumo.episode",)),
-    (5, ("sil_sumo.envs", "sil_sumo.training", "sil_sumo.plugin")),
+    (5, ("sil_sumo.envs", "sil_sumo.training", "sil_sumo.plugin", "sil_sumo.suite")),
     (6, ("sil_sumo.experiments",)),
     (7, ("sil_sumo.commands", "sil_sumo.cli", "sil_sumo.__main__", "sil_sumo")),
 )
