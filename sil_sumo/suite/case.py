@@ -30,6 +30,7 @@ API (kept stable; the OpenSCENARIO importer ``sil_sumo.alks`` builds on it):
   right), else an absolute lane index; dimension 'time' (s), 'distance' (m travelled) or
   'rate' (the MEAN lateral speed, m/s: duration = |lateral move| / rate; the shape gives the
   profile: linear = constant, sinusoidal peaks at pi/2 x rate, cubic at 1.5 x rate);
+  ``relative_to`` (an entity): ``target_lane`` counts from that entity's lane instead;
   ``LaneOffsetAction(offset_m, shape, dimension, value)``: the same lateral profile to an
   offset from the current lane's centre.
 - ``Trigger(kind, value, rule, of, maneuver, delay_s)``: kind 'start' (at once), 'time'
@@ -42,7 +43,9 @@ API (kept stable; the OpenSCENARIO importer ``sil_sumo.alks`` builds on it):
 - ``Background(lane, count, spacing_m, s_from_m, speed_mps, ...)``: SUMO-driven vehicles, placed
   at ``spacing_m`` (front to front) upstream of ``s_from_m`` ... with a seeded jitter.
 - ``Case(id, suite, family, index, params, road, ego, actors, background, duration_s, seed)``:
-  ``params`` are the grid values that made it (for the tables and the pass maps).
+  ``params`` are the grid values that made it (for the tables and the pass maps);
+  ``stop_after`` ('actor/maneuver') + ``stop_delay_s``: the case ends that long after that
+  maneuver has ended (``duration_s`` is then the cap).
 - ``run_case(case, policy, ...) -> EpisodeResult`` (in ``sil_sumo.suite.runtime``).
 
 A case runs on the scenario's AV parameter set (``Case.av_scenario``: perception, controllers,
@@ -131,6 +134,9 @@ class LaneChangeAction:
     shape: str = "sinusoidal"
     dimension: str = "rate"
     value: float = 1.0
+    #: When set ('ego' or an actor id): ``target_lane`` counts from that entity's lane at the
+    #: action's start (+n = n lanes to its left), as OpenSCENARIO's RelativeTargetLane.
+    relative_to: str = ""
 
 
 @dataclass(frozen=True)
@@ -209,6 +215,10 @@ class Case:
     actors: tuple[Actor, ...] = ()
     background: tuple[Background, ...] = ()
     duration_s: float = 20.0
+    #: 'actor/maneuver': the case ends ``stop_delay_s`` after that maneuver has ended (an
+    #: OpenSCENARIO StopTrigger on a StoryboardElementState); ``duration_s`` stays the cap.
+    stop_after: str = ""
+    stop_delay_s: float = 0.0
     seed: int = 0
     #: The scenario whose AV parameters (perception, controllers, AV box) the AV drives with.
     av_scenario: str = "highd_25"

@@ -70,7 +70,14 @@ def build_road(spec: RoadSpec, root: Path | None = None) -> tuple[Path, Path]:
                               tuple(LaneSpec(spec.lane_width_m) for _ in range(n)), spec.speed_limit_mps,
                               spread_type="right"))
     build_network(nodes, tuple(edges), (), net)
+    return net, write_vtypes(folder)
+
+
+def write_vtypes(folder: Path) -> Path:
+    """The vType file every case's network needs beside it (``VTYPES_FILE`` in ``folder``),
+    written to a temporary name, then renamed; also for imported networks (OpenDRIVE)."""
+    types = folder / VTYPES_FILE
     tmp = types.with_name(types.name + ".tmp")
     tmp.write_text(_vtypes(), encoding="utf-8")
     tmp.replace(types)
-    return net, types
+    return types

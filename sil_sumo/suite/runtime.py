@@ -86,6 +86,7 @@ class ScriptedTraffic:
         self.fired: dict[str, float] = {}      # "actor/maneuver" -> when its condition first held
         self.started: set[str] = set()
         self.ended: set[str] = set()
+        self.ended_at: dict[str, float] = {}   # "actor/maneuver" -> case time it ended, s
         self.sumo_ids: list[str] = []
         self._av: AVState | None = None
         self._prev_y: dict[str, float] = {}
@@ -173,7 +174,17 @@ class ScriptedTraffic:
 
     # --- per step -------------------------------------------------------------------------
     def has_frame(self, frame: int) -> bool:
+        """Whether the case goes on to ``frame``: within its duration, and before its stop trigger."""
+        if self.case.stop_after:
+            end = self.ended_at.get(self.case.stop_after)
+            if end is not None and frame * self.dt - self.t0 >= end + self.case.stop_delay_s:
+                return False
         return frame <= self._last_frame
+
+    def _end(self, key: str, t: float) -> None:
+        """Maneuver ``key`` ('actor/maneuver') has ended at case time ``t``."""
+        self.ended.add(key)
+        self.ended_at.setdefault(key, t)
 
     def after_first_step(self, conn: Any) -> None:
         """Nothing to do after the first step (the interface of ``ReplayTraffic``)."""
@@ -206,7 +217,7 @@ class ScriptedTraffic:
                 k.speed = v0 + (v1 - v0) * transition(shape, u)
                 if u >= 1.0:
                     k.lon = None
-                    self.ended.add(f"{a.id}/{k.lon_name}")
+                    self._end(f"{a.id}/{k.lon_name}", t + dt)
             k.speed = max(k.speed, 0.0)
             k.s += 0.5 * (v_old + k.speed) * dt
             if k.lateral is not None:
@@ -218,7 +229,7 @@ class ScriptedTraffic:
                 if u >= 1.0:
                     k.lateral = None
                     k.v_lat = 0.0
-                    self.ended.add(f"{a.id}/{k.lat_name}")
+                    self._end(f"{a.id}/{k.lat_name}", t + dt)
             self._push(a, k)
 
     def _gap(self, a: Actor, of: str) -> tuple[float, float, float]:
@@ -278,19 +289,19 @@ class ScriptedTraffic:
                     conn.vehicle.setSpeed(a.id, v1)
                 else:
                     conn.vehicle.slowDown(a.id, v1, dur)
-                self.ended.add(f"{a.id}/{name}")
+                self._end(f"{a.id}/{name}", t)
             return
         if k is None:
             if isinstance(action, LaneChangeAction):
                 lane = conn.vehicle.getLaneIndex(a.id)
-                target = lane + action.target_lane if action.relative else action.target_lane
+                target = self._lane_target(a.id, lane, action)
                 conn.vehicle.changeLane(a.id, target, max(action.value, 1.0) if action.dimension == "time" else 3.0)
-                self.ended.add(f"{a.id}/{name}")
+                self._end(f"{a.id}/{name}", t)
                 return
             raise SilSumoError(f"case {self.case.id}: {a.id}: a SUMO-driven actor takes no {type(action).__name__}")
         lane = self.lane_of(k.s, k.lat)
         if isinstance(action, LaneChangeAction):
-            target = lane + action.target_lane if action.relative else action.target_lane
+            target = self._lane_target(a.id, lane, action)
             l1 = self.lane_lat(k.s, target) + action.target_offset_m
         elif isinstance(action, LaneOffsetAction):
             l1 = self.lane_lat(k.s, lane) + action.offset_m
@@ -299,6 +310,19 @@ class ScriptedTraffic:
         dur = 0.0 if action.shape == "step" else transition_duration_s(action.dimension, action.value,
                                                                         l1 - k.lat, k.speed)
         k.lateral, k.lat_name = (t, k.lat, l1, dur, action.shape), name
+
+    def _lane_target(self, who: str, lane: int, action: LaneChangeAction) -> int:
+        """The lane index a lane change of ``who`` (now in ``lane``) goes to."""
+        if action.relative_to:
+            ref = action.relative_to
+            if ref == "ego":
+                base = self._av.lane if self._av is not None else self.case.ego.start.lane
+            elif ref in self.kin:
+                base = self.lane_of(self.kin[ref].s, self.kin[ref].lat)
+            else:
+                base = self.conn.vehicle.getLaneIndex(ref)
+            return base + action.target_lane
+        return lane + action.target_lane if action.relative else action.target_lane
 
     def _push(self, a: Actor, k: Kin) -> None:
         """Put a scripted actor at its state in SUMO (front bumper, heading, speed)."""
