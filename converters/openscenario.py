@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import functools
 import io
 import itertools
 import math
@@ -174,7 +175,11 @@ def read_variation(path: str | Path) -> Variation:
 
 def read_parameters(template: str | Path) -> tuple[ParameterDecl, ...]:
     """The template's parameter declarations with their constraint groups."""
-    template = Path(template)
+    return _read_parameters(Path(template).resolve())
+
+
+@functools.lru_cache(maxsize=64)
+def _read_parameters(template: Path) -> tuple[ParameterDecl, ...]:
     scenario = _quiet_parse(template)
     out = []
     for p in scenario.parameters.parameters:
@@ -271,16 +276,58 @@ def resolve(template: str | Path, assignment: dict[str, str]) -> Any:
         return xosc.Scenario.parse(tree)
 
 
-def import_road(xodr: str | Path, out_net: str | Path) -> Path:
+@dataclass(frozen=True)
+class OpenDriveImportParams:
+    """How an OpenDRIVE road becomes a SUMO network: the lane types kept as SUMO lanes (every
+    other type, e.g. the hard shoulder 'stop' and 'border', is discarded: the ALKS drives in the
+    driving lanes) and their speed limit (the ALKS files give none; the ego keeps its own set
+    speed), m/s."""
+
+    kept_lane_types: tuple[str, ...] = ("driving",)
+    discarded_lane_types: tuple[str, ...] = ("stop", "border", "shoulder", "none", "median",
+                                             "restricted", "sidewalk", "biking", "parking")
+    speed_limit_mps: float = 130.0 / 3.6
+    lane_width_m: float = 3.5
+
+
+def _typemap(params: OpenDriveImportParams) -> str:
+    """A netconvert type file for ``params`` (netconvert's OpenDRIVE typemap format)."""
+    rows = ["<types>"]
+    for t in params.kept_lane_types:
+        rows.append(f'  <type id="{t}" priority="1" speed="{params.speed_limit_mps:.3f}" '
+                    f'width="{params.lane_width_m}" allow="passenger truck bus delivery motorcycle ignoring"/>')
+    for t in params.discarded_lane_types:
+        rows.append(f'  <type id="{t}" priority="0" speed="1.39" width="0.1" disallow="all" discard="true"/>')
+    return "\n".join(rows + ["</types>"]) + "\n"
+
+
+def import_road(xodr: str | Path, out_net: str | Path,
+                params: OpenDriveImportParams = OpenDriveImportParams()) -> Path:
     """``netconvert --opendrive-files`` of one OpenDRIVE road into ``out_net`` (written to a
-    temporary name, then renamed)."""
+    temporary name, then renamed). Lanes keep their OpenDRIVE ids as ``origId`` ('road_lane')."""
     xodr, out_net = Path(xodr).resolve(), Path(out_net).resolve()
     out_net.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_net.with_name(out_net.name + ".tmp.net.xml")
-    cmd = [checkBinary("netconvert"), "--opendrive-files", str(xodr), "--output-file", str(tmp),
-           *NETCONVERT_OPTIONS]
+    types = out_net.with_name(out_net.name.split(".")[0] + ".typ.xml")
+    types.write_text(_typemap(params), encoding="utf-8")
+    cmd = [checkBinary("netconvert"), "--opendrive-files", str(xodr), "--type-files", str(types),
+           "--output.original-names", "true", "--output-file", str(tmp), *NETCONVERT_OPTIONS]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0 or not tmp.is_file():
         raise NetconvertError(f"netconvert {xodr.name} failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}")
     tmp.replace(out_net)
     return out_net
+
+
+def opendrive_lanes(net_file: str | Path) -> dict[tuple[str, int], tuple[str, int]]:
+    """(OpenDRIVE road id, lane id) -> (SUMO edge id, lane index) of an imported network."""
+    out = {}
+    for edge in ET.parse(net_file).getroot().iter("edge"):
+        if edge.get("function") == "internal":
+            continue
+        for lane in edge.iter("lane"):
+            orig = next((p.get("value") for p in lane.iter("param") if p.get("key") == "origId"), None)
+            if orig:
+                road, _, lane_id = orig.rpartition("_")
+                out[(road, int(lane_id))] = (edge.get("id"), int(lane.get("index")))
+    return out

@@ -100,14 +100,20 @@ def test_bad_file_is_one_error_naming_it(tmp_path):
 
 
 def test_road_import_lane_mapping(tmp_path):
-    """netconvert: the right-hand lanes (ids -3..-5, driving +s) are edge '-0', SUMO index 3..1
-    (left to right), the hard shoulder (-6, type stop) is index 0; the left-hand lanes drive -s."""
-    net = sumolib.net.readNet(str(osc.import_road(ALKS / "concrete_scenarios/road_networks/alks_road_straight.xodr",
-                                                  tmp_path / "straight.net.xml")))
+    """netconvert: the right-hand lanes (ids -3..-5, driving +s) are edge '-0', SUMO index 2..0
+    (left to right); the hard shoulder (-6, 'stop') and the borders are not imported; the
+    left-hand lanes (3..5) are edge '0' and drive -s; lane centres sit where the widths put them."""
+    path = osc.import_road(ALKS / "concrete_scenarios/road_networks/alks_road_straight.xodr",
+                           tmp_path / "straight.net.xml")
+    lanes = osc.opendrive_lanes(path)
+    assert lanes[("0", -5)] == ("-0", 0) and lanes[("0", -4)] == ("-0", 1) and lanes[("0", -3)] == ("-0", 2)
+    assert lanes[("0", 3)] == ("0", 2) and ("0", -6) not in lanes and len(lanes) == 6
+    net = sumolib.net.readNet(str(path))
     fwd, back = net.getEdge("-0"), net.getEdge("0")
-    assert [ln.getWidth() for ln in fwd.getLanes()] == [3.0, 3.5, 3.5, 3.5]
+    assert [ln.getWidth() for ln in fwd.getLanes()] == [3.5, 3.5, 3.5]
     assert fwd.getLength() == pytest.approx(10000.0)
-    (x0, y0), (x1, y1) = fwd.getShape()[0], fwd.getShape()[-1]
+    (x0, _), (x1, _) = fwd.getShape()[0], fwd.getShape()[-1]
     assert x1 - x0 == pytest.approx(10000.0) and back.getShape()[0][0] > back.getShape()[-1][0]
+    # border -1 (2.0 m) + border -2 (0.75 m) + half of lane -3 (1.75 m): lane -3's centre at y = -4.5
     ys = [ln.getShape()[0][1] for ln in fwd.getLanes()]
-    assert ys == sorted(ys) and all(math.isclose(b - a, 3.5) for a, b in zip(ys[1:], ys[2:]))
+    assert ys == pytest.approx([-11.5, -8.0, -4.5])
