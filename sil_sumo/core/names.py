@@ -18,8 +18,9 @@ PROTOCOLS: tuple[str, ...] = ("strict", "paper")
 #: Neural imitation baselines; each needs a trained checkpoint (``python -m sil_sumo train``).
 NEURAL_POLICIES: tuple[str, ...] = ("dnnil", "bcmdn", "gail")
 
-#: Every policy name ``--policy`` accepts: references, SIL, the neural baselines.
-POLICY_NAMES: tuple[str, ...] = ("keep", "idm", "sil") + NEURAL_POLICIES
+#: Every policy name ``--policy`` accepts: references, SIL, the neural baselines, and ``cc``,
+#: the UN R157 reference driver (the suite's judge of preventable collisions).
+POLICY_NAMES: tuple[str, ...] = ("keep", "idm", "sil") + NEURAL_POLICIES + ("cc",)
 
 #: The policies of the paper's comparison (Table of results).
 PAPER_POLICIES: tuple[str, ...] = ("sil",) + NEURAL_POLICIES

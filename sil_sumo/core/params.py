@@ -264,6 +264,67 @@ class SafetyParams:
 
 
 @dataclass(frozen=True)
+class CCParams:
+    """The "competent and careful" (CC) human driver of UN R157 (ALKS) Annex 4 Appendix 3, the
+    regulation's reference for which collisions are preventable (docs/benchmark.md cites every
+    value: the regulation, Mattas et al. 2022, esmini's ReferenceDriver).
+
+    A risk is perceived ``perception_time_s`` after its onset: a vehicle beside moving towards
+    the AV's lane by more than ``wandering_m`` (cut-in) or its leader moving out by as much
+    (cut-out), or the leader decelerating harder than ``lead_decel_onset_mps2``; then, when the
+    situation is critical (time to collision below ``critical_ttc_s`` or time headway below
+    ``critical_thw_s``), the driver reacts after ``reaction_time_s`` (only lifting off the
+    throttle, ``release_decel_mps2``) and brakes at up to ``max_decel_g`` g, reached within
+    ``brake_ramp_s``, until it is no longer closing in on the hazard or stops."""
+
+    #: Lateral wandering distance: a lateral movement below it is normal lane keeping, m.
+    wandering_m: float = 0.375
+    #: Risk perception time after the onset, s.
+    perception_time_s: float = 0.4
+    #: Reaction time (from the perceived risk to braking), s.
+    reaction_time_s: float = 0.75
+    #: Full braking deceleration, in g (9.81 m/s^2).
+    max_decel_g: float = 0.774
+    #: Time in which braking rises from 0 to full, s (jerk = full / ramp: 12.65 m/s^3).
+    brake_ramp_s: float = 0.6
+    #: Deceleration while reacting: the foot leaves the throttle, m/s^2 (esmini's value).
+    release_decel_mps2: float = 0.4
+    #: A leader decelerating harder than this is a perceived risk, m/s^2 (esmini's reading).
+    lead_decel_onset_mps2: float = 5.0
+    #: The situation is critical below these, s (esmini's reading of the regulation).
+    critical_ttc_s: float = 2.0
+    critical_thw_s: float = 2.0
+    #: Ours: a time to collision to the leader below critical_ttc_s is also a risk onset (a
+    #: leader braking more gently than lead_decel_onset_mps2 becomes noticeable that way).
+    ttc_onset: bool = True
+    # --- ours: how the CC driver cruises outside a risk (the regulation's model only reacts) --
+    #: Minimum following distance while cruising: standstill part, m, and time part, s
+    #: (esmini's 2 m + 2 s x v).
+    min_gap_m: float = 2.0
+    min_gap_time_s: float = 2.0
+    #: Speed tracking towards V_d (time constant, s) and relative-speed gain behind a leader, 1/s.
+    speed_time_constant_s: float = 2.0
+    relative_speed_gain_per_s: float = 0.5
+    #: Gap gain when closer than the minimum following distance, 1/s^2 (small: the driver
+    #: drops back gently, as a careful human, without braking hard).
+    gap_gain_per_s2: float = 0.01
+    #: Comfort bounds while cruising, m/s^2.
+    comfort_accel_mps2: float = 2.0
+    comfort_decel_mps2: float = 3.0
+    #: Ours: where its lane ends, the CC driver (which never changes lanes) stops this far
+    #: before the end, m.
+    lane_end_stop_margin_m: float = 4.0
+
+    @property
+    def max_decel_mps2(self) -> float:
+        return self.max_decel_g * 9.81
+
+    @property
+    def jerk_mps3(self) -> float:
+        return self.max_decel_mps2 / self.brake_ramp_s
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything together, as ``default_config()`` returns it."""
 

@@ -12,6 +12,7 @@ from sil_sumo.core.decision import Policy
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES, POLICY_NAMES
 from sil_sumo.core.scenario import Scenario
+from sil_sumo.policies.cc import CCPolicy
 from sil_sumo.policies.neural import load_neural_policy
 from sil_sumo.policies.reference import IdmPolicy, KeepPolicy
 from sil_sumo.policies.sil import SILPolicy
@@ -23,6 +24,10 @@ def _keep(scenario: Scenario, **_: Any) -> Policy:
 
 def _idm(scenario: Scenario, **_: Any) -> Policy:
     return IdmPolicy()
+
+
+def _cc(scenario: Scenario, **_: Any) -> Policy:
+    return CCPolicy(scenario.longitudinal)
 
 
 def _sil(scenario: Scenario, **options: Any) -> Policy:
@@ -40,7 +45,7 @@ def _neural(kind: str) -> Callable[..., Policy]:
 
 #: name -> factory(scenario, **options) -> Policy, for every name in ``POLICY_NAMES``.
 REGISTRY: dict[str, Callable[..., Policy]] = {
-    "keep": _keep, "idm": _idm, "sil": _sil, **{kind: _neural(kind) for kind in NEURAL_POLICIES}}
+    "keep": _keep, "idm": _idm, "sil": _sil, **{kind: _neural(kind) for kind in NEURAL_POLICIES}, "cc": _cc}
 
 
 def policy_names() -> list[str]:
