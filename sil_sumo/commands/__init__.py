@@ -34,6 +34,7 @@ COMMANDS: dict[str, Command] = {
                       "re-render an experiment's table and figures from its stored rows"),
     "stats": Command("sil_sumo.commands.stats",
                      "traffic statistics of a converted scenario (flow, speeds, lane changes, headways)"),
+    "suite": Command("sil_sumo.commands.suite", "run a scenario suite (alks: the UN R157 ALKS scenarios) with policies"),
 }
 
 

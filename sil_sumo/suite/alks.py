@@ -78,6 +78,9 @@ class AlksParams:
     event_stop_cap_s: float = 120.0
     #: The AV parameter set (perception, controllers, AV box) the ego drives with.
     av_scenario: str = "highd_25"
+    #: Combinations tried per scenario before the sample gives up (a grid whose combinations
+    #: mostly cannot run, e.g. all on a curved road); the full grid tries them all.
+    max_tries_per_scenario: int = 200
 
 
 class Unsupported(Exception):
@@ -285,16 +288,16 @@ def to_case(sc: AlksScenario, assignment: dict[str, str], index: int, seed: int,
     def lane_index(road_id: str, lane_id: int) -> int:
         nonlocal direction
         if lane_id > 0:
-            raise Unsupported(f"lane {lane_id}: a positive lane id needs the road in left-hand "
-                              f"traffic (rule=\"LHT\"), and {xodr.name} is right-hand")
+            raise Unsupported(f"left-hand-traffic lane: lane {lane_id} needs the road changed to "
+                              f"rule=\"LHT\" (the file's own comment); {xodr.name} is right-hand traffic")
         got = lanes.get((str(road_id), int(lane_id)))
         if got is None:
             raise Unsupported(f"lane {road_id}/{lane_id} is not a driving lane of {xodr.name}")
         edge, idx = got
         d = next((k for k, cw in carriageways.items() if any(g.edge_id == edge for g in cw.segments)), None)
         if d is None:
-            raise Unsupported(f"{xodr.name} is curved: the runtime's carriageways are straight lanes "
-                              f"along x (sil_sumo.sim.road)")
+            raise Unsupported(f"curved road: {xodr.name} (the runtime's carriageways are straight lanes "
+                              f"along x, sil_sumo.sim.road)")
         direction = direction or d
         return idx
 
@@ -536,8 +539,8 @@ def select(sc: AlksScenario, seed: int, full_grid: bool = False, params: AlksPar
         random.Random(seed).shuffle(order)
     want = len(order) if full_grid else params.sample_per_scenario
     n = 0
-    for i in order:
-        if n >= want:
+    for tried, i in enumerate(order):
+        if n >= want or (not full_grid and tried >= params.max_tries_per_scenario):
             break
         try:
             cases.append(to_case(sc, exp.valid[i], i + 1, seed, params))

@@ -1,0 +1,189 @@
+"""The ALKS set (UN R157 test scenarios, ASAM OpenSCENARIO): run it with policies, classify with cc.
+
+``run_alks`` builds each scenario's cases (``sil_sumo.suite.alks.select``: the concrete file and
+a seeded sample of its variation grid, or the full grid), runs them with each policy in this
+process (the suite's runtime), and stores one row per case and policy in the result store of
+``run`` (``ResultStore``: resume, one writer, inputs checked). The ``cc`` driver (UN R157's
+competent and careful driver) always runs too: a case whose collision cc avoids is
+*preventable*, one where cc collides is *unpreventable* (the cut-in file: its unavoidable
+cases, 4.4_2, must not count as failures; cc decides which they are). ``alks_table`` is the
+ALKS table: per scenario, the cases run, what could not run and why, and per policy the
+collisions, split into preventable and unpreventable.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from converters.scenario_files import sha256_of
+from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.names import POLICY_NAMES
+from sil_sumo.core.scenario import load_scenario
+from sil_sumo.experiments.batch import ResultStore, failed_result, failure_cause
+from sil_sumo.policies.neural import default_checkpoint
+from sil_sumo.policies.sil import DEFAULT_RULES
+from sil_sumo.suite.alks import AlksParams, AlksScenario, Selection, catalogue, select
+from sil_sumo.suite.runtime import case_spec, run_case
+
+#: The reference driver that classifies the cases.
+JUDGE = "cc"
+#: Neural policies: run only when their checkpoint exists (the ALKS run never trains).
+NEURAL = ("dnnil", "bcmdn", "gail")
+TABLE_FILE = "alks_table.md"
+SUMMARY_FILE = "alks_summary.json"
+
+
+@dataclass
+class AlksReport:
+    """What one ALKS run produced: the selections, the policies run (and skipped, with the
+    reason), the rows by (scenario key, case index, policy), and the wall time, s."""
+
+    selections: list[Selection]
+    policies: list[str]
+    skipped: dict[str, str] = field(default_factory=dict)
+    rows: dict[tuple[str, int, str], dict[str, Any]] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
+def runnable_policies(policies: Sequence[str], av_scenario: str) -> tuple[list[str], dict[str, str]]:
+    """The policies to run (cc added last) and those skipped with the reason (a neural policy
+    without its checkpoint)."""
+    sc = load_scenario(av_scenario)
+    out, skipped = [], {}
+    for p in policies:
+        if p not in POLICY_NAMES:
+            raise SilSumoError(f"unknown policy {p!r} (known: {', '.join(POLICY_NAMES)})")
+        if p in NEURAL and not default_checkpoint(p, sc, None).is_file():
+            skipped[p] = f"no checkpoint at {default_checkpoint(p, sc, None)}"
+            continue
+        if p not in out:
+            out.append(p)
+    if JUDGE not in out:
+        out.append(JUDGE)
+    return out, skipped
+
+
+def _inputs(sc: AlksScenario, policy: str) -> dict[str, Any]:
+    """What a row is made from besides its key: the scenario files' hashes (and SIL's rules)."""
+    out: dict[str, Any] = {"alks_template": sha256_of(sc.template)}
+    if sc.variation is not None:
+        out["alks_variation"] = sha256_of(sc.variation)
+    if policy == "sil":
+        out["rules"] = sha256_of(DEFAULT_RULES)
+    return out
+
+
+def run_alks(policies: Sequence[str], out_dir: str | Path, seed: int = 0, full_grid: bool = False,
+             keys: Sequence[str] | None = None, params: AlksParams = AlksParams(),
+             progress: Callable[[str], None] | None = None) -> AlksReport:
+    """Run the ALKS set (module docstring); rows already in ``out_dir``'s store are reused."""
+    t0 = time.perf_counter()
+    todo, skipped = runnable_policies(policies, params.av_scenario)
+    store = ResultStore(out_dir)
+    store.lock("suite alks")
+    report = AlksReport([], todo, skipped)
+    try:
+        for sc in catalogue():
+            if keys and sc.key not in keys:
+                continue
+            sel = select(sc, seed, full_grid, params)
+            report.selections.append(sel)
+            for case in sel.cases:
+                for pol in todo:
+                    spec = case_spec(case, pol, inputs=tuple(sorted(_inputs(sc, pol).items())))
+                    if not store.done(spec):
+                        store.check_inputs([spec])
+                        try:
+                            res = run_case(case, pol, spec=spec)
+                        except KeyboardInterrupt:
+                            raise
+                        except Exception as exc:  # noqa: BLE001 - one case's failure is a failed row
+                            res = failed_result(spec, f"{type(exc).__name__}: {exc}", failure_cause(exc))
+                        store.append(res, dict(spec.inputs))
+                    report.rows[(sc.key, case.index, pol)] = store.rows[spec.key()]
+            if progress:
+                progress(f"{sc.key}: {len(sel.cases)} cases, {len(sel.unsupported)} not runnable")
+    finally:
+        store.unlock()
+    report.wall_s = time.perf_counter() - t0
+    return report
+
+
+def _reasons(sel: Selection, detail: bool = False) -> str:
+    """Why the tried combinations of ``sel`` could not run, with counts: by kind (the reason's
+    text before its first ':'), or each distinct reason with ``detail``."""
+    counts: dict[str, int] = {}
+    for _, why in sel.unsupported:
+        k = why if detail else why.split(":")[0]
+        counts[k] = counts.get(k, 0) + 1
+    return "; ".join(f"{n} x {why}" for why, n in sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
+def summary(report: AlksReport) -> list[dict[str, Any]]:
+    """Per scenario and policy: cases run, failed runs, collisions and how cc classes them."""
+    out = []
+    for sel in report.selections:
+        key = sel.scenario.key
+        idx = [c.index for c in sel.cases]
+        judge = {i: report.rows.get((key, i, JUDGE)) for i in idx}
+        preventable = {i for i, r in judge.items() if r and r.get("status") == "ok" and not r.get("collided")}
+        unpreventable = {i for i, r in judge.items() if r and r.get("status") == "ok" and r.get("collided")}
+        for pol in report.policies:
+            rows = {i: report.rows.get((key, i, pol)) for i in idx}
+            ok = {i: r for i, r in rows.items() if r and r.get("status") == "ok"}
+            coll = {i for i, r in ok.items() if r.get("collided")}
+            out.append({"scenario": key, "name": sel.scenario.name, "policy": pol,
+                        "grid": sel.grid, "discarded": sel.discarded, "valid": sel.valid,
+                        "cases": len(idx), "failed": len(idx) - len(ok),
+                        "not_runnable": len(sel.unsupported), "not_runnable_why": _reasons(sel),
+                        "not_runnable_detail": _reasons(sel, detail=True),
+                        "preventable_cases": len(preventable), "unpreventable_cases": len(unpreventable),
+                        "collisions": len(coll), "collisions_preventable": len(coll & preventable),
+                        "collisions_unpreventable": len(coll & unpreventable),
+                        "at_fault": sum(1 for i in coll if ok[i].get("at_fault")),
+                        "preventable_collision_cases": sorted(coll & preventable)})
+    return out
+
+
+def alks_table(report: AlksReport) -> str:
+    """The ALKS table (markdown): one line per scenario, one column group per policy."""
+    rows = summary(report)
+    pols = report.policies
+    head = ("| scenario | grid (valid) | cases run | not runnable | cc: preventable / unpreventable | "
+            + " | ".join(f"{p}: coll. (prev./unprev.)" for p in pols) + " |")
+    lines = [head, "|" + "---|" * (5 + len(pols))]
+    by = {(r["scenario"], r["policy"]): r for r in rows}
+    for sel in report.selections:
+        k = sel.scenario.key
+        j = by[(k, JUDGE)]
+        cells = [f"{k} {sel.scenario.name}", f"{sel.grid} ({sel.valid})", str(len(sel.cases)),
+                 f"{len(sel.unsupported)}" + (f": {j['not_runnable_why']}" if sel.unsupported else ""),
+                 f"{j['preventable_cases']} / {j['unpreventable_cases']}"]
+        for p in pols:
+            r = by[(k, p)]
+            fail = f", {r['failed']} failed" if r["failed"] else ""
+            cells.append(f"{r['collisions']} ({r['collisions_preventable']}/{r['collisions_unpreventable']}){fail}")
+        lines.append("| " + " | ".join(cells) + " |")
+    for p, why in report.skipped.items():
+        lines.append(f"\n{p}: not run ({why}).")
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(report: AlksReport, out_dir: str | Path) -> tuple[Path, Path]:
+    """The table (markdown) and the summary (JSON) beside the rows, each written to a
+    temporary name, then renamed."""
+    out_dir = Path(out_dir)
+    paths = []
+    for name, text in ((TABLE_FILE, alks_table(report)),
+                       (SUMMARY_FILE, json.dumps({"wall_s": report.wall_s, "policies": report.policies,
+                                                  "skipped": report.skipped, "rows": summary(report)},
+                                                 indent=1, sort_keys=True) + "\n")):
+        path = out_dir / name
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+        paths.append(path)
+    return paths[0], paths[1]
