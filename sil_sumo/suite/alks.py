@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import random
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -520,8 +521,6 @@ def select(sc: AlksScenario, seed: int, full_grid: bool = False, params: AlksPar
     """The concrete file itself (index 0, its declared defaults) and a seeded sample of the
     variation grid's valid combinations (or all of them) that run: combinations are drawn in a
     seeded order until ``sample_per_scenario`` cases are built or the grid is exhausted."""
-    import random
-
     cases: list[Case] = []
     bad: list[tuple[int, str]] = []
     try:
