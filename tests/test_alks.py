@@ -1,0 +1,134 @@
+"""The ALKS OpenSCENARIO scenarios as suite cases, and their run through libsumo (e2e)."""
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from converters import openscenario as osc
+from sil_sumo.cli import main
+from sil_sumo.core.scenario import load_scenario
+from sil_sumo.suite import alks
+from sil_sumo.suite.case import LaneChangeAction, LaneOffsetAction, SpeedAction
+from sil_sumo.suite.runtime import run_case
+
+AV = load_scenario(alks.AlksParams().av_scenario).av
+CAR_CENTRE_X_M = 1.4          # catalogs/vehicles: car and car_ego, BoundingBox Center x
+CAR_LENGTH_M = 5.0
+
+
+def _sc(key: str) -> alks.AlksScenario:
+    return alks.load(key)
+
+
+def test_catalogue_has_the_15_concrete_scenarios():
+    cat = alks.catalogue()
+    concrete = [s for s in cat if not s.key.endswith("ref")]
+    assert len(concrete) == 15 and len({s.template for s in concrete}) == 15
+    assert _sc("4.4_2").variation == _sc("4.4_1").variation   # the 4.4_1 file holds 4.4_2's sets
+    assert _sc("4.3_2ref").template == _sc("4.3_2").template
+    assert all(s.variation is not None for s in cat)
+
+
+def test_cut_in_maps_onto_the_case_model():
+    a = {"Ego_InitSpeed_Ve0_kph": "50.0", "CutInVehicle_RelativeInitSpeed_Ve0_Vo0_kph": "-20.0",
+         "CutInVehicle_HeadwayDistanceTrigger_dx0_m": "20.0", "CutInVehicle_InitPosition_RelativeLaneId": "1",
+         "CutInVehicle_LaneChange_MaxLateralVelocity_Vy_mps": "1.5", "CutInVehicle_Acceleration_Rate_mps2": "1.5"}
+    c = alks.to_case(_sc("4.4_1"), a, 7, 3)
+    assert c.ego.start.speed_mps == pytest.approx(50 / 3.6) and c.ego.desired_speed_mps == pytest.approx(50 / 3.6)
+    (cut,) = c.actors
+    assert cut.start.lane == c.ego.start.lane + 1          # dLane +1 = left
+    assert cut.start.speed_mps == pytest.approx(30 / 3.6)
+    # reference points 20 + 10 s x 20 km/h apart; both boxes' centres sit 1.4 m ahead of them
+    assert cut.start.ds_m == pytest.approx(20.0 + 10 * 20 / 3.6)
+    lc, acc = (m.action for m in cut.maneuvers)
+    assert isinstance(lc, LaneChangeAction) and lc.relative_to == "ego" and lc.target_lane == 0
+    assert lc.value == pytest.approx(1.5 * 2 / math.pi)    # peak 1.5 m/s -> the sinusoid's mean rate
+    assert isinstance(acc, SpeedAction) and acc.target_mps == pytest.approx(40 / 3.6) and acc.value == 1.5
+    trig = cut.maneuvers[0].trigger
+    assert (trig.kind, trig.value, trig.rule, trig.of) == ("distance", 20.0, "lt", "ego")
+    assert (c.stop_after, c.stop_delay_s) == ("CutInVehicle/CutInAction", 10.0)
+    assert c.id == "alks/4.4_1/7" and c.seed == 3 and dict(c.params)["CutInVehicle_InitPosition_RelativeLaneId"] == 1.0
+
+
+def test_lead_vehicle_at_the_time_gap_of_the_distance_action():
+    c = alks.to_case(_sc("4.3_2"), {"Ego_InitSpeed_Ve0_kph": "40.0", "LeadVehicle_Init_HeadwayTime_s": "1.4",
+                                    "LeadVehicle_Deceleration_Rate_mps2": "6.0"}, 1, 0)
+    (lead,) = c.actors
+    assert lead.start.ds_m == pytest.approx(1.4 * 40 / 3.6 + 0.5 * (AV.length_m + CAR_LENGTH_M))
+    brake = lead.maneuvers[0]
+    assert brake.trigger.kind == "time" and brake.trigger.value == 10.0
+    assert brake.action.target_mps == 0.0 and brake.action.value == 6.0
+    assert c.stop_after == "LeadVehicle/BrakeAction" and c.stop_delay_s == 10.0
+
+
+def test_swerve_duration_from_the_maximum_lateral_acceleration():
+    c = alks.to_case(_sc("4.1_2"), {}, 0, 0)
+    offs = [m.action for m in c.actors[0].maneuvers]
+    assert [o.offset_m for o in offs] == [1.5, 0.0, -1.5, 0.0] and all(isinstance(o, LaneOffsetAction) for o in offs)
+    # d/2 (1 - cos(pi t/T)) peaks at d pi^2 / (2 T^2) = 0.3 m/s^2 for d = 1.5 m
+    assert offs[0].value == pytest.approx(math.pi * math.sqrt(1.5 / (2 * 0.3)))
+    assert [m.trigger.delay_s for m in c.actors[0].maneuvers] == [0.0, 5.0, 0.0, 5.0]
+
+
+def test_crossing_pedestrian_trajectory_is_a_timed_lateral_move():
+    c = alks.to_case(_sc("4.2_3"), {"Ego_InitSpeed_Ve0_kph": "30.0"}, 0, 0)
+    (ped,) = c.actors
+    assert ped.vclass == "ignoring" and ped.start.speed_mps == 0.0
+    move = ped.maneuvers[0]
+    assert move.trigger.kind == "headway" and move.trigger.value == pytest.approx(5.0 / (5 / 3.6))
+    assert isinstance(move.action, LaneChangeAction) and move.action.shape == "linear"
+    assert move.action.value == pytest.approx(2 * 5.0 / (5 / 3.6))
+    assert move.action.target_offset_m - ped.start.offset_m == pytest.approx(10.0)
+
+
+@pytest.mark.parametrize("key, assignment, reason", [
+    ("4.1_1", {}, "curved road"),
+    ("4.2_1", {"Road": "./road_networks/alks_road_left_radius_250m.xodr"}, "curved road"),
+    ("4.2_3", {"Ego_InitPosition_LaneId": "4"}, "left-hand-traffic lane"),
+])
+def test_what_cannot_run_says_why(key, assignment, reason):
+    with pytest.raises(alks.Unsupported, match=reason):
+        alks.to_case(_sc(key), assignment, 0, 0)
+
+
+def test_selection_is_seeded_and_counts_what_it_discards():
+    a, b = alks.select(_sc("4.5_1"), seed=4), alks.select(_sc("4.5_1"), seed=4)
+    assert [c.params for c in a.cases] == [c.params for c in b.cases]
+    assert len(a.cases) == 1 + alks.AlksParams().sample_per_scenario
+    assert a.valid + a.discarded == a.grid and a.discarded > 0
+    valid = osc.expand(osc.read_variation(_sc("4.5_1").variation)).valid
+    assert all(c.extra["assignment"] == valid[c.index - 1] for c in a.cases[1:])
+
+
+def test_e2e_emergency_brake_runs_in_sumo_to_its_stop_trigger():
+    """4.3_2 from its own file through libsumo with SIL: the lead brakes at 10 s at 9.81 m/s^2
+    from 60 km/h; the file stops 10 s after the brake action completes."""
+    c = alks.to_case(_sc("4.3_2"), {}, 0, 0)
+    r = run_case(c, "sil")
+    assert r.status == "ok" and not r.collided
+    assert r.end_reason == "data_end"
+    assert r.time_s == pytest.approx(10.0 + (60 / 3.6) / 9.81 + 10.0, abs=0.1)
+    v = 60 / 3.6
+    lead_stop_m = c.actors[0].start.ds_m + 10.0 * v + v * v / (2 * 9.81)   # from the ego's start
+    # SIL either stayed behind the stopped lead or changed lanes around it
+    assert r.lane_changes >= 1 or r.distance_m < lead_stop_m - 0.5 * (AV.length_m + CAR_LENGTH_M)
+    assert r.lane_changes >= 1 or r.min_gap_m > 0
+
+
+def test_e2e_cli_runs_one_scenario_and_resumes(tmp_path, capsys):
+    out = tmp_path / "alks"
+    assert main(["suite", "alks", "--policy", "sil", "--scenario", "4.6_2", "--out", str(out)]) == 0
+    rows = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
+    assert {r["policy"] for r in rows} == {"sil", "cc"} and len(rows) == 2 * 3   # concrete + 2 variations
+    assert all(r["scenario"] == "alks/4.6_2" and r["status"] == "ok" for r in rows)
+    table = (out / "alks_table.md").read_text()
+    assert "4.6_2 lateral_detection_range" in table and "time:" in capsys.readouterr().out
+    assert main(["suite", "alks", "--policy", "sil", "--scenario", "4.6_2", "--out", str(out)]) == 0
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 6
+
+
+def test_cli_unknown_scenario_is_one_line_exit_2(tmp_path, capsys):
+    assert main(["suite", "alks", "--policy", "sil", "--scenario", "9.9_9", "--out", str(tmp_path)]) == 2
+    assert "9.9_9" in capsys.readouterr().err
