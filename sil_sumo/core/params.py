@@ -297,6 +297,9 @@ class CCParams:
     #: Ours: a time to collision to the leader below critical_ttc_s is also a risk onset (a
     #: leader braking more gently than lead_decel_onset_mps2 becomes noticeable that way).
     ttc_onset: bool = True
+    #: Ours: following the leader needing more than comfort_decel_mps2 is a risk onset too
+    #: (its braking has become noticeable: more than cruising absorbs).
+    demand_onset: bool = True
     # --- ours: how the CC driver cruises outside a risk (the regulation's model only reacts) --
     #: Minimum following distance while cruising: standstill part, m, and time part, s
     #: (esmini's 2 m + 2 s x v).
@@ -304,7 +307,7 @@ class CCParams:
     min_gap_time_s: float = 2.0
     #: Speed tracking towards V_d (time constant, s) and relative-speed gain behind a leader, 1/s.
     speed_time_constant_s: float = 2.0
-    relative_speed_gain_per_s: float = 0.5
+    relative_speed_gain_per_s: float = 1.0
     #: Gap gain when closer than the minimum following distance, 1/s^2 (small: the driver
     #: drops back gently, as a careful human, without braking hard).
     gap_gain_per_s2: float = 0.01

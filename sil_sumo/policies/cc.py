@@ -8,13 +8,14 @@ risk onset (``CCParams``):
   than the wandering distance (0.375 m) since it was first seen;
 - cut-out: the leader has moved away sideways by as much;
 - deceleration: the leader decelerates harder than 5 m/s^2 (or, ours, its time to collision
-  drops below the critical 2 s);
+  drops below the critical 2 s, or following it needs more than the comfortable deceleration:
+  the leader's braking has become noticeable);
 
-after the perception time (0.4 s) it checks criticality (cut-in: TTC < 2 s to that vehicle;
-cut-out / deceleration: time headway < 2 s or TTC < 2 s to the vehicle ahead); a critical risk
-starts the reaction time (0.75 s, throttle released), then braking rises at 0.774 g / 0.6 s to
-0.774 g and holds until the AV no longer closes in on the hazard at less than the minimum
-following distance, or stops. Outside a risk it cruises: towards V_d, following its leader by
+after the perception time (0.4 s) the reaction time runs (0.75 s, throttle released); then, as
+soon as the situation is critical (cut-in: TTC < 2 s to that vehicle; cut-out / deceleration:
+time headway < 2 s or TTC < 2 s to the vehicle ahead), braking rises at 0.774 g / 0.6 s to
+0.774 g and holds until the hazard is beyond the minimum following distance (2 m + 2 s x v,
+esmini's reading), or the AV stops. Outside a risk it cruises: towards V_d, following its leader by
 relative speed at comfortable bounds (ours; the regulation's model only reacts). Its a_x goes
 through the same controllers as every policy.
 """
@@ -113,7 +114,8 @@ class CCPolicy(Policy):
             return False
         closing = v - v_l
         ttc = gap / closing if closing > 1e-6 else math.inf
-        return self.lead_decel > p.lead_decel_onset_mps2 or (p.ttc_onset and ttc < p.critical_ttc_s)
+        return (self.lead_decel > p.lead_decel_onset_mps2 or (p.ttc_onset and ttc < p.critical_ttc_s)
+                or (p.demand_onset and self._demand(perc, v) < -p.comfort_decel_mps2))
 
     def _critical(self, perc: Perception, v: float, risk: Risk) -> bool | None:
         """Whether ``risk`` is critical now (None: cannot tell yet, e.g. nothing revealed)."""
@@ -135,9 +137,15 @@ class CCPolicy(Policy):
         return thw < p.critical_thw_s or ttc < p.critical_ttc_s
 
     def _cruise(self, perc: Perception, ego: EgoState) -> float:
-        """Comfortable cruising: towards V_d, following the leader by relative speed, stopping
-        before the end of the lane, m/s^2."""
-        p, v = self.p, ego.speed_mps
+        """Comfortable cruising: ``_demand`` within the comfort bounds, m/s^2."""
+        p = self.p
+        return min(max(self._demand(perc, ego.speed_mps), -p.comfort_decel_mps2), p.comfort_accel_mps2)
+
+    def _demand(self, perc: Perception, v: float) -> float:
+        """What cruising asks for, unbounded: towards V_d, following the leader by relative
+        speed (and gently back to the minimum following distance), stopping before the end of
+        the lane, m/s^2."""
+        p = self.p
         a = (self.lon.desired_speed_mps - v) / p.speed_time_constant_s
         lead, gap, v_l = self._front(perc)
         if lead is not None:
@@ -148,7 +156,7 @@ class CCPolicy(Policy):
             stop = v * v / (2.0 * p.comfort_decel_mps2)
             if rem < stop + v * p.min_gap_time_s:
                 a = min(a, -v * v / (2.0 * max(rem, 0.5)))
-        return min(max(a, -p.comfort_decel_mps2), p.comfort_accel_mps2)
+        return a
 
     # --- the step ---------------------------------------------------------------------------
     def decide(self, perception: Perception, ego: EgoState) -> Decision:
@@ -173,25 +181,25 @@ class CCPolicy(Policy):
                 risk.since_s = t
                 self.risk = risk
         if risk is not None and risk.phase == PERCEIVE and t - risk.since_s >= p.perception_time_s - 1e-9:
-            risk.phase, risk.since_s = WAIT_CRITICAL, t
+            risk.phase, risk.since_s = REACT, t          # perceived: the reaction time runs
+        if risk is not None and risk.phase == REACT and t - risk.since_s >= p.reaction_time_s - 1e-9:
+            risk.phase, risk.since_s = WAIT_CRITICAL, t  # ready: brakes as soon as it is critical
         if risk is not None and risk.phase == WAIT_CRITICAL:
             crit = self._critical(perception, v, risk)
             if crit:
-                risk.phase, risk.since_s = REACT, t
+                risk.phase, risk.since_s = BRAKING, t
             elif risk.kind == "deceleration":
                 if not self._decelerating(perception, v):
                     self.risk = risk = None         # the leader's braking is over, not critical
             elif crit is False or t - risk.since_s > 3.0:
                 self.ignored.add(risk.vehicle)      # not critical: this vehicle is no risk
                 self.risk = risk = None
-        if risk is not None and risk.phase == REACT and t - risk.since_s >= p.reaction_time_s - 1e-9:
-            risk.phase, risk.since_s = BRAKING, t
         if risk is not None and risk.phase == BRAKING:
             if v < 0.1 or self._resolved(perception, v, risk):
                 self.risk = risk = None
 
         phase = CATCH_UP
-        if risk is None or risk.phase in (PERCEIVE, WAIT_CRITICAL):
+        if risk is None or risk.phase in (PERCEIVE, WAIT_CRITICAL):   # cruising, alert
             a = self._cruise(perception, ego)
             phase = FOLLOW_UP if lead is not None else CATCH_UP
         elif risk.phase == REACT:
@@ -207,12 +215,12 @@ class CCPolicy(Policy):
         return Decision(lane_action=LK, phase=phase, accel_mps2=a, info=info)
 
     def _resolved(self, perc: Perception, v: float, risk: Risk) -> bool:
-        """Braking ends when the hazard ahead is no longer closing in within the minimum
-        following distance (or nothing is ahead any more)."""
+        """Braking ends when the hazard ahead is beyond the minimum following distance
+        (min_gap_m + min_gap_time_s x v, esmini's reading), or nothing is ahead any more."""
         lead, gap, v_l = self._front(perc)
         if lead is None:
             k = self._sector_of(perc, risk.vehicle)
             if k < 0:
                 return True
-            gap, v_l = float(perc.gap_m[k]), float(perc.speed_mps[k])
-        return v <= v_l + 0.1 and gap > self.p.min_gap_m and self.lead_decel < self.p.comfort_decel_mps2
+            gap = float(perc.gap_m[k])
+        return gap > self.p.min_gap_m + self.p.min_gap_time_s * v

@@ -23,7 +23,7 @@ from sil_sumo.core.names import AV_ID
 from sil_sumo.core.params import KMH, LongitudinalParams
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.episode.episode import Episode
+from sil_sumo.episode.episode import ENTRY_TYPE_SPEED_FACTOR, Episode
 from sil_sumo.episode.manoeuvre import AVState
 from sil_sumo.episode.recorder import fcd_args
 from sil_sumo.metrics import EpisodeResult
@@ -152,6 +152,7 @@ class ScriptedTraffic:
         vt.setTau(tid, tau)
         vt.setDecel(tid, decel)
         vt.setMaxSpeed(tid, 70.0)
+        vt.setSpeedFactor(tid, ENTRY_TYPE_SPEED_FACTOR)   # any entry speed; set per vehicle below
         if action_step_s > 0:
             vt.setActionStepLength(tid, action_step_s, True)
         if emergency_decel_mps2 > 0:
@@ -167,9 +168,9 @@ class ScriptedTraffic:
         if scripted:
             conn.vehicle.setSpeedMode(vid, 0)
             conn.vehicle.setLaneChangeMode(vid, 0)
-        elif desired is not None:
+        else:
             limit = conn.lane.getMaxSpeed(seg.lane_ids[min(lane, seg.n_lanes - 1)])
-            conn.vehicle.setSpeedFactor(vid, desired / max(limit, 1.0))
+            conn.vehicle.setSpeedFactor(vid, (desired / max(limit, 1.0)) if desired is not None else 1.0)
 
     # --- per step -------------------------------------------------------------------------
     def has_frame(self, frame: int) -> bool:
