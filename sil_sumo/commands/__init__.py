@@ -32,6 +32,8 @@ COMMANDS: dict[str, Command] = {
     "experiment": Command("sil_sumo.commands.experiment", "reproduce the paper's experiment (Table tabresults)"),
     "report": Command("sil_sumo.commands.experiment",
                       "re-render an experiment's table and figures from its stored rows"),
+    "suite": Command("sil_sumo.commands.suite",
+                     "run a scenario suite (critical: cut-in, cut-out, braking, merge...) with pass maps"),
     "stats": Command("sil_sumo.commands.stats",
                      "traffic statistics of a converted scenario (flow, speeds, lane changes, headways)"),
 }

@@ -412,11 +412,13 @@ def cap_workers(requested: int) -> tuple[int, str]:
 
 def execute(specs: Iterable[EpisodeSpec], store: ResultStore, workers: int = 1,
             backend: str = "local", on_result: Callable[[EpisodeResult], None] | None = None,
-            ray_address: str | None = None) -> int:
+            ray_address: str | None = None,
+            runner: Callable[[EpisodeSpec], EpisodeResult] | None = None) -> int:
     """Run every spec not yet in ``store``; returns how many were run now.
 
     Takes the store's lock and refuses stored rows made from other inputs first. Local workers
-    are capped by ``cap_workers`` (message on stderr)."""
+    are capped by ``cap_workers`` (message on stderr). ``runner`` (a module-level function, so
+    workers can import it) runs one spec instead of ``RUNNER``: e.g. a scenario-suite case."""
     specs = list(specs)
     store.lock()
     store.check_inputs(specs)
@@ -439,9 +441,9 @@ def execute(specs: Iterable[EpisodeSpec], store: ResultStore, workers: int = 1,
             print(msg, file=sys.stderr)
         if n <= 1:
             for spec in todo:
-                record(spec, run_spec(spec))
+                record(spec, run_spec(spec, runner))
         else:
-            _execute_pool(todo, record, n)
+            _execute_pool(todo, record, n, runner)
     return len(todo)
 
 
@@ -452,7 +454,7 @@ def _new_pool(workers: int) -> ProcessPoolExecutor:
 
 
 def _execute_pool(todo: list[EpisodeSpec], record: Callable[[EpisodeSpec, EpisodeResult], None],
-                  workers: int) -> None:
+                  workers: int, runner: Callable[[EpisodeSpec], EpisodeResult] | None = None) -> None:
     """Run ``todo`` on ``workers`` processes. When a worker dies the pool breaks and every
     episode in flight is lost: each is rerun alone in a fresh process, so only the one that kills
     its worker again becomes a failed row (``CAUSE_WORKER_LOST``); then the batch goes on."""
@@ -465,7 +467,7 @@ def _execute_pool(todo: list[EpisodeSpec], record: Callable[[EpisodeSpec, Episod
             while queue or pending:
                 while queue and len(pending) < 2 * workers:
                     spec = queue.pop(0)
-                    pending[pool.submit(run_spec, spec, RUNNER)] = spec
+                    pending[pool.submit(run_spec, spec, runner or RUNNER)] = spec
                 finished, _ = wait(set(pending), return_when=FIRST_COMPLETED)
                 for fut in finished:
                     spec = pending.pop(fut)
@@ -486,14 +488,14 @@ def _execute_pool(todo: list[EpisodeSpec], record: Callable[[EpisodeSpec, Episod
             raise
         pool.shutdown(wait=True, cancel_futures=True)
         for spec in lost:
-            record(spec, _run_alone(spec))
+            record(spec, _run_alone(spec, runner))
 
 
-def _run_alone(spec: EpisodeSpec) -> EpisodeResult:
+def _run_alone(spec: EpisodeSpec, runner: Callable[[EpisodeSpec], EpisodeResult] | None = None) -> EpisodeResult:
     """Rerun one episode whose worker died, in a fresh process of its own."""
     pool = _new_pool(1)
     try:
-        return pool.submit(run_spec, spec, RUNNER).result()
+        return pool.submit(run_spec, spec, runner or RUNNER).result()
     except BrokenProcessPool:
         return failed_result(spec, "WorkerLost: the worker process died twice running this episode "
                                    "(killed by a signal or out of memory)", CAUSE_WORKER_LOST)

@@ -324,6 +324,16 @@ def expand(family: Family, desired_speed_kmh: float = DESIRED_SPEED_KMH) -> list
     return [case_of(family, i, desired_speed_kmh) for i in range(family.size)]
 
 
+_FAMILY_CACHE: dict[str, Family] = {}
+
+
+def case_for_spec(family: str, index: int, inputs: dict[str, Any]) -> Case:
+    """Case ``index`` of ``family`` with the desired speed of a row's inputs (``run_spec``)."""
+    if family not in _FAMILY_CACHE:
+        _FAMILY_CACHE[family] = find_family(family)
+    return case_of(_FAMILY_CACHE[family], index, float(inputs.get("desired_speed_kmh", DESIRED_SPEED_KMH)))
+
+
 def find_family(name: str, folder: Path | None = None) -> Family:
     """The family called ``name``."""
     for fam in families(folder):

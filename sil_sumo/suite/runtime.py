@@ -483,3 +483,23 @@ def run_case(case: Case, policy: str, spec: EpisodeSpec | None = None, gui: bool
     sc = case_scenario(case)
     pol = make_policy(policy, sc, **dict(spec.policy_options))
     return CaseEpisode(case, spec, pol, sc, gui=gui).run()
+
+
+#: Suite name -> the module whose ``case_for_spec(family, index, inputs)`` rebuilds a case from
+#: its row (a suite adds itself here).
+SUITES: dict[str, str] = {"critical": "sil_sumo.suite.critical"}
+
+
+def case_for(spec: EpisodeSpec) -> Case:
+    """The case of a suite row's spec (scenario 'SUITE/FAMILY', episode = the case index)."""
+    import importlib
+
+    suite, _, family = spec.scenario.partition("/")
+    if suite not in SUITES or not family:
+        raise SilSumoError(f"{spec.scenario!r} is no suite case (suites: {', '.join(SUITES)})")
+    return importlib.import_module(SUITES[suite]).case_for_spec(family, spec.episode, dict(spec.inputs))
+
+
+def run_spec(spec: EpisodeSpec) -> EpisodeResult:
+    """Run the suite case of ``spec`` (the batch runner of the suites: workers import it)."""
+    return run_case(case_for(spec), spec.policy, spec=spec)
