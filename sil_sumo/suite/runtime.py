@@ -23,7 +23,7 @@ from sil_sumo.core.names import AV_ID
 from sil_sumo.core.params import KMH, LongitudinalParams
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.episode.episode import Episode
+from sil_sumo.episode.episode import ENTRY_TYPE_SPEED_FACTOR, Episode
 from sil_sumo.episode.manoeuvre import AVState
 from sil_sumo.episode.recorder import fcd_args
 from sil_sumo.metrics import EpisodeResult
@@ -153,6 +153,7 @@ class ScriptedTraffic:
         vt.setTau(tid, tau)
         vt.setDecel(tid, decel)
         vt.setMaxSpeed(tid, 70.0)
+        vt.setSpeedFactor(tid, ENTRY_TYPE_SPEED_FACTOR)   # any entry speed; set per vehicle below
         if action_step_s > 0:
             vt.setActionStepLength(tid, action_step_s, True)
         if emergency_decel_mps2 > 0:
@@ -168,9 +169,9 @@ class ScriptedTraffic:
         if scripted:
             conn.vehicle.setSpeedMode(vid, 0)
             conn.vehicle.setLaneChangeMode(vid, 0)
-        elif desired is not None:
+        else:
             limit = conn.lane.getMaxSpeed(seg.lane_ids[min(lane, seg.n_lanes - 1)])
-            conn.vehicle.setSpeedFactor(vid, desired / max(limit, 1.0))
+            conn.vehicle.setSpeedFactor(vid, (desired / max(limit, 1.0)) if desired is not None else 1.0)
 
     # --- per step -------------------------------------------------------------------------
     def has_frame(self, frame: int) -> bool:
@@ -506,3 +507,23 @@ def run_case(case: Case, policy: str, spec: EpisodeSpec | None = None, gui: bool
     sc = case_scenario(case)
     pol = make_policy(policy, sc, **dict(spec.policy_options))
     return CaseEpisode(case, spec, pol, sc, gui=gui).run()
+
+
+#: Suite name -> the module whose ``case_for_spec(family, index, inputs)`` rebuilds a case from
+#: its row (a suite adds itself here).
+SUITES: dict[str, str] = {"critical": "sil_sumo.suite.critical"}
+
+
+def case_for(spec: EpisodeSpec) -> Case:
+    """The case of a suite row's spec (scenario 'SUITE/FAMILY', episode = the case index)."""
+    import importlib
+
+    suite, _, family = spec.scenario.partition("/")
+    if suite not in SUITES or not family:
+        raise SilSumoError(f"{spec.scenario!r} is no suite case (suites: {', '.join(SUITES)})")
+    return importlib.import_module(SUITES[suite]).case_for_spec(family, spec.episode, dict(spec.inputs))
+
+
+def run_spec(spec: EpisodeSpec) -> EpisodeResult:
+    """Run the suite case of ``spec`` (the batch runner of the suites: workers import it)."""
+    return run_case(case_for(spec), spec.policy, spec=spec)
