@@ -132,3 +132,14 @@ def test_e2e_cli_runs_one_scenario_and_resumes(tmp_path, capsys):
 def test_cli_unknown_scenario_is_one_line_exit_2(tmp_path, capsys):
     assert main(["suite", "alks", "--policy", "sil", "--scenario", "9.9_9", "--out", str(tmp_path)]) == 2
     assert "9.9_9" in capsys.readouterr().err
+
+
+def test_speed_rates_respect_the_catalog_performance():
+    """The truck's Performance: maxDeceleration 6, maxAcceleration 4 m/s^2 (catalogs/vehicles)."""
+    c = alks.to_case(_sc("4.3_2ref"), {"LeadVehicle_Model": "truck", "LeadVehicle_Deceleration_Rate_mps2": "9.0"}, 1, 0)
+    assert c.actors[0].maneuvers[0].action.value == 6.0
+    car = alks.to_case(_sc("4.3_2ref"), {"LeadVehicle_Deceleration_Rate_mps2": "9.0"}, 1, 0)
+    assert car.actors[0].maneuvers[0].action.value == 9.0
+    up = alks.to_case(_sc("4.4_1"), {"CutInVehicle_Model": "truck", "CutInVehicle_Acceleration_Rate_mps2": "-4.5",
+                                     "Ego_InitSpeed_Ve0_kph": "40", "CutInVehicle_RelativeInitSpeed_Ve0_Vo0_kph": "-20"}, 1, 0)
+    assert up.actors[0].maneuvers[1].action.value == 4.0      # 20 -> 40 km/h: accelerating, capped at 4

@@ -384,6 +384,7 @@ def to_case(sc: AlksScenario, assignment: dict[str, str], index: int, seed: int,
                         events.append((actors[0], ev, ev.trigger))
     maneuvers: dict[str, list[Maneuver]] = {n: [] for n in objs if n != ego}
     lateral_now = {n: (p.lane, p.offset) for n, p in placed.items()}
+    speed_now = {n: p.speed for n, p in placed.items()}   # each actor's speed after its last action
     lane_w = float(carriageways[direction].segments[0].lane_width_m[0])
     dropped: list[str] = []
     for actor, ev, trig in events:
@@ -399,12 +400,16 @@ def to_case(sc: AlksScenario, assignment: dict[str, str], index: int, seed: int,
             box = boxes[actor]
             if isinstance(act, (xosc.AbsoluteSpeedAction, xosc.RelativeSpeedAction)):
                 shape, dim, value = _dyn(act.transition_dynamics)
+                target = (float(act.speed) if isinstance(act, xosc.AbsoluteSpeedAction)
+                          else placed[act.entity].speed + float(act.speed))
                 if dim == "rate":
                     value = abs(value)
                     if value == 0.0:
                         dropped.append(f"{a.name} (rate 0: the speed stays)")
                         continue
-                    value = min(value, max(box.max_accel_mps2, box.max_decel_mps2))
+                    # the catalog's Performance: braking at most maxDeceleration, else maxAcceleration
+                    value = min(value, box.max_decel_mps2 if target < speed_now[actor] else box.max_accel_mps2)
+                speed_now[actor] = target
                 if isinstance(act, xosc.AbsoluteSpeedAction):
                     action = SpeedAction(target_mps=float(act.speed), shape=shape, dimension=dim, value=value)
                 else:
