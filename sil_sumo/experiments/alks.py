@@ -78,8 +78,9 @@ def _inputs(sc: AlksScenario, policy: str) -> dict[str, Any]:
 
 def run_alks(policies: Sequence[str], out_dir: str | Path, seed: int = 0, full_grid: bool = False,
              keys: Sequence[str] | None = None, params: AlksParams = AlksParams(),
-             progress: Callable[[str], None] | None = None) -> AlksReport:
-    """Run the ALKS set (module docstring); rows already in ``out_dir``'s store are reused."""
+             progress: Callable[[str], None] | None = None, explain: bool = False) -> AlksReport:
+    """Run the ALKS set (module docstring); rows already in ``out_dir``'s store are reused. With
+    ``explain``, each step's decision goes to ``out_dir/traces/KEY/POLICY/explanations/``."""
     t0 = time.perf_counter()
     todo, skipped = runnable_policies(policies, params.av_scenario)
     store = ResultStore(out_dir)
@@ -93,7 +94,9 @@ def run_alks(policies: Sequence[str], out_dir: str | Path, seed: int = 0, full_g
             report.selections.append(sel)
             for case in sel.cases:
                 for pol in todo:
-                    spec = case_spec(case, pol, inputs=tuple(sorted(_inputs(sc, pol).items())))
+                    traces = Path(out_dir).resolve() / "traces" / sc.key / pol
+                    trace = {"explain": True, "record_dir": str(traces)} if explain else {}
+                    spec = case_spec(case, pol, inputs=tuple(sorted(_inputs(sc, pol).items())), **trace)
                     if not store.done(spec):
                         store.check_inputs([spec])
                         try:
