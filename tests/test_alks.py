@@ -119,7 +119,9 @@ def test_e2e_emergency_brake_runs_in_sumo_to_its_stop_trigger():
 
 def test_e2e_cli_runs_one_scenario_and_resumes(tmp_path, capsys):
     out = tmp_path / "alks"
-    assert main(["suite", "alks", "--policy", "sil", "--scenario", "4.6_2", "--out", str(out)]) == 0
+    assert main(["suite", "alks", "--policy", "sil", "--scenario", "4.6_2", "--out", str(out), "--explain"]) == 0
+    traces = sorted(p.name for p in (out / "traces" / "4.6_2" / "sil" / "explanations").glob("*.jsonl"))
+    assert traces == [f"l2r_scripted_sil_s0_e{i}.jsonl" for i in (0, 1, 2)]
     rows = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
     assert {r["policy"] for r in rows} == {"sil", "cc"} and len(rows) == 2 * 3   # concrete + 2 variations
     assert all(r["scenario"] == "alks/4.6_2" and r["status"] == "ok" for r in rows)
