@@ -145,3 +145,31 @@ def test_speed_rates_respect_the_catalog_performance():
     up = alks.to_case(_sc("4.4_1"), {"CutInVehicle_Model": "truck", "CutInVehicle_Acceleration_Rate_mps2": "-4.5",
                                      "Ego_InitSpeed_Ve0_kph": "40", "CutInVehicle_RelativeInitSpeed_Ve0_Vo0_kph": "-20"}, 1, 0)
     assert up.actors[0].maneuvers[1].action.value == 4.0      # 20 -> 40 km/h: accelerating, capped at 4
+
+
+@pytest.mark.parametrize("kind", ["dnnil", "bcmdn", "gail"])
+def test_e2e_neural_policies_run_an_alks_case_when_their_checkpoint_exists(tmp_path, monkeypatch, kind):
+    """No checkpoint: the ALKS run lists the policy as not run; with one (untrained, seeded
+    weights here: this tests the plumbing, not the driving), it drives an ALKS case in SUMO."""
+    import torch
+
+    from sil_sumo.core.perception import FEATURE_NAMES
+    from sil_sumo.experiments.alks import runnable_policies
+    from sil_sumo.policies.checkpoint import save_checkpoint
+    from sil_sumo.policies.networks import BCMDN, DNNIL, ActorCritic
+    from sil_sumo.policies.neural import default_checkpoint
+
+    monkeypatch.setenv("SIL_SUMO_MODELS", str(tmp_path / "models"))
+    av = alks.AlksParams().av_scenario
+    todo, skipped = runnable_policies([kind], av)
+    assert todo == ["cc"] and kind in skipped and "no checkpoint" in skipped[kind]
+    torch.manual_seed(0)
+    n = len(FEATURE_NAMES)
+    model = {"dnnil": DNNIL, "bcmdn": BCMDN, "gail": ActorCritic}[kind](n)
+    args = {"n_in": n, "hidden": [128, 128]}
+    if kind == "bcmdn":
+        args.update(n_components=model.k, temperature=1.0, sigma_eps=model.sigma_eps)
+    save_checkpoint(default_checkpoint(kind, load_scenario(av)), kind, model, args, data_hash="test", config={})
+    assert runnable_policies([kind], av) == ([kind, "cc"], {})
+    r = run_case(alks.to_case(_sc("4.6_1"), {}, 0, 0), kind)
+    assert r.status == "ok" and r.policy == kind and r.steps > 0
