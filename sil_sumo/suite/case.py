@@ -175,6 +175,9 @@ class Actor:
     #: emergency deceleration, m/s^2 (0 = the template's 9 m/s^2).
     action_step_s: float = 0.0
     emergency_decel_mps2: float = 0.0
+    #: For driver 'sumo': SUMO's lane-change mode bitset (0 = it never changes lanes on its
+    #: own; -1 = SUMO's default).
+    lane_change_mode: int = -1
 
 
 @dataclass(frozen=True)

@@ -185,8 +185,8 @@ def _tailgater(p: FamilyParams, vd: float) -> tuple[Ego, tuple[Actor, ...], tupl
                          SpeedAction(target_mps=0.0, shape="linear", dimension="rate", value=p.lead_decel_mps2)))
     follower = Actor("tailgater", Start(lane=1, speed_mps=v + 2.0, ds_m=-(p.follower_thw_s * v + CAR_LENGTH_M)),
                      CAR_LENGTH_M, CAR_WIDTH_M, driver="sumo", car_follow_model="Krauss", tau_s=p.follower_thw_s,
-                     decel_mps2=4.5, emergency_decel_mps2=6.0, desired_speed_mps=v + 10.0 * KMH,
-                     action_step_s=p.follower_reaction_s)
+                     decel_mps2=4.5, emergency_decel_mps2=4.5, desired_speed_mps=v + 10.0 * KMH,
+                     action_step_s=p.follower_reaction_s, lane_change_mode=0)
     return Ego(Start(lane=1, speed_mps=v, s_m=EGO_S_M), v), (lead, follower), (), 3.0 + v / p.lead_decel_mps2
 
 

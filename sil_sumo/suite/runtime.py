@@ -126,6 +126,8 @@ class ScriptedTraffic:
                 self._push(a, self.kin[a.id])
             else:
                 self.sumo_ids.append(a.id)
+                if a.lane_change_mode >= 0:
+                    conn.vehicle.setLaneChangeMode(a.id, a.lane_change_mode)
         for k, bg in enumerate(self.case.background):
             for i in range(bg.count):
                 s = bg.s_from_m - i * bg.spacing_m + (rng.uniform(-bg.jitter_m, bg.jitter_m) if bg.jitter_m else 0.0)
