@@ -46,6 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the AV's desired speed V_d (the paper's 110; 130 is the second standard setting)")
     c.add_argument("--rules", default=None, help="SIL rule base file (default rules/sil_rules.pl)")
     c.add_argument("--explain", action="store_true", help="store each step's decision in OUT/explanations/")
+    c.add_argument("--no-rss", action="store_true", help="without the RSS judge (on by default in the suite)")
     c.add_argument("--no-classify", action="store_true", help="do not run the cc driver (no preventable split)")
     c.add_argument("--no-figures", action="store_true", help="no pass maps")
     c.add_argument("--retry-failed", action="store_true", help="rerun the cases stored as failed")
@@ -108,7 +109,8 @@ def cmd_suite(args: argparse.Namespace) -> int:
             ensure_checkpoint(pol, scenario, None, quiet=args.quiet)
         policy = make_policy(pol, scenario, **options)      # fail early on a bad rule file
         specs = suite_specs(fams, cases, pol, vd, options, getattr(policy, "checkpoint", None),
-                            record_dir=str(Path(out).resolve()) if args.explain else "", explain=args.explain)
+                            record_dir=str(Path(out).resolve()) if args.explain else "", explain=args.explain,
+                            rss=not args.no_rss)
         store.check_inputs(specs)
         if args.retry_failed:
             store.drop_failed(specs)

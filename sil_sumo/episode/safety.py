@@ -21,7 +21,7 @@ from sil_sumo.sim.road import Segment
 from sil_sumo.sim.traffic import Nearby
 
 #: Traffic modes in which SUMO drives (some of) the traffic: the surrogate measures are on.
-SUMO_DRIVEN_MODES = ("reactive", "hybrid")
+SUMO_DRIVEN_MODES = ("reactive", "hybrid", "scripted")   # scripted: a suite case (SUMO background)
 
 
 def nav_to_math_rad(heading_deg: float) -> float:

@@ -57,14 +57,16 @@ def suite_inputs(family: Family, case: Case, policy: str, desired_speed_kmh: flo
 
 def suite_specs(fams: Sequence[Family], cases: dict[str, list[Case]], policy: str, desired_speed_kmh: float,
                 options: dict[str, Any], checkpoint: str | Path | None = None, record_dir: str = "",
-                explain: bool = False) -> list[EpisodeSpec]:
-    """The specs of every case of ``fams`` for ``policy`` (one row each)."""
+                explain: bool = False, rss: bool = True) -> list[EpisodeSpec]:
+    """The specs of every case of ``fams`` for ``policy`` (one row each; the RSS judge on by
+    default, the surrogate measures always)."""
     out = []
     for fam in fams:
         for case in cases[fam.name]:
             inputs = suite_inputs(fam, case, policy, desired_speed_kmh, options, checkpoint)
             out.append(case_spec(case, policy, policy_options=tuple(sorted(options.items())),
-                                 record_dir=record_dir, explain=explain, inputs=tuple(sorted(inputs.items()))))
+                                 record_dir=record_dir, explain=explain, inputs=tuple(sorted(inputs.items())),
+                                 rss=rss))
     return out
 
 
@@ -89,10 +91,14 @@ def summarise(rows: Sequence[dict[str, Any]], preventable: dict[str, bool]) -> d
     ttc = [r["min_ttc_s"] for r in ok if r.get("min_ttc_s") is not None]
     prog = [(r.get("extra") or {}).get("progress") for r in ok]
     prog = [p for p in prog if p is not None]
-    rss = [(r.get("extra") or {}).get("rss") for r in ok]
-    rss = [x for x in rss if isinstance(x, dict)]
-    induced = [(r.get("extra") or {}).get("induced_braking") for r in ok]
-    induced = [x for x in induced if isinstance(x, dict)]
+
+    def per_km(field: str) -> float:
+        """Sum of a per-episode count over the rows that measured it, per km of those rows."""
+        got = [r for r in ok if r.get(field) is not None]
+        km = sum(r["distance_m"] for r in got) / 1000.0
+        return sum(float(r[field]) for r in got) / km if got and km > 0 else math.nan
+
+    tet = [r["tet_s"] for r in ok if r.get("tet_s") is not None]
     return {
         "cases": len(ok), "failed": len(rows) - len(ok), "km": dist_km, "collisions": len(coll),
         "at_fault": sum(1 for r in coll if r["at_fault"]),
@@ -104,10 +110,11 @@ def summarise(rows: Sequence[dict[str, Any]], preventable: dict[str, bool]) -> d
         "median_min_ttc_s": float(np.median(ttc)) if ttc else math.inf,
         "progress": float(np.mean(prog)) if prog else math.nan,
         "V_kmh": 3.6 * float(np.mean([r["mean_speed_mps"] for r in ok])) if ok else math.nan,
-        "rss_responsible_per_km": (sum(float(x.get("responsible", 0)) for x in rss) / dist_km
-                                   if rss and dist_km > 0 else math.nan),
-        "induced_hard_braking_per_km": (sum(float(x.get("hard", 0)) for x in induced) / dist_km
-                                        if induced and dist_km > 0 else math.nan),
+        "rss_created_per_km": per_km("rss_created"),
+        "rss_violations_per_km": per_km("rss_violations"),
+        "induced_hard_braking_per_km": per_km("induced_hard_brakes"),
+        "induced_severe_braking_per_km": per_km("induced_severe_brakes"),
+        "tet_s_per_case": float(np.mean(tet)) if tet else math.nan,
     }
 
 
@@ -133,8 +140,11 @@ SUMMARY_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("collisions_unpreventable", "collisions in unpreventable cases", "{:d}"),
     ("at_fault", "at-fault collisions", "{:d}"),
     ("off_road", "off-road ends", "{:d}"),
-    ("rss_responsible_per_km", "RSS-responsible events / km", "{:.2f}"),
-    ("induced_hard_braking_per_km", "induced hard braking / km", "{:.2f}"),
+    ("rss_created_per_km", "RSS: dangerous situations the AV created / km", "{:.2f}"),
+    ("rss_violations_per_km", "RSS: proper-response violations / km", "{:.2f}"),
+    ("induced_hard_braking_per_km", "induced braking > 3 m/s2 / km", "{:.2f}"),
+    ("induced_severe_braking_per_km", "induced braking > 4.5 m/s2 / km", "{:.2f}"),
+    ("tet_s_per_case", "TET (TTC < 1.5 s) per case (s)", "{:.2f}"),
     ("min_ttc_s", "min TTC (s)", "{:.2f}"),
     ("median_min_ttc_s", "median per-case min TTC (s)", "{:.2f}"),
     ("progress", "progress (vs alone)", "{:.3f}"),
