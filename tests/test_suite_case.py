@@ -112,3 +112,20 @@ def test_the_shipped_suite_has_six_families_and_300_cases() -> None:
     for f in fams:                              # every grid parameter is one its builder reads
         reads = BUILDERS[f.builder][1]
         assert all(k in reads for k, _ in f.grid) and all(k in FamilyParams.__dataclass_fields__ for k in reads)
+
+
+def test_desired_speed_is_a_row_input_only_when_it_differs() -> None:
+    from sil_sumo.commands.run import desired_speed_inputs
+    from sil_sumo.core.scenario import load_scenario
+    from sil_sumo.core.spec import EpisodeSpec
+    from sil_sumo.episode.protocol import spec_scenario
+
+    sc = load_scenario("highd_25")
+    assert desired_speed_inputs(sc, None) == {} and desired_speed_inputs(sc, 110.0) == {}
+    assert desired_speed_inputs(sc, 130.0) == {"desired_speed_kmh": 130.0}
+    with pytest.raises(ScenarioError.__mro__[1], match="outside"):
+        desired_speed_inputs(sc, 500.0)
+    plain = EpisodeSpec("highd_25", "l2r", "replay", "sil", 0, 0)
+    fast = EpisodeSpec("highd_25", "l2r", "replay", "sil", 0, 0, inputs=(("desired_speed_kmh", 130.0),))
+    assert spec_scenario(sc, plain).longitudinal.desired_speed_mps == sc.longitudinal.desired_speed_mps
+    assert spec_scenario(sc, fast).longitudinal.desired_speed_mps == pytest.approx(130 / 3.6)

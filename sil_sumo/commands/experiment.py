@@ -52,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "step (python -m sil_sumo bench --rss; docs/rss.md)")
     p.add_argument("--no-figures", action="store_true", help="table only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--desired-speed-kmh", type=float, default=None,
+                   help="the AV's desired speed V_d (default each scenario's: the paper's 110; 130 is the second "
+                        "standard setting); recorded in the rows' inputs when it differs")
     p.set_defaults(func=cmd_paper)
 
     r = sub.add_parser("report", help=help_of("report"),
@@ -79,7 +82,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
                       modes=tuple(args.modes), protocols=tuple(dict.fromkeys(args.protocols)), highd=args.highd,
                       ngsim="" if args.ngsim.lower() == "none" else args.ngsim,
                       data_dir=args.data_dir or "", sample_episodes=args.samples, train=not args.no_train,
-                      rss=args.rss)
+                      rss=args.rss, desired_speed_kmh=args.desired_speed_kmh)
     command = "python -m sil_sumo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["experiment"] \
         else "python -m sil_sumo experiment paper ..."
     bar = None

@@ -17,7 +17,8 @@ from sil_sumo.core.paths import results_root
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.schema import DIRECTIONS, ScenarioFiles
 from sil_sumo.episode.episode import run_episode
-from sil_sumo.episode.protocol import start_window_note
+from sil_sumo.core.params import KMH
+from sil_sumo.episode.protocol import DESIRED_SPEED_INPUT, start_window_note
 from sil_sumo.experiments.batch import (
     CAUSE_EPISODE,
     ResultStore,
@@ -54,6 +55,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "counts) or paper (the authors' loop: frame 1, blind laps, no check in the first "
                         "200 px); see docs/protocols.md")
     p.add_argument("--workers", type=int, default=1, help="worker processes (one simulation each)")
+    p.add_argument("--desired-speed-kmh", type=float, default=None,
+                   help="the AV's desired speed V_d (default the scenario's: the paper's 110; 130 is the "
+                        "second standard setting); recorded in the rows' inputs when it differs")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--ray-address", default=None, help="Ray cluster address for --backend ray")
     p.add_argument("--out", type=Path, default=None, help="results folder (default results/runs/SCENARIO_POLICY_MODE; $SIL_SUMO_RESULTS replaces results/)")
@@ -129,6 +133,23 @@ def _check_scenario_use(args: argparse.Namespace, scenario: Scenario, files: Sce
                            f"is beyond the recording ({duration:g} s)")
 
 
+#: Accepted desired speeds, km/h.
+DESIRED_SPEED_RANGE_KMH: tuple[float, float] = (30.0, 180.0)
+
+
+def desired_speed_inputs(scenario: Scenario, kmh: float | None) -> dict[str, float]:
+    """The row input of ``--desired-speed-kmh`` (``episode.protocol.DESIRED_SPEED_INPUT``): empty
+    when not given or equal to the scenario's own V_d (so earlier stores still resume)."""
+    if kmh is None:
+        return {}
+    lo, hi = DESIRED_SPEED_RANGE_KMH
+    if not lo <= kmh <= hi:
+        raise SilSumoError(f"--desired-speed-kmh: {kmh:g} is outside [{lo:g}, {hi:g}]")
+    if abs(kmh * KMH - scenario.longitudinal.desired_speed_mps) < 1e-9:
+        return {}
+    return {DESIRED_SPEED_INPUT: float(kmh)}
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise SilSumoError("--episodes must be >= 1")
@@ -143,6 +164,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_scenario_use(args, scenario, files, meta)
     directions = list(scenario.episode.directions) if args.direction == "both" else [args.direction]
     suffix = "" if args.protocol == "strict" else f"_{args.protocol}"
+    if desired_speed_inputs(scenario, args.desired_speed_kmh):
+        suffix += f"_v{args.desired_speed_kmh:g}"
     out = args.out or results_root() / "runs" / f"{scenario.name}_{args.policy}_{args.mode}{suffix}"
     options: dict[str, Any] = {}
     if args.rules:
@@ -156,6 +179,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     # Fail early (in this process) on a policy that cannot be built, e.g. a bad rule file.
     policy = make_policy(args.policy, scenario, **options)
     inputs = run_inputs(scenario, meta, args.policy, options, getattr(policy, "checkpoint", None))
+    inputs.update(desired_speed_inputs(scenario, args.desired_speed_kmh))
     specs = plan(canonical_scenario(args.scenario, scenario), args.policy, directions, args.mode,
                  args.seeds, args.episodes,
                  policy_options=tuple(sorted(options.items())),

@@ -57,7 +57,7 @@ from sil_sumo.episode.manoeuvre import (
     renumber,
 )
 from sil_sumo.episode.monitor import CollisionMonitor, measure
-from sil_sumo.episode.protocol import protocol_scenario
+from sil_sumo.episode.protocol import spec_scenario
 from sil_sumo.episode.recorder import Recorder, fcd_args
 from sil_sumo.episode.safety import SafetyFeed
 from sil_sumo.metrics import EpisodeResult
@@ -232,7 +232,7 @@ class Episode:
     def __init__(self, world: World, spec: EpisodeSpec, policy: Policy, gui: bool = False,
                  on_step: Callable[..., None] | None = None) -> None:
         paper = PaperProtocolParams() if spec.protocol == "paper" else None
-        sc = protocol_scenario(world.scenario, spec.protocol)
+        sc = spec_scenario(world.scenario, spec)
         road = world.carriageways[spec.direction]
         self.entry = Entry(road, world.traffic_data, spec.direction, sc, paper)
         self.window = self.entry.window
@@ -547,6 +547,6 @@ class Episode:
 def run_episode(spec: EpisodeSpec, gui: bool = False) -> EpisodeResult:
     """Run the episode ``spec`` in this process (its scenario must be converted already)."""
     world = World.get(spec.scenario, spec.data_dir)
-    scenario = protocol_scenario(world.scenario, spec.protocol)
+    scenario = spec_scenario(world.scenario, spec)
     policy = make_policy(spec.policy, scenario, **dict(spec.policy_options))
     return Episode(world, spec, policy, gui=gui).run()

@@ -10,8 +10,9 @@ from dataclasses import replace
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import PROTOCOLS
-from sil_sumo.core.params import PaperProtocolParams
+from sil_sumo.core.params import KMH, PaperProtocolParams
 from sil_sumo.core.scenario import Scenario
+from sil_sumo.core.spec import EpisodeSpec
 
 
 def protocol_scenario(scenario: Scenario, protocol: str,
@@ -31,6 +32,22 @@ def protocol_scenario(scenario: Scenario, protocol: str,
     av = replace(scenario.av, length_m=params.av_length_m, width_m=params.av_width_m)
     ep = replace(scenario.episode, track_length_m=params.track_length_m)
     return replace(scenario, perception=perception, longitudinal=lon, av=av, episode=ep)
+
+
+#: Key of the AV's desired speed in a row's inputs, km/h (set only when it differs from the
+#: scenario file's V_d, so stores made before it existed still resume).
+DESIRED_SPEED_INPUT = "desired_speed_kmh"
+
+
+def spec_scenario(scenario: Scenario, spec: EpisodeSpec) -> Scenario:
+    """The parameters an episode of ``spec`` runs with: ``protocol_scenario``, and V_d from the
+    spec's inputs when it sets one (``--desired-speed-kmh``; the paper protocol's per-lane V_d
+    still replaces it lane by lane)."""
+    sc = protocol_scenario(scenario, spec.protocol)
+    kmh = dict(spec.inputs).get(DESIRED_SPEED_INPUT)
+    if kmh is None:
+        return sc
+    return replace(sc, longitudinal=replace(sc.longitudinal, desired_speed_mps=float(kmh) * KMH))
 
 
 def start_window_note(scenario: Scenario, duration_s: float, protocol: str = "strict") -> str:

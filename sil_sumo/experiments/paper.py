@@ -23,7 +23,8 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES, PAPER_POLICIES, PROTOCOLS, TRAFFIC_MODES
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.episode.protocol import start_window_note
+from sil_sumo.core.params import KMH
+from sil_sumo.episode.protocol import DESIRED_SPEED_INPUT, start_window_note
 from sil_sumo.experiments.batch import ResultStore, execute, run_inputs
 from sil_sumo.policies import REGISTRY, make_policy
 from sil_sumo.policies.neural import load_neural_policy
@@ -54,6 +55,9 @@ class PaperConfig:
     protocols: tuple[str, ...] = ("strict",)
     #: Judge every step with RSS (ad-rss, ``EpisodeSpec.rss``; several x the step cost).
     rss: bool = False
+    #: The AV's desired speed V_d, km/h (None: each scenario's own, the paper's 110); recorded in
+    #: the rows' inputs when it differs from the scenario's (``episode.protocol.spec_scenario``).
+    desired_speed_kmh: float | None = None
 
     def episodes_for(self, policy: str) -> int:
         """Episodes per seed and cell of ``policy``."""
@@ -112,6 +116,8 @@ def cell_inputs(cfg: PaperConfig, checkpoints: Mapping[str, str]) -> dict[tuple[
         meta = read_meta(ensure_converted(sc, data_dir_from(cfg.data_dir or None), quiet=True))
         options = {"data_dir": str(Path(cfg.data_dir).resolve())} if cfg.data_dir and policy in NEURAL_POLICIES else {}
         out[(scenario, policy)] = run_inputs(sc, meta, policy, options, checkpoints.get(policy))
+        if cfg.desired_speed_kmh is not None and abs(cfg.desired_speed_kmh * KMH - sc.longitudinal.desired_speed_mps) > 1e-9:
+            out[(scenario, policy)][DESIRED_SPEED_INPUT] = float(cfg.desired_speed_kmh)
     return out
 
 

@@ -10,6 +10,7 @@ is the highway episode's own code.
 """
 from __future__ import annotations
 
+import importlib
 import math
 import time as _time
 from dataclasses import dataclass, replace
@@ -494,8 +495,6 @@ SUITES: dict[str, str] = {"critical": "sil_sumo.suite.critical"}
 
 def case_for(spec: EpisodeSpec) -> Case:
     """The case of a suite row's spec (scenario 'SUITE/FAMILY', episode = the case index)."""
-    import importlib
-
     suite, _, family = spec.scenario.partition("/")
     if suite not in SUITES or not family:
         raise SilSumoError(f"{spec.scenario!r} is no suite case (suites: {', '.join(SUITES)})")
