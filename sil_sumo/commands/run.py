@@ -17,7 +17,8 @@ from sil_sumo.core.paths import results_root
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.schema import DIRECTIONS, ScenarioFiles
 from sil_sumo.episode.episode import run_episode
-from sil_sumo.episode.protocol import start_window_note
+from sil_sumo.core.params import KMH
+from sil_sumo.episode.protocol import DESIRED_SPEED_INPUT, start_window_note
 from sil_sumo.experiments.batch import (
     CAUSE_EPISODE,
     ResultStore,
@@ -54,6 +55,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "counts) or paper (the authors' loop: frame 1, blind laps, no check in the first "
                         "200 px); see docs/protocols.md")
     p.add_argument("--workers", type=int, default=1, help="worker processes (one simulation each)")
+    p.add_argument("--desired-speed-kmh", type=float, default=None,
+                   help="the AV's desired speed V_d (default the scenario's: the paper's 110; 130 is the "
+                        "second standard setting); recorded in the rows' inputs when it differs")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--ray-address", default=None, help="Ray cluster address for --backend ray")
     p.add_argument("--out", type=Path, default=None, help="results folder (default results/runs/SCENARIO_POLICY_MODE; $SIL_SUMO_RESULTS replaces results/)")
@@ -62,6 +66,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fcd", action="store_true", help="write SUMO FCD output per episode into OUT/")
     p.add_argument("--explain", action="store_true", help="store each step's decision and explanation in OUT/explanations/")
     p.add_argument("--rules", default=None, help="SIL rule base file (default rules/sil_rules.pl)")
+    p.add_argument("--rss", action="store_true",
+                   help="judge every step with RSS (ad-rss): rss_* fields in the rows; costs several x per step "
+                        "(python -m sil_sumo bench --rss; docs/rss.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--retry-failed", action="store_true",
                    help="rerun the episodes stored as failed (e.g. after repairing a corrupt cache)")
@@ -82,6 +89,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--mode", choices=TRAFFIC_MODES, default="replay")
     b.add_argument("--data-dir", default=None)
     b.add_argument("--json", action="store_true", help="print the figures as JSON")
+    b.add_argument("--rss", action="store_true",
+                   help="also run each episode with the RSS judge on and report its cost per step (docs/rss.md)")
     b.set_defaults(func=cmd_bench)
 
 
@@ -124,6 +133,23 @@ def _check_scenario_use(args: argparse.Namespace, scenario: Scenario, files: Sce
                            f"is beyond the recording ({duration:g} s)")
 
 
+#: Accepted desired speeds, km/h.
+DESIRED_SPEED_RANGE_KMH: tuple[float, float] = (30.0, 180.0)
+
+
+def desired_speed_inputs(scenario: Scenario, kmh: float | None) -> dict[str, float]:
+    """The row input of ``--desired-speed-kmh`` (``episode.protocol.DESIRED_SPEED_INPUT``): empty
+    when not given or equal to the scenario's own V_d (so earlier stores still resume)."""
+    if kmh is None:
+        return {}
+    lo, hi = DESIRED_SPEED_RANGE_KMH
+    if not lo <= kmh <= hi:
+        raise SilSumoError(f"--desired-speed-kmh: {kmh:g} is outside [{lo:g}, {hi:g}]")
+    if abs(kmh * KMH - scenario.longitudinal.desired_speed_mps) < 1e-9:
+        return {}
+    return {DESIRED_SPEED_INPUT: float(kmh)}
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise SilSumoError("--episodes must be >= 1")
@@ -138,6 +164,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_scenario_use(args, scenario, files, meta)
     directions = list(scenario.episode.directions) if args.direction == "both" else [args.direction]
     suffix = "" if args.protocol == "strict" else f"_{args.protocol}"
+    if desired_speed_inputs(scenario, args.desired_speed_kmh):
+        suffix += f"_v{args.desired_speed_kmh:g}"
     out = args.out or results_root() / "runs" / f"{scenario.name}_{args.policy}_{args.mode}{suffix}"
     options: dict[str, Any] = {}
     if args.rules:
@@ -151,13 +179,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     # Fail early (in this process) on a policy that cannot be built, e.g. a bad rule file.
     policy = make_policy(args.policy, scenario, **options)
     inputs = run_inputs(scenario, meta, args.policy, options, getattr(policy, "checkpoint", None))
+    inputs.update(desired_speed_inputs(scenario, args.desired_speed_kmh))
     specs = plan(canonical_scenario(args.scenario, scenario), args.policy, directions, args.mode,
                  args.seeds, args.episodes,
                  policy_options=tuple(sorted(options.items())),
                  data_dir=str(Path(args.data_dir).resolve()) if args.data_dir else "",
                  record_dir=str(out.resolve()) if (args.fcd or args.explain) else "",
                  fcd=args.fcd, explain=args.explain, protocol=args.protocol,
-                 inputs=tuple(sorted(inputs.items())))
+                 inputs=tuple(sorted(inputs.items())), rss=args.rss)
     note = start_window_note(scenario, float(meta.get("duration_s", float("inf"))), args.protocol)
     if note:
         print(f"note: {note}", file=sys.stderr)
@@ -228,7 +257,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                       f"python -m sil_sumo train --policy {policy} --scenario {scenario.name})", file=sys.stderr)
                 continue
             figures.append(run_bench(scenario, files, policy, args.mode, args.episodes,
-                                     data_dir=args.data_dir or ""))
+                                     data_dir=args.data_dir or "", rss=args.rss))
     if args.json:
         print(json.dumps(figures, indent=2))
         return 0
@@ -238,4 +267,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     for f in figures:
         print(f"{f['scenario']} {f['policy']}: {f['episodes_per_minute_per_process']:.0f} episodes/min/process, "
               f"overhead {f['overhead_us_per_step']:.0f} µs/step, ends {f['end_reasons']}")
+        if "ratio_rss_over_full" in f:
+            print(f"  with RSS (--rss): {f['full_loop_rss_ms_per_step']:.3f} ms/step, "
+                  f"{f['ratio_rss_over_full']:.2f} x the full loop")
     return 0

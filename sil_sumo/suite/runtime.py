@@ -10,6 +10,7 @@ is the highway episode's own code.
 """
 from __future__ import annotations
 
+import importlib
 import math
 import time as _time
 from dataclasses import dataclass, replace
@@ -127,6 +128,8 @@ class ScriptedTraffic:
                 self._push(a, self.kin[a.id])
             else:
                 self.sumo_ids.append(a.id)
+                if a.lane_change_mode >= 0:
+                    conn.vehicle.setLaneChangeMode(a.id, a.lane_change_mode)
         for k, bg in enumerate(self.case.background):
             for i in range(bg.count):
                 s = bg.s_from_m - i * bg.spacing_m + (rng.uniform(-bg.jitter_m, bg.jitter_m) if bg.jitter_m else 0.0)
@@ -516,8 +519,6 @@ SUITES: dict[str, str] = {"critical": "sil_sumo.suite.critical"}
 
 def case_for(spec: EpisodeSpec) -> Case:
     """The case of a suite row's spec (scenario 'SUITE/FAMILY', episode = the case index)."""
-    import importlib
-
     suite, _, family = spec.scenario.partition("/")
     if suite not in SUITES or not family:
         raise SilSumoError(f"{spec.scenario!r} is no suite case (suites: {', '.join(SUITES)})")
