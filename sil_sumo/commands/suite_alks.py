@@ -33,6 +33,7 @@ def register_alks(sub: argparse._SubParsersAction) -> None:
                    help="only these scenarios (" + ", ".join(s.key for s in catalogue()) + ")")
     p.add_argument("--seed", type=int, default=0, help="seed of the sample and of the cases")
     p.add_argument("--out", type=Path, default=None, help="results folder (default results/suite/alks)")
+    p.add_argument("--no-rss", action="store_true", help="do not judge every step with RSS (ad-rss; on by default)")
     p.add_argument("--explain", action="store_true",
                    help="store each step's decision in OUT/traces/KEY/POLICY/explanations/ (read them with "
                         "'explain --run OUT/traces/KEY/POLICY --episode INDEX --time T')")
@@ -48,7 +49,8 @@ def cmd_alks(args: argparse.Namespace) -> int:
     params = AlksParams(sample_per_scenario=args.sample)
     t0, c0 = time.perf_counter(), time.process_time()
     report = run_alks(args.policy, out, seed=args.seed, full_grid=args.full_grid, keys=args.scenario,
-                      params=params, progress=lambda msg: print(msg, flush=True), explain=args.explain)
+                      params=params, progress=lambda msg: print(msg, flush=True), explain=args.explain,
+                      rss=not args.no_rss)
     table, summary = write_outputs(report, out)
     print(alks_table(report), end="")
     print(f"rows: {out / 'episodes.jsonl'}; table: {table}; summary: {summary}")

@@ -13,6 +13,7 @@ collisions, split into preventable and unpreventable.
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,9 +79,11 @@ def _inputs(sc: AlksScenario, policy: str) -> dict[str, Any]:
 
 def run_alks(policies: Sequence[str], out_dir: str | Path, seed: int = 0, full_grid: bool = False,
              keys: Sequence[str] | None = None, params: AlksParams = AlksParams(),
-             progress: Callable[[str], None] | None = None, explain: bool = False) -> AlksReport:
+             progress: Callable[[str], None] | None = None, explain: bool = False,
+             rss: bool = True) -> AlksReport:
     """Run the ALKS set (module docstring); rows already in ``out_dir``'s store are reused. With
-    ``explain``, each step's decision goes to ``out_dir/traces/KEY/POLICY/explanations/``."""
+    ``explain``, each step's decision goes to ``out_dir/traces/KEY/POLICY/explanations/``; with
+    ``rss`` (the suite's default) every step is judged by RSS (ad-rss), the rows' ``rss_*`` fields."""
     t0 = time.perf_counter()
     todo, skipped = runnable_policies(policies, params.av_scenario)
     store = ResultStore(out_dir)
@@ -96,7 +99,8 @@ def run_alks(policies: Sequence[str], out_dir: str | Path, seed: int = 0, full_g
                 for pol in todo:
                     traces = Path(out_dir).resolve() / "traces" / sc.key / pol
                     trace = {"explain": True, "record_dir": str(traces)} if explain else {}
-                    spec = case_spec(case, pol, inputs=tuple(sorted(_inputs(sc, pol).items())), **trace)
+                    spec = case_spec(case, pol, inputs=tuple(sorted(_inputs(sc, pol).items())), rss=rss,
+                                     **trace)
                     if not store.done(spec):
                         store.check_inputs([spec])
                         try:
@@ -151,6 +155,31 @@ def summary(report: AlksReport) -> list[dict[str, Any]]:
     return out
 
 
+def _per_km(rows: list[dict[str, Any]], field: str) -> float:
+    """A per-case count summed over the rows that measured it, per km they drove."""
+    got = [r for r in rows if r.get(field) is not None]
+    km = sum(r["distance_m"] for r in got) / 1000.0
+    return sum(float(r[field]) for r in got) / km if got and km > 0 else math.nan
+
+
+def totals(report: AlksReport) -> list[dict[str, Any]]:
+    """Per policy over the whole ALKS set: cases, collisions (preventable / unpreventable, at
+    fault), RSS-dangerous situations the AV created and proper-response violations per km."""
+    per = summary(report)
+    out = []
+    for pol in report.policies:
+        rows = [r for (_, _, p), r in report.rows.items() if p == pol and r.get("status") == "ok"]
+        mine = [x for x in per if x["policy"] == pol]
+        out.append({"policy": pol, "cases": len(rows), "km": sum(r["distance_m"] for r in rows) / 1000.0,
+                    "collisions": sum(x["collisions"] for x in mine),
+                    "collisions_preventable": sum(x["collisions_preventable"] for x in mine),
+                    "collisions_unpreventable": sum(x["collisions_unpreventable"] for x in mine),
+                    "at_fault": sum(x["at_fault"] for x in mine),
+                    "rss_created_per_km": _per_km(rows, "rss_created"),
+                    "rss_violations_per_km": _per_km(rows, "rss_violations")})
+    return out
+
+
 def alks_table(report: AlksReport) -> str:
     """The ALKS table (markdown): one line per scenario, one column group per policy."""
     rows = summary(report)
@@ -170,6 +199,13 @@ def alks_table(report: AlksReport) -> str:
             fail = f", {r['failed']} failed" if r["failed"] else ""
             cells.append(f"{r['collisions']} ({r['collisions_preventable']}/{r['collisions_unpreventable']}){fail}")
         lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "| policy | cases | km | collisions | in preventable cases | in unpreventable cases | at fault "
+              "| RSS: dangerous situations created / km | RSS: proper-response violations / km |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for t in totals(report):
+        lines.append(f"| {t['policy']} | {t['cases']} | {t['km']:.1f} | {t['collisions']} | "
+                     f"{t['collisions_preventable']} | {t['collisions_unpreventable']} | {t['at_fault']} | "
+                     f"{t['rss_created_per_km']:.2f} | {t['rss_violations_per_km']:.2f} |")
     for p, why in report.skipped.items():
         lines.append(f"\n{p}: not run ({why}).")
     return "\n".join(lines) + "\n"
@@ -182,7 +218,8 @@ def write_outputs(report: AlksReport, out_dir: str | Path) -> tuple[Path, Path]:
     paths = []
     for name, text in ((TABLE_FILE, alks_table(report)),
                        (SUMMARY_FILE, json.dumps({"wall_s": report.wall_s, "policies": report.policies,
-                                                  "skipped": report.skipped, "rows": summary(report)},
+                                                  "skipped": report.skipped, "rows": summary(report),
+                                                  "totals": totals(report)},
                                                  indent=1, sort_keys=True) + "\n")):
         path = out_dir / name
         tmp = path.with_name(path.name + ".tmp")
