@@ -173,3 +173,12 @@ def test_e2e_neural_policies_run_an_alks_case_when_their_checkpoint_exists(tmp_p
     assert runnable_policies([kind], av) == ([kind, "cc"], {})
     r = run_case(alks.to_case(_sc("4.6_1"), {}, 0, 0), kind)
     assert r.status == "ok" and r.policy == kind and r.steps > 0
+
+
+def test_e2e_sumo_driven_ego_keeps_the_alks_set_speed():
+    """'idm' (SUMO drives the AV): its desired speed is the case's V_d (the file's 60 km/h),
+    not the lane's speed limit (130 km/h on the imported roads)."""
+    c = alks.to_case(_sc("4.6_1"), {}, 0, 0)
+    r = run_case(c, "idm")
+    assert r.status == "ok" and r.mean_speed_mps <= c.ego.desired_speed_mps + 0.05
+    assert r.mean_speed_mps > 0.9 * c.ego.desired_speed_mps

@@ -481,6 +481,9 @@ class CaseEpisode(Episode):
         res.start_time_s, res.start_lane, res.start_speed_mps = 0.0, lane, st.speed_mps
         res.regime = "critical"
         self.place_av(conn, av)
+        if self.policy.sumo_driven:
+            # SUMO drives the AV ('idm'): its desired speed is the case's V_d, not the lane's limit
+            conn.vehicle.setMaxSpeed(AV_ID, case.ego.desired_speed_mps)
         return self.observe()
 
     def _treadmill(self, av: AVState) -> None:
