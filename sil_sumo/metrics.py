@@ -22,7 +22,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from sil_sumo.core.params import SafetyParams
+from sil_sumo.core.params import LongitudinalParams, SafetyParams
 
 #: Student-t 97.5 % quantiles for small numbers of seeds (df = n - 1); normal beyond the table.
 _T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
@@ -191,7 +191,36 @@ def cell_metrics(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
         out[f"min_{name}_median_s"] = float(np.median(np.where(inf, np.inf, [0.0 if x is None else float(x) for x in v])))
         out[f"share_{name}_below"] = float(np.sum(fin < limit)) / n * 100.0
     out.update(others_metrics(ok))
+    prog = [row_progress(r) for r in ok]
+    prog = [x for x in prog if math.isfinite(x)]
+    if prog:
+        out["progress"] = float(np.mean(prog))
     return out
+
+
+def free_distance_m(v0_mps: float, duration_s: float, desired_mps: float,
+                    lon: LongitudinalParams = LongitudinalParams()) -> float:
+    """Distance the AV covers alone on an empty road in ``duration_s`` from ``v0_mps``: its
+    catch-up phase saturates the controller, so the speed ramps at max_accel (or max_decel
+    above V_d) to V_d and stays there, m (the reference of ``progress``)."""
+    if duration_s <= 0:
+        return 0.0
+    a = lon.max_accel_mps2 if desired_mps >= v0_mps else -lon.max_decel_mps2
+    t_ramp = min((desired_mps - v0_mps) / a, duration_s)
+    d_ramp = v0_mps * t_ramp + 0.5 * a * t_ramp * t_ramp
+    return d_ramp + desired_mps * (duration_s - t_ramp)
+
+
+def row_progress(row: dict[str, Any]) -> float:
+    """Distance covered / ``free_distance_m`` of one strict-protocol row (V_d: the row's input
+    ``desired_speed_kmh``, else the paper's 110 km/h); NaN where it does not apply (the paper
+    protocol's per-lane V_d, no time)."""
+    if row.get("protocol", "strict") != "strict" or not row.get("time_s"):
+        return math.nan
+    kmh = (row.get("inputs") or {}).get("desired_speed_kmh")
+    vd = float(kmh) / 3.6 if kmh is not None else LongitudinalParams().desired_speed_mps
+    free = free_distance_m(float(row.get("start_speed_mps") or 0.0), float(row["time_s"]), vd)
+    return float(row["distance_m"]) / free if free > 0 else math.nan
 
 
 #: What the AV does to others (issue 21): (cell metric stem, row field). Per km = the cell's sum
@@ -236,7 +265,7 @@ AVERAGED_METRICS: tuple[str, ...] = (
     "N_LC", "LC_per_episode", "T_s", "V_kmh", "SR_d", "SR_c", "SR_c_AV", "collisions", "at_fault",
     "handovers", *(f"SR_c{av}_{g}" for g in REGIMES for av in ("", "_AV")),
     "min_TTC_median_s", "share_TTC_below", "min_THW_median_s", "share_THW_below",
-    *(f"{stem}_{per}" for stem, _ in OTHERS_FIELDS for per in ("per_km", "per_episode")))
+    *(f"{stem}_{per}" for stem, _ in OTHERS_FIELDS for per in ("per_km", "per_episode")), "progress")
 
 
 def aggregate(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -292,6 +321,7 @@ TABLE_METRICS: tuple[tuple[str, str, str], ...] = (
     ("induced_severe_per_km", "induced braking > 4.5 m/s^2 (/km)", "{:.3f}"),
     ("RSS_created_per_km", "RSS dangers created by the AV (/km)", "{:.3f}"),
     ("RSS_violations_per_km", "RSS proper-response violations (steps/km)", "{:.2f}"),
+    ("progress", "progress (distance / alone on an empty road)", "{:.3f}"),
 )
 #: Metrics the paper's table has (the others get no "(paper ...)" reference).
 PAPER_METRICS = frozenset({"N_LC", "T_s", "V_kmh", "SR_d", "SR_c"})

@@ -129,3 +129,16 @@ def test_desired_speed_is_a_row_input_only_when_it_differs() -> None:
     fast = EpisodeSpec("highd_25", "l2r", "replay", "sil", 0, 0, inputs=(("desired_speed_kmh", 130.0),))
     assert spec_scenario(sc, plain).longitudinal.desired_speed_mps == sc.longitudinal.desired_speed_mps
     assert spec_scenario(sc, fast).longitudinal.desired_speed_mps == pytest.approx(130 / 3.6)
+
+
+def test_progress_reference_distance_by_hand() -> None:
+    from sil_sumo.metrics import free_distance_m, row_progress
+
+    # 20 -> 30 m/s at 3 m/s^2: 3.33 s and 83.3 m, then 6.67 s at 30 m/s: 200 m.
+    assert free_distance_m(20.0, 10.0, 30.0) == pytest.approx(283.33, abs=0.01)
+    assert free_distance_m(30.0, 10.0, 30.0) == pytest.approx(300.0)
+    assert free_distance_m(36.0, 1.0, 30.0) == pytest.approx(36.0 * 0.75 - 4.0 * 0.75 ** 2 + 30.0 * 0.25)  # 8 m/s^2 down
+    row = {"protocol": "strict", "time_s": 10.0, "start_speed_mps": 20.0, "distance_m": 141.665,
+           "inputs": {"desired_speed_kmh": 108.0}}
+    assert row_progress(row) == pytest.approx(0.5, abs=1e-4)
+    assert math.isnan(row_progress({**row, "protocol": "paper"}))

@@ -31,6 +31,7 @@ ROWS: tuple[tuple[str, str, str, bool], ...] = (
     ("LC_per_episode", "lane changes / episode", "{:.2f}", False),
     ("T_s", "T (s)", "{:.2f}", True),
     ("V_kmh", "V (km/h)", "{:.2f}", True),
+    ("progress", "progress (distance / alone on an empty road)", "{:.3f}", False),
     ("SR_d", "SR_d (%)", "{:.1f}", True),
     ("SR_c", "SR_c (%)", "{:.1f}", True),
     ("collisions", "collisions per seed", "{:.1f}", False),

@@ -21,15 +21,15 @@ import numpy as np
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import AV_ID
-from sil_sumo.core.params import KMH, LongitudinalParams
+from sil_sumo.core.params import KMH
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.episode import ENTRY_TYPE_SPEED_FACTOR, Episode
 from sil_sumo.episode.manoeuvre import AVState
 from sil_sumo.episode.recorder import fcd_args
-from sil_sumo.metrics import EpisodeResult
+from sil_sumo.metrics import EpisodeResult, free_distance_m
 from sil_sumo.policies import make_policy
-from sil_sumo.sim.controllers import LongitudinalController, heading_deg
+from sil_sumo.sim.controllers import heading_deg
 from sil_sumo.sim.replay import vehicle_calls
 from sil_sumo.sim.road import Carriageway, read_carriageways
 from sil_sumo.sim.session import Session
@@ -409,19 +409,6 @@ def case_scenario(case: Case) -> Scenario:
     return replace(base, episode=ep, longitudinal=lon)
 
 
-def free_distance_m(v0_mps: float, duration_s: float, lon: LongitudinalParams, dt_s: float) -> float:
-    """Distance the AV would cover alone on an empty road in ``duration_s`` from ``v0_mps``: the
-    catch-up phase towards V_d through the same thrust controller, m (the progress reference)."""
-    ctl = LongitudinalController(lon)
-    ctl.reset(v0_mps)
-    v, d = v0_mps, 0.0
-    for _ in range(int(round(duration_s / dt_s))):
-        a = ctl.step((lon.desired_speed_mps - v) / lon.dt_s, v, dt_s)
-        v = max(v + a * dt_s, 0.0)
-        d += v * dt_s
-    return d
-
-
 class CaseEpisode(Episode):
     """``Episode`` on a case: its own start; observe / act / finish are the highway loop's."""
 
@@ -464,7 +451,8 @@ class CaseEpisode(Episode):
 
     def finish(self) -> EpisodeResult:
         res = super().finish()
-        free = free_distance_m(self.case.ego.start.speed_mps, res.time_s, self.lon_params, self.dt)
+        free = free_distance_m(self.case.ego.start.speed_mps, res.time_s, self.case.ego.desired_speed_mps,
+                               self.lon_params)
         res.extra["case"] = {"id": self.case.id, "family": self.case.family, "params": dict(self.case.params)}
         res.extra["free_distance_m"] = free
         res.extra["progress"] = res.distance_m / free if free > 0 else 1.0
