@@ -72,11 +72,17 @@ class ScriptedTraffic:
 
     mode = CASE_MODE
 
-    def __init__(self, case: Case, road: Carriageway, conn: Any, dt: float) -> None:
+    def __init__(self, case: Case, road: Carriageway, conn: Any, dt: float, av_length_m: float) -> None:
         self.case = case
         self.road = road
         self.conn = conn
         self.dt = dt
+        self.case_av_length = av_length_m
+        #: The ego's start (s, m; speed, m/s): triggers read it until the AV is observed.
+        self.ego_s0 = float(case.ego.start.s_m or 0.0)
+        self.ego_v0 = case.ego.start.speed_mps
+        #: Simulation time of case time 0: the first step the AV drives (``CaseEpisode.start``), s.
+        self.t0 = dt
         self.handovers = 0
         self.frame = 0
         self._subscribed = False
@@ -426,16 +432,12 @@ class CaseEpisode(Episode):
                                        track_length_m=sc.episode.track_length_m)
         self.conn = conn = CaseWorld.start(case, self.gui, fcd_args(spec, self.protocol))
         self._move_av, self._set_av_speed = vehicle_calls(conn, "moveToXY", "setSpeed")
-        self.traffic = traffic = ScriptedTraffic(case, self.road, conn, self.dt)
-        traffic.case_av_length = self.av_params.length_m
+        self.traffic = traffic = ScriptedTraffic(case, self.road, conn, self.dt, self.av_params.length_m)
         st = case.ego.start
-        s0 = float(st.s_m or 0.0)
-        traffic.ego_s0, traffic.ego_v0 = s0, st.speed_mps
-        traffic.t0 = 0.0
+        s0 = traffic.ego_s0
         traffic.begin(conn, s0)
         conn.simulationStep()
         self.k = 1
-        traffic.t0 = self.dt      # case time 0 = the first step the AV drives
         self.policy.reset(int(np.random.default_rng([int(case.seed), int(case.index), 5]).integers(0, 2**31 - 1)))
         lane = st.lane
         y = self.road.sign * (traffic.lane_lat(s0, lane) + st.offset_m)
