@@ -21,15 +21,15 @@ import numpy as np
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import AV_ID
-from sil_sumo.core.params import KMH, LongitudinalParams
+from sil_sumo.core.params import KMH
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.episode import ENTRY_TYPE_SPEED_FACTOR, Episode
 from sil_sumo.episode.manoeuvre import AVState
 from sil_sumo.episode.recorder import fcd_args
-from sil_sumo.metrics import EpisodeResult
+from sil_sumo.metrics import EpisodeResult, free_distance_m
 from sil_sumo.policies import make_policy
-from sil_sumo.sim.controllers import LongitudinalController, heading_deg
+from sil_sumo.sim.controllers import heading_deg
 from sil_sumo.sim.replay import vehicle_calls
 from sil_sumo.sim.road import Carriageway, read_carriageways
 from sil_sumo.sim.session import Session
@@ -72,11 +72,17 @@ class ScriptedTraffic:
 
     mode = CASE_MODE
 
-    def __init__(self, case: Case, road: Carriageway, conn: Any, dt: float) -> None:
+    def __init__(self, case: Case, road: Carriageway, conn: Any, dt: float, av_length_m: float) -> None:
         self.case = case
         self.road = road
         self.conn = conn
         self.dt = dt
+        self.case_av_length = av_length_m
+        #: The ego's start (s, m; speed, m/s): triggers read it until the AV is observed.
+        self.ego_s0 = float(case.ego.start.s_m or 0.0)
+        self.ego_v0 = case.ego.start.speed_mps
+        #: Simulation time of case time 0: the first step the AV drives (``CaseEpisode.start``), s.
+        self.t0 = dt
         self.handovers = 0
         self.frame = 0
         self._subscribed = False
@@ -433,19 +439,6 @@ def case_scenario(case: Case) -> Scenario:
     return replace(base, episode=ep, longitudinal=lon)
 
 
-def free_distance_m(v0_mps: float, duration_s: float, lon: LongitudinalParams, dt_s: float) -> float:
-    """Distance the AV would cover alone on an empty road in ``duration_s`` from ``v0_mps``: the
-    catch-up phase towards V_d through the same thrust controller, m (the progress reference)."""
-    ctl = LongitudinalController(lon)
-    ctl.reset(v0_mps)
-    v, d = v0_mps, 0.0
-    for _ in range(int(round(duration_s / dt_s))):
-        a = ctl.step((lon.desired_speed_mps - v) / lon.dt_s, v, dt_s)
-        v = max(v + a * dt_s, 0.0)
-        d += v * dt_s
-    return d
-
-
 class CaseEpisode(Episode):
     """``Episode`` on a case: its own start; observe / act / finish are the highway loop's."""
 
@@ -463,16 +456,12 @@ class CaseEpisode(Episode):
                                        track_length_m=sc.episode.track_length_m)
         self.conn = conn = CaseWorld.start(case, self.gui, fcd_args(spec, self.protocol))
         self._move_av, self._set_av_speed = vehicle_calls(conn, "moveToXY", "setSpeed")
-        self.traffic = traffic = ScriptedTraffic(case, self.road, conn, self.dt)
-        traffic.case_av_length = self.av_params.length_m
+        self.traffic = traffic = ScriptedTraffic(case, self.road, conn, self.dt, self.av_params.length_m)
         st = case.ego.start
-        s0 = float(st.s_m or 0.0)
-        traffic.ego_s0, traffic.ego_v0 = s0, st.speed_mps
-        traffic.t0 = 0.0
+        s0 = traffic.ego_s0
         traffic.begin(conn, s0)
         conn.simulationStep()
         self.k = 1
-        traffic.t0 = self.dt      # case time 0 = the first step the AV drives
         self.policy.reset(int(np.random.default_rng([int(case.seed), int(case.index), 5]).integers(0, 2**31 - 1)))
         lane = st.lane
         y = self.road.sign * (traffic.lane_lat(s0, lane) + st.offset_m)
@@ -491,7 +480,8 @@ class CaseEpisode(Episode):
 
     def finish(self) -> EpisodeResult:
         res = super().finish()
-        free = free_distance_m(self.case.ego.start.speed_mps, res.time_s, self.lon_params, self.dt)
+        free = free_distance_m(self.case.ego.start.speed_mps, res.time_s, self.case.ego.desired_speed_mps,
+                               self.lon_params)
         res.extra["case"] = {"id": self.case.id, "family": self.case.family, "params": dict(self.case.params)}
         res.extra["free_distance_m"] = free
         res.extra["progress"] = res.distance_m / free if free > 0 else 1.0
