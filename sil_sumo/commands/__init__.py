@@ -34,6 +34,8 @@ COMMANDS: dict[str, Command] = {
                       "re-render an experiment's table and figures from its stored rows"),
     "verify": Command("sil_sumo.commands.verify",
                       "rerun a sample of a result store's keys with the installed code and compare the rows"),
+    "suite": Command("sil_sumo.commands.suite",
+                     "run a scenario suite (critical: cut-in, cut-out, braking, merge...) with pass maps"),
     "stats": Command("sil_sumo.commands.stats",
                      "traffic statistics of a converted scenario (flow, speeds, lane changes, headways)"),
 }

@@ -22,9 +22,10 @@ PAPER_R2L_SIGNS: tuple[str, ...] = ("fixed", "as-coded")
 #: Neural imitation baselines; each needs a trained checkpoint (``python -m sil_sumo train``).
 NEURAL_POLICIES: tuple[str, ...] = ("dnnil", "bcmdn", "gail")
 
-#: Every policy name ``--policy`` accepts: references, SIL, the neural baselines, and the
-#: authors' loop's own hand-written logic ('authors', docs/protocols.md point 8).
-POLICY_NAMES: tuple[str, ...] = ("keep", "idm", "sil") + NEURAL_POLICIES + ("authors",)
+#: Every policy name ``--policy`` accepts: references, SIL, the neural baselines, the authors'
+#: loop's own hand-written logic ('authors', docs/protocols.md point 8) and ``cc``, the UN R157
+#: reference driver (the suite's judge of preventable collisions).
+POLICY_NAMES: tuple[str, ...] = ("keep", "idm", "sil") + NEURAL_POLICIES + ("authors", "cc")
 
 #: The policies of the paper's comparison (Table of results).
 PAPER_POLICIES: tuple[str, ...] = ("sil",) + NEURAL_POLICIES

@@ -62,7 +62,7 @@ from sil_sumo.episode.manoeuvre import (
     renumber,
 )
 from sil_sumo.episode.monitor import CollisionMonitor, measure
-from sil_sumo.episode.protocol import protocol_scenario, seen, subset
+from sil_sumo.episode.protocol import seen, spec_scenario, subset
 from sil_sumo.episode.recorder import Recorder, fcd_args
 from sil_sumo.episode.safety import SafetyFeed
 from sil_sumo.metrics import EpisodeResult
@@ -239,6 +239,20 @@ class Episode:
 
     def __init__(self, world: World, spec: EpisodeSpec, policy: Policy, gui: bool = False,
                  on_step: Callable[..., None] | None = None) -> None:
+        paper = PaperProtocolParams() if spec.protocol == "paper" else None
+        sc = spec_scenario(world.scenario, spec)
+        road = world.carriageways[spec.direction]
+        self.entry = Entry(road, world.traffic_data, spec.direction, sc, paper)
+        self.window = self.entry.window
+        self.init_av_side(world, spec, policy, sc, road, world.step_length_s, paper, self.window[0],
+                          gui, on_step)
+
+    def init_av_side(self, world: Any, spec: EpisodeSpec, policy: Policy, sc: Scenario, road: Carriageway,
+                     dt: float, paper: PaperProtocolParams | None, window_start_x_m: float,
+                     gui: bool = False, on_step: Callable[..., None] | None = None) -> None:
+        """The AV side of the loop (``observe``/``act``): controllers, monitor, recorder and caches
+        for ``policy`` on ``road`` with the parameters of ``sc``, one step ``dt`` s long. Shared
+        with the critical-scenario suite (``sil_sumo.suite``), whose traffic is scripted."""
         #: Optional ``on_step(episode, conn, traffic, av)`` called after each simulation step
         #: (for tools and tests that inspect the running simulation).
         self.on_step = on_step
@@ -247,25 +261,21 @@ class Episode:
         self.policy = policy
         self.protocol = spec.protocol
         #: The authors' loop, or None under the strict protocol.
-        self.paper: PaperProtocolParams | None = PaperProtocolParams() if self.protocol == "paper" else None
+        self.paper: PaperProtocolParams | None = paper
         #: Paper protocol: the lane-keeping lock-out (point 2), and whether R2L lateral commands
         #: take the authors' sign (point 7: they diverge).
-        self.lockout = (LaneKeepLockout(self.paper.lockout_window_steps, self.paper.lockout_max_non_lk_steps)
-                        if self.paper is not None else None)
-        self._flip_lateral = (self.paper is not None and spec.direction == "r2l"
-                              and spec.paper_r2l_sign == "as-coded")
-        sc = protocol_scenario(world.scenario, self.protocol)
-        self.dt = dt = world.step_length_s
+        self.lockout = (LaneKeepLockout(paper.lockout_window_steps, paper.lockout_max_non_lk_steps)
+                        if paper is not None else None)
+        self._flip_lateral = paper is not None and spec.direction == "r2l" and spec.paper_r2l_sign == "as-coded"
+        self.dt = dt
         self.sc = sc
         self.lon_params = replace(sc.longitudinal, dt_s=dt)
         self.lon = LongitudinalController(self.lon_params)
         self.lat = LateralController(sc.lateral)
-        self.road = world.carriageways[spec.direction]
+        self.road = road
         self.av_params = sc.av
-        self.entry = Entry(self.road, world.traffic_data, spec.direction, sc, self.paper)
-        self.window = self.entry.window
         self.monitor = CollisionMonitor(sc.av, sc.perception.safe_distance_m, self.lon_params, self.road.sign,
-                                        self.paper, self.window[0], dt)
+                                        self.paper, window_start_x_m, dt)
         self.recorder = Recorder(spec, self.protocol, dt)
         #: The per-step safety observers (surrogate measures, RSS), or None (``safety``).
         self.safety = SafetyFeed.for_spec(spec, dt, self.road.sign, sc.av.length_m, sc.av.width_m)
@@ -334,17 +344,23 @@ class Episode:
         res.start_time_s, res.start_lane, res.start_speed_mps = t0, lane, v0
         res.regime, res.start_space_mean_speed_mps, res.start_density_veh_km_lane = start_regime(
             self.world.traffic_data, self.road, self.k, self.window, self.world.dropped)
-        # Inserted at its place and speed; ``act`` moves it (moveToXY) before the next step.
+        self.place_av(conn, av)
+        return self.observe()
+
+    def place_av(self, conn: Any, av: AVState) -> None:
+        """Insert the AV at its state ``av`` and reset the controllers and counters (the start of
+        the AV side, shared with the suite); ``act`` moves it (moveToXY) before the next step."""
+        sc = self.sc
         add_av(conn, self.road, av, self.av_params, self.policy.sumo_driven)
-        self.lon.reset(v0)
+        self.lon.reset(av.speed)
         self.lat.reset()
         self.distance = 0.0
         self.t_start = conn.simulation.getTime()
         self.prev_accel = 0.0
         self.end = ""
+        paper = self.paper
         self._reach = (paper.neighbour_range_m if paper is not None
                        else max(sc.perception.radar_range_m, sc.perception.gap_range_m)) + NEARBY_MARGIN_M
-        return self.observe()
 
     @property
     def done(self) -> bool:
@@ -565,6 +581,6 @@ class Episode:
 def run_episode(spec: EpisodeSpec, gui: bool = False) -> EpisodeResult:
     """Run the episode ``spec`` in this process (its scenario must be converted already)."""
     world = World.get(spec.scenario, spec.data_dir)
-    scenario = protocol_scenario(world.scenario, spec.protocol)
+    scenario = spec_scenario(world.scenario, spec)
     policy = make_policy(spec.policy, scenario, **dict(spec.policy_options))
     return Episode(world, spec, policy, gui=gui).run()

@@ -15,8 +15,9 @@ import numpy as np
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import PROTOCOLS
-from sil_sumo.core.params import PaperProtocolParams
+from sil_sumo.core.params import KMH, PaperProtocolParams
 from sil_sumo.core.scenario import Scenario
+from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.sim.road import Segment
 from sil_sumo.sim.traffic import Nearby
 
@@ -63,6 +64,22 @@ def subset(nearby: Nearby, keep: np.ndarray) -> Nearby:
     return Nearby(tuple(nearby.ids[i] for i in idx.tolist()) if nearby.ids else (), nearby.x[idx], nearby.y[idx],
                   nearby.heading[idx], nearby.speed[idx], nearby.lateral_speed[idx], nearby.length[idx],
                   nearby.width[idx], nearby.replayed[idx])
+
+
+#: Key of the AV's desired speed in a row's inputs, km/h (set only when it differs from the
+#: scenario file's V_d, so stores made before it existed still resume).
+DESIRED_SPEED_INPUT = "desired_speed_kmh"
+
+
+def spec_scenario(scenario: Scenario, spec: EpisodeSpec) -> Scenario:
+    """The parameters an episode of ``spec`` runs with: ``protocol_scenario``, and V_d from the
+    spec's inputs when it sets one (``--desired-speed-kmh``; the paper protocol's per-lane V_d
+    still replaces it lane by lane)."""
+    sc = protocol_scenario(scenario, spec.protocol)
+    kmh = dict(spec.inputs).get(DESIRED_SPEED_INPUT)
+    if kmh is None:
+        return sc
+    return replace(sc, longitudinal=replace(sc.longitudinal, desired_speed_mps=float(kmh) * KMH))
 
 
 def start_window_note(scenario: Scenario, duration_s: float, protocol: str = "strict") -> str:
