@@ -38,6 +38,35 @@ def data_dir_from(arg: str | Path | None) -> Path | None:
     return path
 
 
+#: A file that marks a folder written by the converter (as converters.scenario_files.MARKER_FILE).
+SCENARIO_MARKER = ".sil_sumo_scenario"
+
+
+def check_results_dir(out: str | Path, data_dir: Path | None = None, option: str = "--out") -> None:
+    """Refuse a results folder inside the scenario cache, inside a converted scenario folder or
+    inside the data folder (a reconversion deletes what is in the cache; data is read-only), one
+    line naming it (exit 2)."""
+    out_r = Path(out).expanduser().resolve()
+    nets = paths.nets_root().expanduser().resolve()
+
+    def inside(parent: Path) -> bool:
+        return out_r == parent or parent in out_r.parents
+
+    if inside(nets):
+        raise SilSumoError(f"{out}: {option} lies inside the scenario cache {nets}, which a reconversion "
+                           f"replaces; choose a folder outside it")
+    for d in (out_r, *out_r.parents):
+        if (d / SCENARIO_MARKER).is_file() or ((d / "meta.json").is_file() and any(d.glob("*.net.xml"))):
+            raise SilSumoError(f"{out}: {option} lies inside the converted scenario folder {d}, which a "
+                               f"reconversion replaces; choose a folder outside it")
+    if data_dir is not None:
+        data_r = Path(data_dir).expanduser().resolve()
+        base = data_r if data_r.is_dir() else data_r.parent
+        if inside(base):
+            raise SilSumoError(f"{out}: {option} lies inside the data folder {base}; results are never "
+                               f"written among the input data: choose a folder outside it")
+
+
 def scenario_dir(scenario: Scenario, data_dir: Path | None) -> Path:
     return paths.nets_root() / (scenario.name if data_dir else f"{scenario.name}-synthetic")
 

@@ -304,5 +304,83 @@ def test_a_store_committed_as_gzip_only_opens_with_its_rows(tmp_path: Path) -> N
     data = (tmp_path / "episodes.jsonl").read_bytes()
     (tmp_path / "episodes.jsonl.gz").write_bytes(gzip.compress(data))
     (tmp_path / "episodes.jsonl").unlink()
-    again = ResultStore(tmp_path)
+    store.unlock()
+    again = ResultStore(tmp_path)          # opening reads the archive and writes nothing
+    assert len(again.rows) == 1 and not (tmp_path / "episodes.jsonl").exists()
+    again.lock()                           # the writer unpacks it, under the lock
     assert len(again.rows) == 1 and (tmp_path / "episodes.jsonl").read_bytes() == data
+
+
+# ------------------------------------------------------------------ the lock comes before any write
+
+def _holder(out: Path, partial: bytes) -> subprocess.Popen:
+    """A process holding the store's lock, in the middle of writing ``partial`` (no newline yet)."""
+    p = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import sys, time
+        sys.path.insert(0, {str(ROOT)!r})
+        from sil_sumo.experiments.batch import ResultStore
+        s = ResultStore({str(out)!r}); s.lock(command="the holder")
+        with open(s.path, "ab") as f:
+            f.write({partial!r}); f.flush()
+        print("locked", flush=True); time.sleep(120)
+        """)], stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "locked"
+    return p
+
+
+def test_a_refused_writer_never_cuts_the_holders_row(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    store.append(EpisodeResult("s", "l2r", "replay", "keep", 0, 0), {"protocol": "strict"})
+    store.unlock()
+    holder = _holder(tmp_path, b'{"scenario": "s", "dire')
+    try:
+        before = (tmp_path / "episodes.jsonl").read_bytes()
+        second = ResultStore(tmp_path)                 # opening changes nothing
+        with pytest.raises(SilSumoError, match="in use by pid"):
+            second.lock()
+        assert (tmp_path / "episodes.jsonl").read_bytes() == before
+        assert len(second.rows) == 1
+    finally:
+        holder.kill()
+        holder.wait()
+    third = ResultStore(tmp_path)
+    third.lock()                                       # now the partial line is dropped, under the lock
+    assert (tmp_path / "episodes.jsonl").read_bytes().endswith(b"}\n") and len(third.rows) == 1
+
+
+def test_report_reads_a_last_row_without_newline_and_never_modifies_the_store(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    rows_ = [EpisodeResult("highd_25", "l2r", "replay", "keep", 0, e, distance_m=10.0, time_s=1.0).row()
+             for e in range(2)]
+    p = tmp_path / "episodes.jsonl"
+    p.write_text(json.dumps(rows_[0]) + "\n" + json.dumps(rows_[1]))     # no final newline
+    before = p.read_bytes()
+    code, err = cli_here(capsys, "report", str(tmp_path), "--no-figures")
+    assert code == 0, err
+    assert p.read_bytes() == before and "2 rows" in err
+    holder = _holder(tmp_path, b"")
+    try:
+        code, err = cli_here(capsys, "report", str(tmp_path), "--no-figures")
+        assert code == 2 and "in use by pid" in one_line(err)
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+@pytest.mark.parametrize("line, field", [
+    (b'["a list"]', "not a row"),
+    (b'{"direction": "l2r", "mode": "replay", "policy": "keep", "seed": 0, "episode": 0, "status": "ok"}',
+     "field 'scenario': missing"),
+    (b'{"scenario": "s", "direction": "l2r", "mode": "replay", "policy": "keep", "seed": "0", "episode": 0,'
+     b' "status": "ok"}', "field 'seed': expected int"),
+    (b'{"scenario": "s", "direction": "l2r", "mode": "replay", "policy": "keep", "seed": 0, "episode": 0,'
+     b' "status": "done"}', "field 'status': unknown value"),
+    (b'{"scenario": "\xff"}', "not UTF-8"),
+])
+def test_a_hand_edited_store_is_one_line_naming_row_and_field(tmp_path: Path, line: bytes, field: str,
+                                                              capsys: pytest.CaptureFixture) -> None:
+    good = json.dumps(EpisodeResult("highd_25", "l2r", "replay", "keep", 0, 0).row()).encode()
+    (tmp_path / "episodes.jsonl").write_bytes(good + b"\n" + line + b"\n")
+    code, err = cli_here(capsys, "report", str(tmp_path), "--no-figures")
+    msg = one_line(err)
+    assert code == 2 and "episodes.jsonl: line 2" in msg and field in msg, msg

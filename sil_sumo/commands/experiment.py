@@ -8,6 +8,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from sil_sumo.cache import check_results_dir, data_dir_from
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.paths import results_root
@@ -66,6 +67,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
         raise SilSumoError("--seeds must be >= 1")
     if args.samples < 0:
         raise SilSumoError("--samples must be >= 0")
+    check_results_dir(args.out, data_dir_from(args.data_dir))
     per: list[tuple[str, int]] = []
     for item in args.policy_episodes:
         name, _, n = item.partition("=")

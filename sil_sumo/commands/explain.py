@@ -1,6 +1,6 @@
 """``explain``: the decision of a stored episode at a moment, with the scene around the AV.
 
-Reads what ``run --explain`` stored (``DIR/explanations/<direction>_<mode>_<policy>_s<seed>_e<k>.jsonl``,
+Reads what ``run --explain`` stored (``DIR/explanations/<scenario>__<direction>_<mode>_<policy>_s<seed>_e<k>.jsonl``,
 one JSON line per step) and prints the step nearest the asked time.
 """
 from __future__ import annotations
@@ -14,7 +14,8 @@ from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.predicates import SECTORS
 
-_NAME = re.compile(r"^(?P<direction>l2r|r2l)_(?P<mode>\w+?)_(?P<policy>\w+)_s(?P<seed>\d+)_e(?P<episode>\d+)\.jsonl$")
+_NAME = re.compile(r"^(?:(?P<scenario>[A-Za-z0-9_.-]+)__)?(?P<direction>l2r|r2l)_(?P<mode>[A-Za-z]+(?:-[A-Za-z]+)?)"
+                   r"_(?P<policy>\w+)_s(?P<seed>\d+)_e(?P<episode>\d+)\.jsonl$")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

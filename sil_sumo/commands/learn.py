@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
+import math
 import sys
 import tempfile
 from pathlib import Path
 
 from sil_sumo.cache import data_dir_from, ensure_converted
+from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.predicates import ALL_HEADS
 from sil_sumo.core.scenario import load_scenario
@@ -77,8 +78,10 @@ def _check(args: argparse.Namespace) -> None:
         v = getattr(args, name)
         if v is not None and v < 0:
             raise SilSumoError(f"--{name.replace('_', '-')} must be >= 0, got {v}")
-    if args.timeout is not None and args.timeout <= 0:
-        raise SilSumoError(f"--timeout must be > 0, got {args.timeout}")
+    if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise SilSumoError(f"--timeout must be a finite number > 0, got {args.timeout}")
+    if args.out:
+        safe_io.check_target(args.out)
     if args.out and not args.all:
         raise SilSumoError("--out is only used with --all")
 
@@ -152,14 +155,7 @@ def _run_all(args: argparse.Namespace) -> int:
     if args.out:
         out = Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmpname = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-                fh.write(text)
-            os.replace(tmpname, out)
-        except BaseException:
-            Path(tmpname).unlink(missing_ok=True)
-            raise
+        safe_io.write_text(out, text)
     if args.json:
         print(json.dumps(reports, indent=2))
     elif not args.out:

@@ -9,7 +9,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
+from sil_sumo.cache import check_results_dir, data_dir_from, ensure_converted, read_meta
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES, PROTOCOLS, TRAFFIC_MODES
@@ -133,6 +133,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if bad:
         raise SilSumoError(f"--seeds: {bad[0]} is out of range (each must be in "
                            f"[{SEED_RANGE[0]}, {SEED_RANGE[1]}])")
+    if args.out is not None:
+        check_results_dir(args.out, data_dir_from(args.data_dir))
     scenario, files = _prepare(args)
     meta = _read_meta(files)
     _check_scenario_use(args, scenario, files, meta)

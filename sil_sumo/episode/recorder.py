@@ -7,11 +7,16 @@ and are formatted only when a collision ends the episode (its trace in the row's
 """
 from __future__ import annotations
 
+import errno
+import hashlib
 import json
+import re
 from collections import deque
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
+from sil_sumo.core import safe_io
 from sil_sumo.core.decision import Decision
 from sil_sumo.core.perception import Perception
 from sil_sumo.core.predicates import SECTORS
@@ -26,20 +31,67 @@ TRACE_S = 3.0
 Item = tuple[float, Decision, Perception, int, int, float, float, float]
 
 
+#: A scenario key usable as it is in a file name (a shipped name, ``highd_NN``).
+_TOKEN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+
+
+def scenario_token(scenario: str) -> str:
+    """``scenario`` as one file-name word: itself when it is a name; a .toml path becomes its
+    stem plus 8 hex digits of the whole path's sha256 (two files with one stem stay apart)."""
+    if _TOKEN.fullmatch(scenario) and ".." not in scenario:
+        return scenario
+    stem = re.sub(r"[^A-Za-z0-9_.-]", "-", Path(scenario).stem).strip(".-")[:40] or "scenario"
+    return f"{stem}-{hashlib.sha256(scenario.encode()).hexdigest()[:8]}"
+
+
 def episode_stem(spec: EpisodeSpec, protocol: str) -> str:
-    """The file-name stem of one episode's records."""
-    return (f"{spec.direction}_{section_key(spec.mode, protocol)}_{spec.policy}"
-            f"_s{spec.seed}_e{spec.episode}")
+    """The file-name stem of one episode's records: the whole key, scenario included
+    (``SCEN__DIR_SECTION_POLICY_sS_eE``; SECTION is the mode, ``-paper`` for that protocol)."""
+    return (f"{scenario_token(spec.scenario)}__{spec.direction}_{section_key(spec.mode, protocol)}"
+            f"_{spec.policy}_s{spec.seed}_e{spec.episode}")
+
+
+def fcd_path(spec: EpisodeSpec, protocol: str) -> Path:
+    """Where this episode's FCD output ends up (``RECORD_DIR/fcd_<stem>.xml``)."""
+    return Path(spec.record_dir) / f"fcd_{episode_stem(spec, protocol)}.xml"
+
+
+def _fcd_part(spec: EpisodeSpec, protocol: str) -> Path:
+    final = fcd_path(spec, protocol)
+    return final.with_name("." + final.name + ".part")
 
 
 def fcd_args(spec: EpisodeSpec, protocol: str) -> list[str]:
-    """SUMO options writing this episode's FCD output into ``spec.record_dir`` (none unless asked)."""
+    """SUMO options writing this episode's FCD output (none unless asked): to a temporary file
+    beside its final name (never a link), which ``finish_fcd`` checks and renames."""
     if not (spec.fcd and spec.record_dir):
         return []
-    fcd = Path(spec.record_dir) / (f"fcd_{spec.direction}_{section_key(spec.mode, protocol)}_{spec.policy}"
-                                   f"_s{spec.seed}_e{spec.episode}.xml")
-    fcd.parent.mkdir(parents=True, exist_ok=True)
-    return ["--fcd-output", str(fcd)]
+    part = _fcd_part(spec, protocol)
+    part.parent.mkdir(parents=True, exist_ok=True)
+    safe_io.check_target(fcd_path(spec, protocol))
+    safe_io.check_target(part)
+    part.unlink(missing_ok=True)
+    return ["--fcd-output", str(part)]
+
+
+def finish_fcd(spec: EpisodeSpec, protocol: str) -> Path | None:
+    """Once SUMO closed it: check the episode's FCD file parses to its end, then rename it to its
+    final name. A file SUMO could not write completely (full disk, file size limit) is an
+    ``OSError`` (EIO, naming the file): the episode fails outside the policy, exit 1."""
+    if not (spec.fcd and spec.record_dir):
+        return None
+    part, final = _fcd_part(spec, protocol), fcd_path(spec, protocol)
+    if not part.exists():
+        return None
+    try:
+        for _ in ElementTree.iterparse(part):
+            pass
+    except ElementTree.ParseError as exc:
+        part.unlink(missing_ok=True)
+        raise OSError(errno.EIO, f"SUMO's FCD output is incomplete ({exc}); nothing was kept",
+                      str(final)) from None
+    safe_io.commit(part, final)
+    return final
 
 
 class Recorder:
@@ -69,12 +121,9 @@ class Recorder:
             return
         out = Path(self.spec.record_dir) / "explanations"
         out.mkdir(parents=True, exist_ok=True)
-        name = episode_stem(self.spec, self.protocol) + ".jsonl"
-        tmp = out / (name + ".tmp")
-        with open(tmp, "w", encoding="utf-8") as f:
+        with safe_io.atomic_open(out / (episode_stem(self.spec, self.protocol) + ".jsonl")) as f:
             for item in self.records:
                 f.write(json.dumps(format_item(item)) + "\n")
-        tmp.replace(out / name)
 
 
 def format_item(item: Item) -> dict[str, Any]:

@@ -21,6 +21,7 @@ import gzip
 import hashlib
 import json
 import os
+import re
 import signal
 import socket
 import sys
@@ -38,10 +39,14 @@ import pyarrow
 
 from converters.errors import DatasetError
 from converters.scenario_files import sha256_of
+from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.names import PROTOCOLS, TRAFFIC_MODES
 from sil_sumo.core.scenario import SCENARIOS_DIR, Scenario
+from sil_sumo.core.schema import DIRECTIONS
 from sil_sumo.core.spec import EpisodeSpec, spec_inputs
 from sil_sumo.episode.episode import run_episode
+from sil_sumo.episode.recorder import finish_fcd
 from sil_sumo.metrics import EpisodeResult, episode_key
 from sil_sumo.policies.sil import DEFAULT_RULES
 from sil_sumo.sim.session import close_outputs
@@ -62,6 +67,45 @@ FULL_HASH_MAX_BYTES = 64 << 20
 CAUSE_EPISODE = "episode"          #: the episode itself raised (policy, simulation)
 CAUSE_INPUT = "input/io"           #: cache, files, I/O, bad input: outside the policy
 CAUSE_WORKER_LOST = "worker_lost"  #: the worker process died (killed, out of memory)
+
+
+#: Fields every stored row has, with the values they may take (a tuple: that vocabulary; a
+#: type: any value of it). Report figure and record names are made from these words only.
+ROW_FIELDS: dict[str, tuple[str, ...] | type | tuple[type, ...]] = {
+    "scenario": str, "direction": DIRECTIONS, "mode": TRAFFIC_MODES, "policy": str,
+    "seed": int, "episode": int, "status": ("ok", "failed"),
+}
+#: Optional fields and their vocabulary or type.
+ROW_OPTIONAL: dict[str, tuple[str, ...] | type | tuple[type, ...]] = {
+    "protocol": PROTOCOLS, "extra": dict, "inputs": dict, "error": str, "collided": bool,
+}
+#: A policy name: letters, digits and '_' (it is part of file names).
+POLICY_TOKEN = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
+
+
+def check_row(row: Any, where: str) -> dict[str, Any]:
+    """``row`` if it is a stored row (an object with every key field, each of its type and in its
+    vocabulary); else ``SilSumoError`` naming ``where`` (file and line) and the field."""
+    if not isinstance(row, dict):
+        raise SilSumoError(f"{where}: not a row (a JSON object), got {type(row).__name__}")
+    for name, want in (*ROW_FIELDS.items(), *ROW_OPTIONAL.items()):
+        if name not in row:
+            if name in ROW_FIELDS:
+                raise SilSumoError(f"{where}, field {name!r}: missing")
+            continue
+        v = row[name]
+        if isinstance(want, tuple) and all(isinstance(w, str) for w in want):
+            if not isinstance(v, str) or v not in want:
+                raise SilSumoError(f"{where}, field {name!r}: unknown value {str(v)[:80]!r} "
+                                   f"(known: {', '.join(want)})")
+        elif not isinstance(v, want) or (want is int and isinstance(v, bool)):   # type: ignore[arg-type]
+            raise SilSumoError(f"{where}, field {name!r}: expected {getattr(want, '__name__', want)}, "
+                               f"got {type(v).__name__} {str(v)[:40]!r}")
+    if not POLICY_TOKEN.fullmatch(row["policy"]):
+        raise SilSumoError(f"{where}, field 'policy': not a policy name: {row['policy'][:80]!r}")
+    if not row["scenario"] or "\x00" in row["scenario"]:
+        raise SilSumoError(f"{where}, field 'scenario': not a scenario name: {row['scenario'][:80]!r}")
+    return row
 
 
 def row_inputs(row: dict[str, Any]) -> dict[str, Any]:
@@ -142,53 +186,92 @@ def plan(scenario: str, policy: str, directions: Sequence[str], mode: str, seeds
 
 
 class ResultStore:
-    """``DIR/episodes.jsonl``: append-only, one row per episode, safe against kills."""
+    """``DIR/episodes.jsonl``: append-only, one row per episode, safe against kills.
 
-    def __init__(self, out_dir: str | Path) -> None:
+    Opening reads the rows and changes nothing. Every change (unpacking ``episodes.jsonl.gz``,
+    repairing a partial last line left by a kill, appending) happens under the lock (``lock``).
+    ``readonly=True`` (``report``) takes a shared lock and never writes the store."""
+
+    def __init__(self, out_dir: str | Path, readonly: bool = False) -> None:
         self._lock_fd: int | None = None
         self._lock_key = ""
+        self.readonly = readonly
         self.dir = Path(out_dir)
         if self.dir.exists() and not self.dir.is_dir():
             raise SilSumoError(f"{self.dir}: is a file, not a results folder (choose another --out)")
-        self.dir.mkdir(parents=True, exist_ok=True)
         self.path = self.dir / EPISODES_FILE
-        self._unpack_archive()
-        self._repair()
+        safe_io.check_target(self.path)
+        if not readonly:
+            self.dir.mkdir(parents=True, exist_ok=True)
         self.rows: dict[tuple, dict[str, Any]] = {}
+        self._load()
+
+    @property
+    def archive(self) -> Path:
+        return self.path.with_name(EPISODES_FILE + ".gz")
+
+    def _load(self) -> None:
+        self.rows = {}
         for row in self._read():
             self.rows[episode_key(row)] = row
 
     def _unpack_archive(self) -> None:
         """A store committed as ``episodes.jsonl.gz`` only (e.g. ``results/paper``): unpack it
-        (temporary name, then rename) so that reports, resumes and appends use the plain file."""
-        archive = self.path.with_name(EPISODES_FILE + ".gz")
-        if self.path.exists() or not archive.is_file():
+        (temporary name, then rename) so that resumes and appends use the plain file."""
+        if self.path.exists() or not self.archive.is_file():
             return
-
-        tmp = self.path.with_name(EPISODES_FILE + ".unpack.tmp")
-        tmp.write_bytes(gzip.decompress(archive.read_bytes()))
-        os.replace(tmp, self.path)
+        safe_io.write_bytes(self.path, gzip.decompress(self.archive.read_bytes()))
 
     def _repair(self) -> None:
-        """Drop a partial last line left by a kill mid-write (finished rows end with '\\n')."""
+        """Under the lock: end a complete last row that lacks its newline with one; drop a
+        partial last line left by a kill mid-write (it does not parse)."""
         if not self.path.exists():
             return
         data = self.path.read_bytes()
-        if data and not data.endswith(b"\n"):
-            cut = data.rfind(b"\n") + 1
-            with open(self.path, "r+b") as f:
-                f.truncate(cut)
+        if not data or data.endswith(b"\n"):
+            return
+        cut = data.rfind(b"\n") + 1
+        try:
+            json.loads(data[cut:])
+            complete = True
+        except ValueError:
+            complete = False
+        fd = safe_io.open_fd(self.path, os.O_RDWR)
+        try:
+            if complete:
+                os.lseek(fd, 0, os.SEEK_END)
+                os.write(fd, b"\n")
+            else:
+                os.ftruncate(fd, cut)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def _text(self) -> tuple[Path, bytes]:
+        if self.path.exists():
+            return self.path, self.path.read_bytes()
+        if self.archive.is_file():
+            return self.archive, gzip.decompress(self.archive.read_bytes())
+        return self.path, b""
 
     def _read(self) -> Iterator[dict[str, Any]]:
-        if not self.path.exists():
-            return
-        with open(self.path, encoding="utf-8") as f:
-            for lineno, line in enumerate(f, 1):
-                if line.strip():
-                    try:
-                        yield json.loads(line)
-                    except json.JSONDecodeError as exc:
-                        raise SilSumoError(f"{self.path}: line {lineno}: not a JSON row ({exc})") from None
+        """The stored rows; a last line without its newline is a row when it parses (a complete
+        row), else the partial write of a killed writer (skipped; repaired under the lock)."""
+        path, data = self._text()
+        lines = data.split(b"\n")
+        for lineno, raw in enumerate(lines, 1):
+            if not raw.strip():
+                continue
+            last = lineno == len(lines)
+            try:
+                row = json.loads(raw.decode("utf-8"))
+            except UnicodeDecodeError as exc:
+                raise SilSumoError(f"{path}: line {lineno}: not UTF-8 text (byte {exc.start})") from None
+            except ValueError as exc:
+                if last:
+                    continue
+                raise SilSumoError(f"{path}: line {lineno}: not a JSON row ({exc})") from None
+            yield check_row(row, f"{path}: line {lineno}")
 
     #: Locks this process holds: resolved lock path -> [fd, number of stores using it]. Stores
     #: of one process share the lock (one process is one writer).
@@ -200,15 +283,29 @@ class ResultStore:
         kernel drops the lock when its holder dies, so a killed run never blocks the next."""
         if self._lock_fd is not None:
             return
+        if self.readonly:
+            raise SilSumoError(f"{self.dir}: opened read-only")
+        self._flock(fcntl.LOCK_EX, command)
+        self._unpack_archive()
+        self._repair()
+        self._load()    # rows another writer appended before this one held the lock
+
+    def lock_shared(self) -> None:
+        """A reader's shared lock (``report``): refused while a writer holds the store."""
+        if self._lock_fd is None:
+            self._flock(fcntl.LOCK_SH, None)
+            self._load()
+
+    def _flock(self, kind: int, command: str | None) -> None:
         path = self.dir / LOCK_FILE
         key = str(path.resolve())
         if key in ResultStore._held:
             ResultStore._held[key][1] += 1
             self._lock_fd, self._lock_key = ResultStore._held[key][0], key
             return
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        fd = safe_io.open_fd(path, os.O_RDWR | os.O_CREAT)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, kind | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip()
             os.close(fd)
@@ -220,6 +317,9 @@ class ResultStore:
                 who = "another process"
             raise SilSumoError(f"{self.dir}: results folder in use by {who}; wait for it to finish "
                                f"or use another --out") from None
+        if kind == fcntl.LOCK_SH:
+            self._lock_fd, self._lock_key = fd, ""
+            return
         info = {"pid": os.getpid(), "host": socket.gethostname(),
                 "since": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                 "command": command or " ".join([os.path.basename(sys.argv[0]), *sys.argv[1:]])}
@@ -233,7 +333,9 @@ class ResultStore:
         if self._lock_fd is None:
             return
         entry = ResultStore._held.get(self._lock_key)
-        if entry is not None:
+        if not self._lock_key:
+            os.close(self._lock_fd)
+        elif entry is not None:
             entry[1] -= 1
             if entry[1] <= 0:
                 del ResultStore._held[self._lock_key]
@@ -273,13 +375,10 @@ class ResultStore:
             return 0
         for k in drop:
             del self.rows[k]
-        tmp = self.path.with_suffix(".jsonl.tmp")
-        with open(tmp, "w", encoding="utf-8") as f:
+        self.lock()
+        with safe_io.atomic_open(self.path) as f:
             for row in self.rows.values():
                 f.write(json.dumps(row, sort_keys=True, allow_nan=False, default=float) + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, self.path)
         return len(drop)
 
     def done(self, spec: EpisodeSpec) -> bool:
@@ -290,12 +389,13 @@ class ResultStore:
         row = result.row()
         if inputs is not None:
             row["inputs"] = dict(inputs)
+        self.lock()
         key = episode_key(row)
         if key in self.rows:
             return  # never duplicate an episode
         line = json.dumps(row, sort_keys=True, allow_nan=False, default=float) + "\n"
-        with open(self.path, "a", encoding="utf-8") as f:
-            f.write(line)
+        with safe_io.open_append(self.path) as f:
+            f.write(line.encode("utf-8"))
             f.flush()
             os.fsync(f.fileno())
         self.rows[key] = row
@@ -306,11 +406,10 @@ class ResultStore:
     def write_parquet(self) -> Path:
         """Snapshot of every row as ``episodes.parquet`` (written atomically)."""
         out = self.dir / "episodes.parquet"
-        tmp = out.with_suffix(".parquet.tmp")
         df = pd.DataFrame([{k: v for k, v in r.items() if k not in ("extra", "inputs")}
                            for r in self.rows.values()])
-        df.to_parquet(tmp, index=False)
-        os.replace(tmp, out)
+        with safe_io.atomic_path(out, ".parquet.tmp") as tmp:
+            df.to_parquet(tmp, index=False)
         return out
 
 
@@ -342,17 +441,23 @@ def failed_result(spec: EpisodeSpec, error: str, cause: str, tb: str = "") -> Ep
 
 def run_spec(spec: EpisodeSpec, runner: Callable[[EpisodeSpec], EpisodeResult] | None = None) -> EpisodeResult:
     """Run one episode in this process (with ``runner``, default ``RUNNER``); any exception
-    becomes a 'failed' row with its message and cause."""
+    becomes a 'failed' row with its message and cause. With FCD output, SUMO completes the file
+    only when it closes: it is closed, checked to parse and renamed (``finish_fcd``); an
+    incomplete file fails the episode as an I/O error."""
     try:
-        return (runner or RUNNER)(spec)
+        res = (runner or RUNNER)(spec)
+        if spec.fcd:
+            close_outputs()
+            finish_fcd(spec, spec.protocol)
+        return res
     except KeyboardInterrupt:
         raise
     except BaseException as exc:  # noqa: BLE001 - one episode's failure must not stop the batch
         return failed_result(spec, f"{type(exc).__name__}: {exc}", failure_cause(exc),
                              traceback.format_exc(limit=6))
     finally:
-        if getattr(spec, "fcd", False):
-            close_outputs()   # SUMO completes the episode's FCD file only when it closes
+        if spec.fcd:
+            close_outputs()
 
 
 def _die_with_parent(parent_pid: int) -> None:

@@ -9,7 +9,6 @@ into small ``OUT/steps/*.parquet`` files that the report's profile, space-time a
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -19,6 +18,7 @@ from typing import Any, Callable, Mapping, Sequence
 import pandas as pd
 
 from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
+from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES, PAPER_POLICIES, PROTOCOLS, TRAFFIC_MODES
 from sil_sumo.core.scenario import load_scenario
@@ -173,9 +173,7 @@ class Manifest:
 
     def write(self, out: Path) -> Path:
         path = out / MANIFEST_FILE
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(asdict(self), indent=2, sort_keys=True))
-        os.replace(tmp, path)
+        safe_io.write_text(path, json.dumps(asdict(self), indent=2, sort_keys=True))
         return path
 
     @classmethod
@@ -184,10 +182,21 @@ class Manifest:
         if not path.is_file():
             return None
         try:
-            d = json.loads(path.read_text())
+            d = json.loads(path.read_bytes().decode("utf-8"))
+        except UnicodeDecodeError as exc:
+            raise SilSumoError(f"{path}: not UTF-8 text (byte {exc.start})") from None
         except json.JSONDecodeError as exc:
             raise SilSumoError(f"{path}: line {exc.lineno}: not JSON ({exc.msg})") from None
-        return cls(**{k: d[k] for k in ("config", "command", "sources", "unavailable", "runs", "renders") if k in d})
+        if not isinstance(d, dict):
+            raise SilSumoError(f"{path}: not a manifest (a JSON object), got {type(d).__name__}")
+        kinds = {"config": dict, "command": str, "sources": dict, "unavailable": dict, "runs": list,
+                 "renders": list}
+        for k, t in kinds.items():
+            if k in d and not isinstance(d[k], t):
+                raise SilSumoError(f"{path}: field {k!r}: expected {t.__name__}, got {type(d[k]).__name__}")
+        if "config" not in d:
+            raise SilSumoError(f"{path}: field 'config': missing")
+        return cls(**{k: d[k] for k in kinds if k in d})
 
 
 def condense_records(out: Path) -> list[Path]:
@@ -200,7 +209,7 @@ def condense_records(out: Path) -> list[Path]:
     dest = Path(out) / STEPS_DIR
     for src in sorted(root.glob("*/explanations/*.jsonl")):
         scen = src.parent.parent.name
-        target = dest / f"{scen}__{src.stem}.parquet"
+        target = dest / f"{scen}__{src.stem.rpartition('__')[2]}.parquet"   # SCEN: the records folder's label
         rows = []
         with open(src, encoding="utf-8") as f:
             for line in f:
@@ -218,9 +227,8 @@ def condense_records(out: Path) -> list[Path]:
                     "winner_rule": d.get("winner_rule") or "", "phase_rule": d.get("phase_rule") or "",
                 })
         dest.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_suffix(".parquet.tmp")
-        pd.DataFrame(rows).to_parquet(tmp, index=False)
-        os.replace(tmp, target)
+        with safe_io.atomic_path(target, ".parquet.tmp") as tmp:
+            pd.DataFrame(rows).to_parquet(tmp, index=False)
         src.unlink()
         made.append(target)
     for d in sorted(root.glob("*/explanations")) + sorted(root.glob("*")):

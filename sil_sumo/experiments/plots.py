@@ -7,7 +7,7 @@ episodes; a space-time diagram of the AV among the recorded traffic; where colli
 from __future__ import annotations
 
 import math
-import os
+import re
 from collections import Counter
 from pathlib import Path
 from typing import Any, Sequence
@@ -20,6 +20,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from converters.scenario_files import read_tracks
+from sil_sumo.core import safe_io
+from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.experiments.paper import STEPS_DIR, Manifest  # noqa: E402
@@ -48,12 +50,31 @@ def _colour(policy: str) -> str:
     return POLICY_COLOURS.get(policy, "tab:olive")
 
 
+#: One word of a figure's file name: letters, digits, '_', '-' and '.' (never '..', never a path).
+NAME_TOKEN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,127}")
+
+
+def figure_path(figdir: Path, kind: str, *words: str) -> Path:
+    """``figdir/KIND_WORD_..png``; each word must be a file-name token (a mode, a scenario name...)
+    and the result must lie in ``figdir``, else ``SilSumoError`` (no path is built from data)."""
+    for w in words:
+        if not NAME_TOKEN.fullmatch(str(w)) or ".." in str(w):
+            raise SilSumoError(f"{figdir}: figure name {kind}_{w!s:.60}: {w!s:.60} is not a name "
+                               f"(letters, digits, '_', '-', '.')")
+    path = figdir / ("_".join((kind, *map(str, words))) + ".png")
+    if path.parent != figdir:
+        raise SilSumoError(f"{path}: figure name outside {figdir}")  # pragma: no cover - tokens forbid it
+    return path
+
+
 def _save(fig: Any, path: Path, dpi: int = 110) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with safe_io.atomic_path(path, ".tmp.png") as tmp:
+            with open(tmp, "wb") as f:
+                fig.savefig(f, dpi=dpi, bbox_inches="tight", format="png")
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -310,8 +331,8 @@ def make_figures(out: Path, rows: Sequence[dict[str, Any]], manifest: Manifest |
     steps = load_steps(out)
     for mode, cells in tables.items():
         if cells:
-            figs.append((f"Metrics with 95 % CI vs the paper — {mode}", metric_bars(cells, mode, figdir / f"bars_{mode}.png")))
-        p = profiles(steps, mode, figdir / f"profiles_{mode}.png")
+            figs.append((f"Metrics with 95 % CI vs the paper — {mode}", metric_bars(cells, mode, figure_path(figdir, "bars", mode))))
+        p = profiles(steps, mode, figure_path(figdir, "profiles", mode))
         if p:
             figs.append((f"Speed and lane profiles of sample episodes — {mode}", p))
         else:
@@ -336,14 +357,14 @@ def make_figures(out: Path, rows: Sequence[dict[str, Any]], manifest: Manifest |
             title = (f"Space-time: AV ({info['policy']}) among the recorded traffic, {info['scenario']} "
                      f"{info['direction'].upper()}, {mode}, seed {info['seed']} episode {info['episode']}")
             p = space_time(steps[name], tracks, info["direction"], title,
-                           figdir / f"spacetime_{info['scenario']}_{info['direction']}_{mode}.png")
+                           figure_path(figdir, "spacetime", info["scenario"], info["direction"], mode))
             figs.append((f"Space-time diagram, {info['scenario']} {info['direction'].upper()} ({info['policy']}) — {mode}", p))
-        p = collision_places(rows, mode, figdir / f"collisions_{mode}.png")
+        p = collision_places(rows, mode, figure_path(figdir, "collisions", mode))
         if p:
             figs.append((f"Where collisions happened — {mode}", p))
         else:
             notes.append(f"no collisions in {mode} traffic: no collision figure")
-        p = rule_firing(steps, mode, figdir / f"rules_{mode}.png")
+        p = rule_firing(steps, mode, figure_path(figdir, "rules", mode))
         if p:
             figs.append((f"Rule firing and removed actions (SIL sample episodes) — {mode}", p))
         else:

@@ -13,11 +13,11 @@ import csv
 import io
 import json
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
+from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.experiments.batch import EPISODES_FILE, ResultStore
 from sil_sumo.core.names import PAPER_POLICIES
@@ -74,12 +74,23 @@ class Column:
         return ("ngsim" if self.dataset == "ngsim" else self.direction, self.policy)
 
 
-def load_rows(out: str | Path) -> list[dict[str, Any]]:
-    """Every stored episode row of ``out`` (a clear error when there is none)."""
+def open_store(out: str | Path, readonly: bool = True) -> ResultStore:
+    """The store of ``out`` under a shared lock (``readonly``: never modified) or the writer's
+    lock; a clear error when there is none."""
     out = Path(out)
     if not (out / EPISODES_FILE).is_file() and not (out / (EPISODES_FILE + ".gz")).is_file():
         raise SilSumoError(f"{out / EPISODES_FILE}: no such file (run 'experiment paper --out {out}' first)")
-    return ResultStore(out).all_rows()
+    store = ResultStore(out, readonly=readonly)
+    if readonly:
+        store.lock_shared()
+    else:
+        store.lock()
+    return store
+
+
+def load_rows(out: str | Path) -> list[dict[str, Any]]:
+    """Every stored episode row of ``out``, read under a shared lock (the store is not modified)."""
+    return open_store(out).all_rows()
 
 
 def _dataset_of(scenario: str, manifest: Manifest | None) -> str:
@@ -232,15 +243,14 @@ def render_table_csv(rows: Sequence[dict[str, Any]], manifest: Manifest | None =
 
 
 def _write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    safe_io.write_text(path, text)
 
 
 def render_report(out: str | Path, figures: bool = True) -> dict[str, Any]:
     """Write ``table.md``, ``table.csv``, the figures and ``report.md`` into ``out`` from its rows."""
     out = Path(out)
-    rows = load_rows(out)
+    store = open_store(out)
+    rows = store.all_rows()
     if not rows:
         raise SilSumoError(f"{out / EPISODES_FILE}: no episode rows yet")
     manifest = Manifest.read(out)
@@ -262,7 +272,8 @@ def compact_store(out: str | Path, keep_steps: int = 1) -> int:
     """Shorten each stored collision trace to its last ``keep_steps`` decisions (rewritten
     atomically, same rows and order); returns how many rows were shortened."""
     path = Path(out) / EPISODES_FILE
-    rows = load_rows(out)
+    store = open_store(out, readonly=False)
+    rows = store.all_rows()
     n = 0
     for r in rows:
         trace = (r.get("extra") or {}).get("collision", {}).get("trace")
@@ -305,9 +316,12 @@ def _report_md(out: Path, rows: Sequence[dict[str, Any]], manifest: Manifest | N
     if ok:
         per: dict[str, list[float]] = {}
         for r in ok:
-            per.setdefault(r["policy"], []).append(r["wall_s"])
+            wall = r.get("wall_s")
+            per.setdefault(r["policy"], []).append(float(wall) if isinstance(wall, (int, float)) else 0.0)
         lines.append("Per-episode simulation wall time in its worker (mean; episodes/h per process): "
-                     + "; ".join(f"{p} {sum(v) / len(v):.2f} s ({3600 * len(v) / sum(v):.0f}/h)" for p, v in per.items())
+                     + "; ".join(f"{p} {sum(v) / len(v):.2f} s ("
+                                 + (f"{3600 * len(v) / sum(v):.0f}/h" if sum(v) > 0 else "n/a") + ")"
+                                 for p, v in per.items())
                      + ".")
         lines.append("")
     lines += [table_md.replace("# Results: the paper's Table (tabresults) in SUMO", "## Table").strip(), ""]
