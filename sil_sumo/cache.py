@@ -10,6 +10,7 @@ into ``<nets>/<name>/`` (real) or ``<nets>/<name>-synthetic/``, where ``<nets>``
 """
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
 import os
@@ -17,7 +18,7 @@ import sys
 from pathlib import Path
 
 from converters import synth_highd_params, synth_ngsim_params
-from sil_sumo.core import paths
+from sil_sumo.core import paths, safe_io
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import Scenario
@@ -127,10 +128,73 @@ def _stale_synthetic(files: ScenarioFiles, key: dict) -> str:
     return ", ".join(diff)
 
 
+#: Scenario folders this process has pinned: lock path -> open descriptor (holding ``LOCK_SH``).
+_PINS: dict[str, int] = {}
+
+
+def lock_path(folder: str | Path) -> Path:
+    """The lock file of a scenario folder: ``.<name>.lock`` beside it."""
+    folder = Path(folder)
+    return folder.parent / f".{folder.name}.lock"
+
+
+def _lock_fd(folder: Path) -> int:
+    key = str(lock_path(folder).resolve())
+    if key not in _PINS:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        _PINS[key] = safe_io.open_fd(lock_path(folder), os.O_RDWR | os.O_CREAT)
+    return _PINS[key]
+
+
+def _flock_waiting(fd: int, kind: int, folder: Path, quiet: bool, why: str) -> None:
+    """``flock(fd, kind)``, saying once on stderr when it has to wait (and for what)."""
+    try:
+        fcntl.flock(fd, kind | fcntl.LOCK_NB)
+    except BlockingIOError:
+        _say(quiet, f"{folder}: waiting for {why}")
+        fcntl.flock(fd, kind)
+
+
+def lock_for_conversion(folder: str | Path) -> int:
+    """An exclusive lock on a scenario folder for ``convert --out``: refused (one line, exit 2)
+    while a command uses it or converts it. Released when the process ends (or ``os.close``)."""
+    folder = Path(folder)
+    fd = _lock_fd(folder)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise SilSumoError(f"{folder}: in use by a running command (run, experiment, train...) or "
+                           f"being converted by one; wait for it to finish, or convert elsewhere") from None
+    return fd
+
+
 def ensure_converted(scenario: Scenario, data_dir: Path | None, quiet: bool = False) -> ScenarioFiles:
     """The scenario's converted SUMO files, converting (and synthesising) them if missing or, for
-    synthetic data, if they were made from another generator version, seed, duration or congestion."""
+    synthetic data, if they were made from another generator version, seed, duration or congestion.
+
+    The folder is pinned for the rest of this process: a shared ``flock`` on its lock file
+    (``lock_path``), which ``convert`` and every other conversion respect, so the scenario a run
+    uses cannot change under it. A conversion happens under the exclusive lock, once: a second
+    process that needs it waits, then finds it done."""
     out = scenario_dir(scenario, data_dir)
+    fd = _lock_fd(out)
+    _flock_waiting(fd, fcntl.LOCK_SH, out, quiet, "another command converting it")
+    files = _converted_or_none(scenario, data_dir, out, quiet)
+    if files is not None:
+        return files
+    fcntl.flock(fd, fcntl.LOCK_UN)   # never upgrade a shared lock in place (two upgraders deadlock)
+    _flock_waiting(fd, fcntl.LOCK_EX, out, quiet, "the commands using it (or converting it) to finish")
+    try:
+        files = _converted_or_none(scenario, data_dir, out, True)   # another process may have done it
+        if files is None:
+            files = _convert(scenario, data_dir, out, quiet)
+    finally:
+        fcntl.flock(fd, fcntl.LOCK_SH)
+    return files
+
+
+def _converted_or_none(scenario: Scenario, data_dir: Path | None, out: Path, quiet: bool) -> ScenarioFiles | None:
+    """The converted files of ``scenario`` when they exist and fit (None: convert)."""
     files = ScenarioFiles(out)
     key = synthetic_source_key(scenario) if data_dir is None else None
     if files.exists():
@@ -146,6 +210,12 @@ def ensure_converted(scenario: Scenario, data_dir: Path | None, quiet: bool = Fa
         if not why:
             return files
         _say(quiet, f"{out} was converted from another synthetic recording ({why}): reconverting")
+    return None
+
+
+def _convert(scenario: Scenario, data_dir: Path | None, out: Path, quiet: bool) -> ScenarioFiles:
+    """Convert (and synthesise) ``scenario`` into ``out`` (the caller holds the exclusive lock)."""
+    key = synthetic_source_key(scenario) if data_dir is None else None
     paths.nets_root().mkdir(parents=True, exist_ok=True)
     if scenario.info.dataset == "highd":
         from converters import highd  # lazy: pandas, libsumo (0.5 s)

@@ -59,3 +59,52 @@ def test_dnf_expansion_is_bounded() -> None:
     assert time.perf_counter() - t0 < 5.0
     body12 = ", ".join(f"(p{i} ; q{i})" for i in range(12))        # 4096: still fine
     assert len(parse_rules(f"h :- {body12}.\n", known=None)["h"].clauses) == 4096
+
+
+# ------------------------------------------------------------------ the loader bounds its work
+
+def _with_paper_heads(extra: str) -> str:
+    return PAPER_RULES.read_text() + "\n" + extra
+
+
+def test_an_exponential_helper_dag_is_refused_quickly(tmp_path: Path) -> None:
+    lines = ["g0(S) :- front_isBusy(S)."]
+    lines += [f"g{i}(S) :- g{i - 1}(S), g{i - 1}(S)." for i in range(1, 22)]    # 2^21 copies of g0
+    lines.append("lkGap_isRisky(S) :- g21(S).")
+    f = tmp_path / "dag.pl"
+    f.write_text(_with_paper_heads("\n".join(lines)) + "\n")
+    t0 = time.perf_counter()
+    rb = RuleBase.load(f)
+    assert time.perf_counter() - t0 < 5.0
+    assert rb.rules["lkGap_isRisky"].dnf == ((Literal("front_isBusy"),),)
+
+
+@pytest.mark.parametrize("depth", [300, 5000])
+def test_a_deep_helper_chain_is_one_line_naming_file_and_line(tmp_path: Path, depth: int) -> None:
+    lines = ["c0(S) :- front_isBusy(S)."] + [f"c{i}(S) :- c{i - 1}(S)." for i in range(1, depth)]
+    lines.append(f"lkGap_isRisky(S) :- c{depth - 1}(S).")
+    f = tmp_path / "deep.pl"
+    f.write_text(_with_paper_heads("\n".join(lines)) + "\n")
+    t0 = time.perf_counter()
+    with pytest.raises(RuleFileError, match=rf"deep\.pl:\d+:\d+: helper rules nest deeper than"):
+        RuleBase.load(f)
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_a_modest_helper_chain_loads_fast_and_once_per_process(tmp_path: Path) -> None:
+    lines = ["c0(S) :- front_isBusy(S)."] + [f"c{i}(S) :- c{i - 1}(S)." for i in range(1, 40)]
+    lines.append("lkGap_isRisky(S) :- c39(S).")
+    f = tmp_path / "chain.pl"
+    f.write_text(_with_paper_heads("\n".join(lines)) + "\n")
+    t0 = time.perf_counter()
+    a = RuleBase.load(f)
+    assert time.perf_counter() - t0 < 2.0
+    assert RuleBase.load(f) is a                      # same content: parsed once in this process
+
+
+def test_a_non_utf8_rule_file_is_one_line(tmp_path: Path) -> None:
+    f = tmp_path / "latin1.pl"
+    f.write_bytes(PAPER_RULES.read_bytes() + b"% caf\xe9\n")
+    n = PAPER_RULES.read_bytes().count(b"\n") + 1
+    with pytest.raises(RuleFileError, match=rf"latin1\.pl:{n}: not UTF-8 text"):
+        RuleBase.load(f)

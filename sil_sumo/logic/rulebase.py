@@ -6,6 +6,8 @@ without arguments, ``;`` and nested negation), so both compile to the same evalu
 """
 from __future__ import annotations
 
+import time
+
 from itertools import product
 from pathlib import Path
 from typing import Iterable
@@ -29,20 +31,57 @@ class RuleError(SilSumoError):
     """A rule is not a monadic rule over the perception predicates (``file:line:col: ...``)."""
 
 
+#: Helper rules may nest this deep (``h :- helper1(S).  helper1(S) :- helper2(S). ...``).
+MAX_HELPER_DEPTH = 64
+#: Steps the expansion of one rule file may take (inlining helpers and the DNF, summed): a
+#: helper used twice in each of 23 nested helpers is 2^23 copies; refused, never waited for.
+MAX_EXPANSION_STEPS = 2_000_000
+#: Wall time the expansion of one rule file may take, s.
+MAX_EXPANSION_S = 20.0
+
+
+class _Budget:
+    """The work left for expanding one rule file (steps and a deadline)."""
+
+    def __init__(self) -> None:
+        self.steps = 0
+        self.deadline = time.monotonic() + MAX_EXPANSION_S
+
+    def tick(self, loc: str, n: int = 1) -> None:
+        self.steps += n
+        if self.steps > MAX_EXPANSION_STEPS:
+            raise RuleError(f"{loc}: expanding the rules takes more than {MAX_EXPANSION_STEPS} steps "
+                            f"(helper rules used many times over expand exponentially); simplify them")
+        if self.steps & 1023 == 0 and time.monotonic() > self.deadline:
+            raise RuleError(f"{loc}: expanding the rules took more than {MAX_EXPANSION_S:g} s; simplify them")
+
+
 def _where(prog: Program, c: Clause) -> str:
     return f"{prog.filename}:{c.line}:{c.column}"
 
 
-def dnf(f: Formula, var: str | None, loc: str = "<rule>") -> list[tuple[Literal, ...]]:
+def dnf(f: Formula, var: str | None, loc: str = "<rule>", budget: _Budget | None = None
+        ) -> list[tuple[Literal, ...]]:
     """Disjunctive normal form of a body over one variable (``var``; None = atoms without
     arguments); contradictory conjunctions are dropped, duplicates merged. More than
-    ``MAX_CONJUNCTIONS`` conjunctions is a ``RuleError`` (the expansion is exponential)."""
+    ``MAX_CONJUNCTIONS`` conjunctions is a ``RuleError`` (the expansion is exponential), and so
+    is work beyond ``budget`` (a shared sub-formula is expanded once)."""
+    budget = budget or _Budget()
+    #: (id of a sub-formula, sign) -> (that sub-formula, kept alive so its id stays its own; its DNF)
+    memo: dict[tuple[int, bool], tuple[Formula, list[tuple[Literal, ...]]]] = {}
 
     def too_big() -> RuleError:
         return RuleError(f"{loc}: the rule body expands to more than {MAX_CONJUNCTIONS} conjunctions "
                          f"(an AND of many ';' alternatives); split it into helper rules or simplify it")
 
     def rec(g: Formula, positive: bool) -> list[tuple[Literal, ...]]:
+        k = (id(g), positive)
+        if k not in memo:
+            budget.tick(loc)
+            memo[k] = (g, rec1(g, positive))
+        return memo[k][1]
+
+    def rec1(g: Formula, positive: bool) -> list[tuple[Literal, ...]]:
         if isinstance(g, Atom):
             if g.arity == 0 or (g.arity == 1 and isinstance(g.args[0], Var)
                                 and (var is None or g.args[0].name == var)):
@@ -65,9 +104,11 @@ def dnf(f: Formula, var: str | None, loc: str = "<rule>") -> list[tuple[Literal,
                 for p in parts:
                     if len(out) * len(p) > MAX_CONJUNCTIONS:
                         raise too_big()
-                    out = [a + b for a in out for b in p]
+                    budget.tick(loc, len(out) * len(p))
+                    out = list(dict.fromkeys(a + tuple(x for x in b if x not in a) for a in out for b in p))
                 return out
-            out = [c for p in parts for c in p]
+            out = list(dict.fromkeys(c for p in parts for c in p))
+            budget.tick(loc, len(out))
             if len(out) > MAX_CONJUNCTIONS:
                 raise too_big()
             return out
@@ -91,16 +132,24 @@ def dnf(f: Formula, var: str | None, loc: str = "<rule>") -> list[tuple[Literal,
     return out
 
 
-def _has_cut(f: Formula) -> bool:
+def _has_cut(f: Formula, memo: dict[int, tuple[Formula, bool]] | None = None) -> bool:
+    """Whether ``f`` holds a cut (each shared sub-formula looked at once)."""
+    memo = {} if memo is None else memo
+    k = id(f)
+    if k in memo:
+        return memo[k][1]
     if isinstance(f, Cut):
-        return True
-    if isinstance(f, Not):
-        return _has_cut(f.formula)
-    if isinstance(f, (And, Or)):
-        return any(_has_cut(x) for x in f.items)
-    if isinstance(f, IfThenElse):
-        return _has_cut(f.cond) or _has_cut(f.then) or _has_cut(f.orelse)
-    return False
+        out = True
+    elif isinstance(f, Not):
+        out = _has_cut(f.formula, memo)
+    elif isinstance(f, (And, Or)):
+        out = any(_has_cut(x, memo) for x in f.items)
+    elif isinstance(f, IfThenElse):
+        out = _has_cut(f.cond, memo) or _has_cut(f.then, memo) or _has_cut(f.orelse, memo)
+    else:
+        out = False
+    memo[k] = (f, out)
+    return out
 
 
 def _split_cut(body: Formula, loc: str) -> tuple[Formula, Formula] | None:
@@ -130,24 +179,52 @@ def clauses_formula(bodies: Iterable[Formula], loc: str = "<rule>") -> Formula:
     return f
 
 
-def _inline(f: Formula, defs: dict[str, list[Clause]], stack: tuple[str, ...], loc: str) -> Formula:
+def _inline(f: Formula, defs: dict[str, list[Clause]], stack: tuple[str, ...], loc: str,
+            memo: dict[str, Formula] | None = None, budget: _Budget | None = None) -> Formula:
     """``f`` with every atom of a head defined in the same file replaced by that head's bodies
-    (helper predicates such as ``right_isFree(X) :- not(right_isBusy(X)).``)."""
+    (helper predicates such as ``right_isFree(X) :- not(right_isBusy(X)).``). Each helper is
+    expanded once (``memo``: shared, so a helper used many times costs once); nesting deeper
+    than ``MAX_HELPER_DEPTH`` is a ``RuleError``."""
+    memo = {} if memo is None else memo
+    budget = budget or _Budget()
+    budget.tick(loc)
     if isinstance(f, Atom):
         if f.predicate in defs and f.arity <= 1:
             if f.predicate in stack:
                 raise RuleError(f"{loc}: {f.predicate} is defined in terms of itself "
                                 f"({' -> '.join((*stack, f.predicate))})")
-            bodies = tuple(_inline(c.body, defs, (*stack, f.predicate), loc) for c in defs[f.predicate])
-            return clauses_formula(bodies, loc)
+            if f.predicate not in memo:
+                if len(stack) >= MAX_HELPER_DEPTH:
+                    raise RuleError(f"{loc}: helper rules nest deeper than {MAX_HELPER_DEPTH} levels "
+                                    f"({stack[0]} -> {stack[1] if len(stack) > 1 else ''} -> ... -> "
+                                    f"{f.predicate}); flatten them")
+                bodies = tuple(_inline(c.body, defs, (*stack, f.predicate), loc, memo, budget)
+                               for c in defs[f.predicate])
+                used = set().union(*(_body_predicates(c.body) for c in defs[f.predicate])) & set(memo)
+                depth = 1 + max((memo_depth(memo, q) for q in used), default=0)
+                if depth > MAX_HELPER_DEPTH:
+                    raise RuleError(f"{loc}: helper rules nest deeper than {MAX_HELPER_DEPTH} levels "
+                                    f"(through {f.predicate}); flatten them")
+                memo[f.predicate] = clauses_formula(bodies, loc)
+                memo[_DEPTH + f.predicate] = depth   # type: ignore[assignment]
+            return memo[f.predicate]
         return f
     if isinstance(f, Not):
-        return Not(_inline(f.formula, defs, stack, loc))
+        return Not(_inline(f.formula, defs, stack, loc, memo, budget))
     if isinstance(f, (And, Or)):
-        return type(f)(tuple(_inline(x, defs, stack, loc) for x in f.items))
+        return type(f)(tuple(_inline(x, defs, stack, loc, memo, budget) for x in f.items))
     if isinstance(f, IfThenElse):
-        return IfThenElse(*(_inline(x, defs, stack, loc) for x in (f.cond, f.then, f.orelse)))
+        return IfThenElse(*(_inline(x, defs, stack, loc, memo, budget) for x in (f.cond, f.then, f.orelse)))
     return f
+
+
+#: Prefix of the memo entries that hold a helper's nesting depth (an int) beside its formula.
+_DEPTH = "\x00depth:"
+
+
+def memo_depth(memo: dict, name: str) -> int:
+    """How deeply the helper ``name`` (already expanded in ``memo``) nests other helpers."""
+    return int(memo.get(_DEPTH + name, 0))
 
 
 def _uses_helpers(f: Formula, defs: dict[str, list[Clause]]) -> bool:
@@ -202,6 +279,8 @@ def rules_from_program(prog: Program, known: Iterable[str] | None = PREDICATES,
         defs.setdefault(c.head.predicate, []).append(c)
     clauses: dict[str, list[tuple[Literal, ...]]] = {}
     with_cut = {h for h, cs in defs.items() if any(_has_cut(c.body) for c in cs)}
+    budget = _Budget()
+    memo: dict[str, Formula] = {}
     for c in prog.clauses:
         loc = _where(prog, c)
         head = c.head
@@ -220,9 +299,9 @@ def rules_from_program(prog: Program, known: Iterable[str] | None = PREDICATES,
                     for x in defs[head.predicate]}) > 1:
                 var = None   # the clauses name their variable differently
         if _uses_helpers(body, defs):
-            body = _inline(body, defs, (head.predicate,), loc)
+            body = _inline(body, defs, (head.predicate,), loc, memo, budget)
             var = None  # inlined helper clauses name their own variable
-        conj = dnf(body, var, loc)
+        conj = dnf(body, var, loc, budget)
         if names is not None:
             for cl in conj:
                 for lit in cl:

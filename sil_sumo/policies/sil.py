@@ -49,6 +49,8 @@ into the follower they fear, so h18 never aborts).
 """
 from __future__ import annotations
 
+import hashlib
+
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -86,6 +88,22 @@ _MERGE_BEHIND = {LLC: (_SECT["left"], _SECT["frontLeft"]), RLC: (_SECT["right"],
 
 class RuleFileError(SilSumoError):
     """A rule base cannot be used; the message names the file (and line)."""
+
+
+#: A rule file larger than this is refused before it is read (the shipped one is ~20 KB).
+MAX_RULE_FILE_BYTES = 4 << 20
+
+
+def read_rules_file(path: str | Path) -> bytes:
+    """The bytes of a rule file (a missing, non-regular or oversized file is a ``RuleFileError``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise RuleFileError(f"{path}: rule base not found (or not a regular file)")
+    with open(path, "rb") as f:
+        data = f.read(MAX_RULE_FILE_BYTES + 1)
+    if len(data) > MAX_RULE_FILE_BYTES:
+        raise RuleFileError(f"{path}: larger than {MAX_RULE_FILE_BYTES >> 20} MiB; not a rule base")
+    return data
 
 
 # --- rules over the predicate vector -------------------------------------------------------------
@@ -157,18 +175,34 @@ class RuleBase:
         self.missing = tuple(h for h in SAFETY_HEADS if not rules[h].dnf and rules[h].line < 0)
         self._all = _compile_all([rules[h].dnf for h in ALL_HEADS])
 
+    #: Rule bases parsed in this process: (path, sha256 of the text) -> RuleBase.
+    _parsed: dict[tuple[str, str], "RuleBase"] = {}
+
     @classmethod
     def load(cls, path: str | Path) -> "RuleBase":
-        path = Path(path)
-        if not path.is_file():
-            raise RuleFileError(f"{path}: rule base not found")
+        """The rule base of the file ``path`` (read now; parsed once per process per content)."""
+        return cls.from_bytes(read_rules_file(path), path)
 
-        text = path.read_text(encoding="utf-8")
-        try:
-            program = parse_program(text, str(path))
-        except SilSumoError as exc:
-            raise RuleFileError(str(exc)) from None
-        return cls.from_program(program, path)
+    @classmethod
+    def from_bytes(cls, data: bytes, path: str | Path) -> "RuleBase":
+        """The rule base of ``data`` (the bytes of the file ``path``, read once by the command and
+        sent to the workers): parsed once per process for each content (sha256)."""
+        path = Path(path)
+        key = (str(path), hashlib.sha256(data).hexdigest())
+        if key not in cls._parsed:
+            try:
+                text = data.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                line = data[:exc.start].count(b"\n") + 1
+                raise RuleFileError(f"{path}:{line}: not UTF-8 text (byte 0x{data[exc.start]:02x} at "
+                                    f"offset {exc.start})") from None
+            try:
+                cls._parsed[key] = cls.from_program(parse_program(text, str(path)), path)
+            except SilSumoError as exc:
+                raise RuleFileError(str(exc)) from None
+            except RecursionError:
+                raise RuleFileError(f"{path}: nested too deeply to read") from None
+        return cls._parsed[key]
 
     @classmethod
     def from_program(cls, program: Program, path: Path) -> "RuleBase":
@@ -262,8 +296,13 @@ class SILPolicy(Policy):
         self.abort = abort or AbortParams()
 
     @classmethod
-    def from_scenario(cls, scenario: Any, rules: str | Path | None = None, **_: Any) -> "SILPolicy":
-        return cls(RuleBase.load(rules or DEFAULT_RULES), scenario.perception, scenario.longitudinal)
+    def from_scenario(cls, scenario: Any, rules: str | Path | None = None, rules_bytes: bytes | None = None,
+                      **_: Any) -> "SILPolicy":
+        """SIL with the rule file ``rules`` (default: the shipped one); ``rules_bytes``: its content
+        as read once at the run's start (the file is then not read again)."""
+        path = rules or DEFAULT_RULES
+        base = RuleBase.load(path) if rules_bytes is None else RuleBase.from_bytes(rules_bytes, path)
+        return cls(base, scenario.perception, scenario.longitudinal)
 
     def _tailgated(self, perception: Perception) -> bool:
         """A vehicle behind in the AV's lane is inside the gap the gap rules demand of a rear
