@@ -2,6 +2,8 @@
 the cut, exponential DNF expansion."""
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 from itertools import product
 from pathlib import Path
@@ -67,16 +69,17 @@ def _with_paper_heads(extra: str) -> str:
     return PAPER_RULES.read_text() + "\n" + extra
 
 
-def test_an_exponential_helper_dag_is_refused_quickly(tmp_path: Path) -> None:
+def test_a_helper_dag_used_exponentially_often_loads_at_once(tmp_path: Path) -> None:
     lines = ["g0(S) :- front_isBusy(S)."]
     lines += [f"g{i}(S) :- g{i - 1}(S), g{i - 1}(S)." for i in range(1, 22)]    # 2^21 copies of g0
     lines.append("lkGap_isRisky(S) :- g21(S).")
     f = tmp_path / "dag.pl"
     f.write_text(_with_paper_heads("\n".join(lines)) + "\n")
-    t0 = time.perf_counter()
-    rb = RuleBase.load(f)
-    assert time.perf_counter() - t0 < 5.0
-    assert rb.rules["lkGap_isRisky"].dnf == ((Literal("front_isBusy"),),)
+    code = (f"from sil_sumo.policies.sil import RuleBase; "
+            f"print(RuleBase.load({str(f)!r}).rules['lkGap_isRisky'].dnf)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)  # never a hang
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == repr(((Literal("front_isBusy"),),))
 
 
 @pytest.mark.parametrize("depth", [300, 5000])

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from converters import highd, ngsim, synth_highd, synth_ngsim
+from sil_sumo.cache import lock_for_conversion
 from sil_sumo.commands import help_of
 from sil_sumo.core import paths
 from sil_sumo.core.errors import SilSumoError
@@ -95,6 +96,7 @@ def _validate(files: Any) -> dict[str, Any]:
 
 def _run_convert(convert: Any, out: Path, check: bool, **kwargs: Any) -> int:
     """Run a converter with the replay check as its validate step; print the outcome."""
+    lock_for_conversion(out)   # refused while a run uses the folder or another command converts it
     files = convert(out=out, validate=_validate if check else None, **kwargs)
     meta = json.loads(files.meta.read_text())
     tag = "SYNTHETIC data (not real): " if meta.get("synthetic") else ""

@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -32,6 +34,7 @@ from sil_sumo.experiments.bench import format_breakdown, run_bench
 from sil_sumo.metrics import EpisodeResult, aggregate, format_table
 from sil_sumo.policies import make_policy, policy_names
 from sil_sumo.policies.neural import default_checkpoint
+from sil_sumo.policies.sil import DEFAULT_RULES, read_rules_file
 
 DIRECTION_CHOICES = (*DIRECTIONS, "both")
 
@@ -92,6 +95,9 @@ def _prepare(args: argparse.Namespace) -> tuple[Scenario, ScenarioFiles]:
     return scenario, files
 
 
+#: Most episodes one ``run`` plans (its plan and its store live in memory: ~2 KB per episode).
+MAX_EPISODES_PER_RUN = 1_000_000
+
 #: Seeds accepted by ``--seeds``: SUMO's --seed is a signed 32-bit integer.
 SEED_RANGE: tuple[int, int] = (0, 2**31 - 1)
 
@@ -129,6 +135,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise SilSumoError("--episodes must be >= 1")
     if args.workers < 1:
         raise SilSumoError("--workers must be >= 1")
+    total = args.episodes * len(args.seeds) * 2
+    if total > MAX_EPISODES_PER_RUN:
+        raise SilSumoError(f"--episodes {args.episodes} x {len(args.seeds)} seed(s) x 2 directions = {total} "
+                           f"episodes: more than {MAX_EPISODES_PER_RUN} in one run; split it")
     bad = [s for s in args.seeds if not SEED_RANGE[0] <= s <= SEED_RANGE[1]]
     if bad:
         raise SilSumoError(f"--seeds: {bad[0]} is out of range (each must be in "
@@ -143,7 +153,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = args.out or results_root() / "runs" / f"{scenario.name}_{args.policy}_{args.mode}{suffix}"
     options: dict[str, Any] = {}
     if args.rules:
-        options["rules"] = str(Path(args.rules).resolve())
+        options["rules"] = os.path.abspath(args.rules)   # not resolved: /dev/stdin stays itself
+    rules_bytes = b""
+    if args.policy == "sil":
+        rules_bytes = read_rules_file(options.get("rules") or DEFAULT_RULES)   # read once per run
+        options_build: dict[str, Any] = {"rules_bytes": rules_bytes}
+    else:
+        options_build = {}
     if args.data_dir and args.policy in NEURAL_POLICIES:
         options["data_dir"] = str(Path(args.data_dir).resolve())  # the checkpoint of that data
     if args.policy in NEURAL_POLICIES:
@@ -151,15 +167,21 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         ensure_checkpoint(args.policy, scenario, options.get("data_dir"), quiet=args.quiet)
     # Fail early (in this process) on a policy that cannot be built, e.g. a bad rule file.
-    policy = make_policy(args.policy, scenario, **options)
+    policy = make_policy(args.policy, scenario, **options, **options_build)
+    missing = getattr(getattr(policy, "rules", None), "missing", ())
+    if missing:
+        print(f"warning: {options.get('rules') or DEFAULT_RULES} has no rule for {', '.join(missing)} "
+              f"(our safety heads h11-h18): they are never true, as in the paper's SIL", file=sys.stderr)
     inputs = run_inputs(scenario, meta, args.policy, options, getattr(policy, "checkpoint", None))
+    if rules_bytes:
+        inputs["rules_sha256"] = hashlib.sha256(rules_bytes).hexdigest()   # of the bytes the run uses
     specs = plan(canonical_scenario(args.scenario, scenario), args.policy, directions, args.mode,
                  args.seeds, args.episodes,
                  policy_options=tuple(sorted(options.items())),
                  data_dir=str(Path(args.data_dir).resolve()) if args.data_dir else "",
                  record_dir=str(out.resolve()) if (args.fcd or args.explain) else "",
                  fcd=args.fcd, explain=args.explain, protocol=args.protocol,
-                 inputs=tuple(sorted(inputs.items())))
+                 inputs=tuple(sorted(inputs.items())), rules_bytes=rules_bytes)
     note = start_window_note(scenario, float(meta.get("duration_s", float("inf"))), args.protocol)
     if note:
         print(f"note: {note}", file=sys.stderr)

@@ -31,6 +31,9 @@ class EpisodeSpec:
     protocol: str = "strict"
     #: What the rows are made from besides the key, as sorted (name, value) pairs (``run_inputs``).
     inputs: tuple[tuple[str, Any], ...] = ()
+    #: The SIL rule file's bytes as the command read them once at the start (b'': read the file):
+    #: every episode of a run uses the same rules, whose sha256 the rows record.
+    rules_bytes: bytes = b""
 
     def key(self) -> tuple:
         return (self.scenario, self.direction, self.mode, self.protocol, self.policy, self.seed, self.episode)

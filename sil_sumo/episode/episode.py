@@ -523,5 +523,8 @@ def run_episode(spec: EpisodeSpec, gui: bool = False) -> EpisodeResult:
     """Run the episode ``spec`` in this process (its scenario must be converted already)."""
     world = World.get(spec.scenario, spec.data_dir)
     scenario = protocol_scenario(world.scenario, spec.protocol)
-    policy = make_policy(spec.policy, scenario, **dict(spec.policy_options))
+    options = dict(spec.policy_options)
+    if spec.rules_bytes:
+        options["rules_bytes"] = spec.rules_bytes
+    policy = make_policy(spec.policy, scenario, **options)
     return Episode(world, spec, policy, gui=gui).run()

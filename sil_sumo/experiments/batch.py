@@ -45,7 +45,7 @@ from sil_sumo.core.names import PROTOCOLS, TRAFFIC_MODES
 from sil_sumo.core.scenario import SCENARIOS_DIR, Scenario
 from sil_sumo.core.schema import DIRECTIONS
 from sil_sumo.core.spec import EpisodeSpec, spec_inputs
-from sil_sumo.episode.episode import run_episode
+from sil_sumo.episode.episode import World, run_episode
 from sil_sumo.episode.recorder import finish_fcd
 from sil_sumo.metrics import EpisodeResult, episode_key
 from sil_sumo.policies.sil import DEFAULT_RULES
@@ -143,6 +143,13 @@ def canonical_scenario(arg: str, scenario: Scenario) -> str:
     return str(src)
 
 
+def data_sha256(meta: dict[str, Any]) -> str:
+    """A sha256 over the names and sha256 sums of a converted scenario's source files (meta.json)."""
+    srcs = sorted((str(s.get("file", "")), str(s.get("sha256", ""))) for s in meta.get("sources", [])
+                  if isinstance(s, dict))
+    return hashlib.sha256(json.dumps(srcs).encode()).hexdigest()
+
+
 def run_inputs(scenario: Scenario, meta: dict[str, Any], policy: str,
                options: dict[str, Any], checkpoint: str | Path | None = None) -> dict[str, Any]:
     """What the rows of a batch are made from, besides their key: the scenario file's hash
@@ -154,8 +161,6 @@ def run_inputs(scenario: Scenario, meta: dict[str, Any], policy: str,
     if scenario.source is not None:
         inputs["scenario_sha256"] = file_hash(scenario.source)
     synthetic = bool(meta.get("synthetic"))
-    srcs = sorted((str(s.get("file", "")), str(s.get("sha256", ""))) for s in meta.get("sources", [])
-                  if isinstance(s, dict))
     if synthetic:
         inputs["data"] = (f"synthetic (seed {scenario.data.synthetic_seed}, "
                           f"{scenario.data.synthetic_duration_s:g} s)")
@@ -163,7 +168,7 @@ def run_inputs(scenario: Scenario, meta: dict[str, Any], policy: str,
         folders = sorted({str(Path(s["path"]).parent) for s in meta.get("sources", [])
                           if isinstance(s, dict) and s.get("path")})
         inputs["data"] = "real: " + ", ".join(folders)
-    inputs["data_sha256"] = hashlib.sha256(json.dumps(srcs).encode()).hexdigest()
+    inputs["data_sha256"] = data_sha256(meta)
     inputs["converter_version"] = str(meta.get("converter_version", ""))
     fig = meta.get("replay_fidelity")
     inputs["replay_check"] = "not run" if not fig else ("passed" if fig.get("passed") else "FAILED")
@@ -413,7 +418,21 @@ class ResultStore:
         return out
 
 
+def check_pinned(spec: EpisodeSpec) -> None:
+    """Refuse (``SilSumoError``: a failure outside the policy) to run ``spec`` on a converted
+    scenario other than the one its run started with (its data_sha256 in the spec's inputs)."""
+    want = dict(spec.inputs).get("data_sha256")
+    if not want:
+        return
+    world = World.get(spec.scenario, spec.data_dir)
+    got = data_sha256(world.meta)
+    if got != want:
+        raise SilSumoError(f"{world.files.root}: the converted scenario changed since this run started "
+                           f"(data_sha256 {got[:12]} != {want[:12]}); its episodes are not run on it")
+
+
 def _run_episode(spec: EpisodeSpec) -> EpisodeResult:
+    check_pinned(spec)
     return run_episode(spec)
 
 

@@ -8,6 +8,7 @@ into small ``OUT/steps/*.parquet`` files that the report's profile, space-time a
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 import time
@@ -27,6 +28,7 @@ from sil_sumo.episode.protocol import start_window_note
 from sil_sumo.experiments.batch import ResultStore, execute, run_inputs
 from sil_sumo.policies import REGISTRY, make_policy
 from sil_sumo.policies.neural import load_neural_policy
+from sil_sumo.policies.sil import DEFAULT_RULES, read_rules_file
 
 #: The paper's policies (Table 'tabresults'), traffic modes and scenarios.
 MANIFEST_FILE = "experiment.json"
@@ -78,6 +80,8 @@ def experiment_plan(cfg: PaperConfig, out: Path, policies: Sequence[str] | None 
     cell, episode. ``inputs[(scenario, policy)]`` (``cell_inputs``) is recorded in each row."""
     keep = set(cfg.policies if policies is None else policies)
     data_dir = str(Path(cfg.data_dir).resolve()) if cfg.data_dir else ""
+    rules = read_rules_file(DEFAULT_RULES) if "sil" in keep else b""   # read once: every episode uses it
+    rules_sha = hashlib.sha256(rules).hexdigest()
     specs: list[EpisodeSpec] = []
     cells = [c for c in cfg.cells() if c[2] in keep]
     for mode in cfg.modes:
@@ -90,11 +94,14 @@ def experiment_plan(cfg: PaperConfig, out: Path, policies: Sequence[str] | None 
                     for e in range(cfg.episodes_for(policy)):
                         explain = i == 0 and e < cfg.sample_episodes
                         rec = str((out / RECORDS_DIR / scenario_label(scenario)).resolve()) if explain else ""
-                        cell = tuple(sorted((inputs or {}).get((scenario, policy), {}).items()))
+                        cell_d = dict((inputs or {}).get((scenario, policy), {}))
+                        if policy == "sil" and "rules_sha256" in cell_d:
+                            cell_d["rules_sha256"] = rules_sha   # of the bytes the episodes use
+                        cell = tuple(sorted(cell_d.items()))
                         specs.append(EpisodeSpec(scenario, direction, mode, policy, int(seed), e,
                                                  policy_options=options, data_dir=data_dir,
                                                  record_dir=rec, explain=explain, protocol=protocol,
-                                                 inputs=cell))
+                                                 inputs=cell, rules_bytes=rules if policy == "sil" else b""))
     return specs
 
 

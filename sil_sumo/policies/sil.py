@@ -97,8 +97,8 @@ MAX_RULE_FILE_BYTES = 4 << 20
 def read_rules_file(path: str | Path) -> bytes:
     """The bytes of a rule file (a missing, non-regular or oversized file is a ``RuleFileError``)."""
     path = Path(path)
-    if not path.is_file():
-        raise RuleFileError(f"{path}: rule base not found (or not a regular file)")
+    if not path.exists() or path.is_dir():
+        raise RuleFileError(f"{path}: rule base not found")
     with open(path, "rb") as f:
         data = f.read(MAX_RULE_FILE_BYTES + 1)
     if len(data) > MAX_RULE_FILE_BYTES:
