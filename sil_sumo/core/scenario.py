@@ -27,6 +27,18 @@ DATASETS = ("highd", "ngsim")
 #: Congestion levels of the synthetic stand-in recordings ([data] synthetic_congestion).
 SYNTHETIC_CONGESTION = ("none", "light", "jam")
 
+#: Seeds (``[data] synthetic_seed``, ``[traffic] thinning_seed``): SUMO's and numpy's 32-bit range.
+SEED_RANGE: tuple[int, int] = (0, 2**31 - 1)
+#: Longest synthetic recording, s: 2 h (a HighD recording lasts ~17 min, an NGSIM period 15).
+MAX_SYNTHETIC_DURATION_S = 7200.0
+#: Largest entry / exit margin, m: well inside the shortest road (HighD's ~420 m section).
+MAX_MARGIN_M = 200.0
+#: Plausible AV sizes, m (a car to a truck; HighD's own plausibility limits for vehicle sizes).
+AV_LENGTH_RANGE_M: tuple[float, float] = (1.0, 40.0)
+AV_WIDTH_RANGE_M: tuple[float, float] = (0.5, 5.0)
+#: Highest AV speed, m/s (360 km/h).
+MAX_AV_SPEED_MPS = 100.0
+
 #: A scenario name becomes a folder name (sumo_nets/<name>/): letters, digits, '_', '-', '.',
 #: starting with a letter or digit; never a path ('/', '..') or empty.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
@@ -193,6 +205,20 @@ def _validate(s: Scenario, file: Path) -> None:
             raise bad(f"[episode] {key}", "must be >= 0")
     if not 0.0 < s.traffic.vehicle_fraction <= 1.0:
         raise bad("[traffic] vehicle_fraction", "must be in (0, 1]")
+    for key, value in (("[data] synthetic_seed", s.data.synthetic_seed),
+                       ("[traffic] thinning_seed", s.traffic.thinning_seed)):
+        if not SEED_RANGE[0] <= value <= SEED_RANGE[1]:
+            raise bad(key, f"must be in [{SEED_RANGE[0]}, {SEED_RANGE[1]}], got {value}")
+    if not 0.0 < s.data.synthetic_duration_s <= MAX_SYNTHETIC_DURATION_S:
+        raise bad("[data] synthetic_duration_s", f"must be in (0, {MAX_SYNTHETIC_DURATION_S:g}] s, "
+                                                 f"got {s.data.synthetic_duration_s:g}")
+    for key in ("entry_margin_m", "exit_margin_m"):
+        if getattr(e, key) > MAX_MARGIN_M:
+            raise bad(f"[episode] {key}", f"must be <= {MAX_MARGIN_M:g} m (inside the road), got {getattr(e, key):g}")
+    for key, (lo, hi) in (("length_m", AV_LENGTH_RANGE_M), ("width_m", AV_WIDTH_RANGE_M),
+                          ("max_speed_mps", (1.0, MAX_AV_SPEED_MPS))):
+        if not lo <= getattr(s.av, key) <= hi:
+            raise bad(f"[av] {key}", f"must be in [{lo:g}, {hi:g}], got {getattr(s.av, key):g}")
     for section, group in (("perception", s.perception), ("longitudinal", s.longitudinal), ("lateral", s.lateral)):
         for key, msg in problems(group):
             raise bad(f"[{section}] {key}", msg)
