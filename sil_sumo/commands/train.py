@@ -3,12 +3,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from sil_sumo.commands import help_of
+from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.scenario import SEED_RANGE
 from sil_sumo.core.names import NEURAL_POLICIES
-from sil_sumo.training.trainer import train_baseline
+from sil_sumo.training.trainer import fmt_accuracy, train_baseline
 
 
 
@@ -36,13 +39,27 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_train)
 
 
+#: Largest --horizon, s (the look-ahead that labels a lane change; the default is a few seconds).
+MAX_HORIZON_S = 60.0
+#: Largest --class-weight-power (1 = inverse class frequency; beyond 4 one class owns the loss).
+MAX_CLASS_WEIGHT_POWER = 4.0
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     for name in ("epochs", "iterations", "steps_per_iteration"):
         v = getattr(args, name)
         if v is not None and v < 1:
             raise SilSumoError(f"--{name.replace('_', '-')} must be >= 1")
-    if args.horizon is not None and args.horizon <= 0:
-        raise SilSumoError("--horizon must be > 0 s")
+    if args.horizon is not None and not (math.isfinite(args.horizon) and 0 < args.horizon <= MAX_HORIZON_S):
+        raise SilSumoError(f"--horizon must be a number in (0, {MAX_HORIZON_S:g}] s, got {args.horizon}")
+    if args.class_weight_power is not None and not (math.isfinite(args.class_weight_power)
+                                                    and 0 <= args.class_weight_power <= MAX_CLASS_WEIGHT_POWER):
+        raise SilSumoError(f"--class-weight-power must be a number in [0, {MAX_CLASS_WEIGHT_POWER:g}], "
+                           f"got {args.class_weight_power}")
+    if not SEED_RANGE[0] <= args.seed <= SEED_RANGE[1]:
+        raise SilSumoError(f"--seed must be in [{SEED_RANGE[0]}, {SEED_RANGE[1]}], got {args.seed}")
+    if args.out is not None:
+        safe_io.check_target(args.out)
     path, summary = train_baseline(args.policy, args.scenario, args.data_dir, seed=args.seed,
                                    epochs=args.epochs, iterations=args.iterations,
                                    steps_per_iteration=args.steps_per_iteration, out=args.out,
@@ -55,7 +72,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         rep = summary["report"]
         print(f"{args.policy} checkpoint: {path}")
         print(f"pairs: {summary['n_pairs']}  class balance: {summary['class_balance']}")
-        print(f"train time: {summary['train_s']:.1f} s  held-out accuracy: {rep.get('accuracy', 0):.4f}  "
+        print(f"train time: {summary['train_s']:.1f} s  held-out accuracy: {fmt_accuracy(rep)}  "
               f"macro F1: {rep.get('macro_f1', 0):.3f}")
         for a in ("LK", "LLC", "RLC"):
             if a in rep:

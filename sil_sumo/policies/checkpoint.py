@@ -6,12 +6,12 @@ on, the feature names and scale, and the held-out report. Written to a temporary
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES
 from sil_sumo.policies.networks import BCMDN, DNNIL, ActorCritic
@@ -27,12 +27,16 @@ def save_checkpoint(path: Path, kind: str, model: torch.nn.Module, model_args: d
     if kind not in KINDS:
         raise ValueError(f"unknown model kind {kind!r}")
     path = Path(path)
+    bad = [name for name, t in model.state_dict().items()
+           if torch.is_floating_point(t) and not bool(torch.isfinite(t).all())]
+    if bad:
+        raise SilSumoError(f"{path}: training produced non-finite weights ({', '.join(bad[:3])}"
+                           f"{' ...' if len(bad) > 3 else ''}); nothing was saved")
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = {"format": FORMAT_VERSION, "kind": kind, "state_dict": model.state_dict(),
                "model_args": model_args, **meta}
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+    with safe_io.atomic_path(path) as tmp:
+        torch.save(payload, tmp)
     return path
 
 
@@ -59,14 +63,27 @@ def load_checkpoint(path: Path) -> tuple[torch.nn.Module, dict[str, Any]]:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - any unreadable file is a user error here
         raise SilSumoError(f"{path}: not a sil_sumo checkpoint ({type(exc).__name__}: {exc})") from None
-    for key in ("kind", "state_dict", "model_args"):
+    if not isinstance(payload, dict):
+        raise SilSumoError(f"{path}: not a sil_sumo checkpoint (holds a {type(payload).__name__}, not a dict)")
+    for key, kind_of in (("kind", str), ("state_dict", dict), ("model_args", dict)):
         if key not in payload:
             raise SilSumoError(f"{path}: checkpoint lacks field {key!r}")
-    model = build(payload["kind"], payload["model_args"])
+        if not isinstance(payload[key], kind_of):
+            raise SilSumoError(f"{path}: field {key!r}: expected {kind_of.__name__}, got "
+                               f"{type(payload[key]).__name__}")
+    if payload["kind"] not in KINDS:
+        raise SilSumoError(f"{path}: field 'kind': unknown model kind {payload['kind']!r} (known: {', '.join(KINDS)})")
+    try:
+        model = build(payload["kind"], payload["model_args"])
+    except (TypeError, ValueError) as exc:
+        raise SilSumoError(f"{path}: field 'model_args': does not build a {payload['kind']} model ({exc})") from None
     try:
         model.load_state_dict(payload["state_dict"])
-    except RuntimeError as exc:
-        raise SilSumoError(f"{path}: state_dict does not fit a {payload['kind']} model: {exc}") from None
+    except (RuntimeError, TypeError, AttributeError) as exc:
+        raise SilSumoError(f"{path}: field 'state_dict': does not fit a {payload['kind']} model: {exc}") from None
+    bad = [n for n, t in model.state_dict().items() if torch.is_floating_point(t) and not bool(torch.isfinite(t).all())]
+    if bad:
+        raise SilSumoError(f"{path}: field 'state_dict': non-finite weights in {', '.join(bad[:3])}")
     model.eval()
     return model, {k: v for k, v in payload.items() if k != "state_dict"}
 

@@ -68,7 +68,7 @@ def class_weights(actions: np.ndarray, power: float) -> np.ndarray:
 
 def classification_report(y_true: np.ndarray, y_pred: np.ndarray) -> dict[str, Any]:
     """Accuracy, per-class precision/recall/F1/support (LANE_ACTIONS names) and macro F1."""
-    out: dict[str, Any] = {"accuracy": float((y_true == y_pred).mean()) if len(y_true) else 0.0}
+    out: dict[str, Any] = {"accuracy": float((y_true == y_pred).mean()) if len(y_true) else None}
     f1s = []
     for c, name in enumerate(LANE_ACTIONS):
         tp = int(((y_pred == c) & (y_true == c)).sum())

@@ -138,12 +138,18 @@ def train_baseline(kind: str, scenario: str, data_dir: str | None = None, *, see
     summary["config"] = config
     save_checkpoint(path, kind, model, model_args, **{k: v for k, v in summary.items() if k != "kind"},
                     **extra)
-    _say(quiet, f"{kind}: trained in {t_train:.1f} s; held-out accuracy {report.get('accuracy', 0):.4f}, "
+    _say(quiet, f"{kind}: trained in {t_train:.1f} s; held-out accuracy {fmt_accuracy(report)}, "
                 "F1 " + ", ".join(f"{a} {report[a]['f1']:.3f}" for a in ("LK", "LLC", "RLC") if a in report)
                 + f" -> {path}")
     return path, summary
 
 
+
+
+def fmt_accuracy(report: dict[str, Any]) -> str:
+    """The held-out accuracy as printed ('n/a' when it was not measured: no held-out pairs)."""
+    acc = report.get("accuracy")
+    return "n/a (no held-out pairs)" if acc is None else f"{acc:.4f}"
 
 
 def ensure_checkpoint(kind: str, scenario: Scenario, data_dir: str | None = None, quiet: bool = False) -> Path:
