@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from lxml import etree
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,3 +41,32 @@ def test_attach_on_a_pedestrian_only_edge_is_one_line(tmp_path: Path) -> None:
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert "not allowed to depart on any lane of edge 'ab'" in r.stderr
     assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------ the gym env refuses what it cannot do
+
+def test_one_live_env_per_process_and_checked_actions_and_seeds(small_highd: Path) -> None:
+    import numpy as np
+
+    from sil_sumo.envs.highway import HighwayReplayEnv
+
+    env = HighwayReplayEnv(scenario=str(small_highd), direction="l2r")
+    other = HighwayReplayEnv(scenario=str(small_highd), direction="r2l")
+    try:
+        env.reset(seed=1)
+        with pytest.raises(RuntimeError, match="another env is live in this process.*AsyncVectorEnv"):
+            other.reset(seed=1)
+        for seed in (2**40, -1):
+            with pytest.raises(ValueError, match="seed must be an integer in"):
+                env.reset(seed=seed)
+        env.reset(seed=3)
+        for bad in (1.5, "1", 3, True):
+            with pytest.raises(ValueError, match="not in Discrete"):
+                env.step(bad)
+        env.step(np.int64(0))
+    finally:
+        env.close()
+    other.reset(seed=1)                       # the first one is closed: the second may run
+    other.close()
+    with pytest.raises(ValueError, match="collision_penalty must be a finite number"):
+        HighwayReplayEnv(scenario=str(small_highd), collision_penalty=float("nan"))

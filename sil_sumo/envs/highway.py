@@ -20,8 +20,11 @@ so an agent here drives exactly as a policy does under ``python -m sil_sumo run`
 """
 from __future__ import annotations
 
+import math
+import operator
+import weakref
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
@@ -68,10 +71,22 @@ class _External(Policy):
         raise RuntimeError("HighwayReplay-v0: decisions come from env.step(action)")
 
 
+#: Seeds accepted by ``reset(seed=...)`` and the config: SUMO's --seed is a signed 32-bit integer.
+SEED_RANGE: tuple[int, int] = (0, 2**31 - 1)
+
+
+def _check_seed(seed: Any) -> None:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not SEED_RANGE[0] <= seed <= SEED_RANGE[1]:
+        raise ValueError(f"seed must be an integer in [{SEED_RANGE[0]}, {SEED_RANGE[1]}], not {seed!r}")
+
+
 class HighwayReplayEnv(gym.Env):
     """See the module docstring."""
 
     metadata = {"render_modes": []}
+    #: The live env of this process (reset and not closed; a weak reference, None when there is
+    #: none): libsumo runs one simulation per process, so a second live env is refused.
+    _live: Callable[[], "HighwayReplayEnv | None"] | None = None
 
     def __init__(self, scenario: str = "highd_25", mode: str = "replay", direction: str = "l2r",
                  seed: int = 0, data_dir: str = "", frames_per_action: int = 1,
@@ -83,8 +98,12 @@ class HighwayReplayEnv(gym.Env):
             raise ValueError(f"direction must be 'l2r' or 'r2l', not {c.direction!r}")
         if c.mode not in TRAFFIC_MODES:
             raise ValueError(f"mode must be replay, reactive or hybrid, not {c.mode!r}")
-        if c.frames_per_action < 1:
-            raise ValueError("frames_per_action must be >= 1")
+        if isinstance(c.frames_per_action, bool) or not isinstance(c.frames_per_action, (int, np.integer)) \
+                or c.frames_per_action < 1:
+            raise ValueError(f"frames_per_action must be an integer >= 1, not {c.frames_per_action!r}")
+        if not (isinstance(c.collision_penalty, (int, float, np.number)) and math.isfinite(c.collision_penalty)):
+            raise ValueError(f"collision_penalty must be a finite number, not {c.collision_penalty!r}")
+        _check_seed(c.seed)
         self.world = World.get(c.scenario, c.data_dir)
         sc = self.world.scenario
         self.scale = FeatureScale()
@@ -102,11 +121,26 @@ class HighwayReplayEnv(gym.Env):
         self._last = np.zeros(n, dtype=np.float32)
         self.last_result: EpisodeResult | None = None
 
+    def _claim(self) -> None:
+        """Become this process's live env (from the first reset until close); another live env is
+        refused: libsumo runs one simulation per process, and two envs would silently share it."""
+        live = HighwayReplayEnv._live() if HighwayReplayEnv._live is not None else None
+        if live is not None and live is not self:
+            raise RuntimeError("HighwayReplay-v0: another env is live in this process; libsumo runs one "
+                               "simulation per process, so two envs would silently share it. close() the "
+                               "other first, or run one env per process: gymnasium.vector.AsyncVectorEnv "
+                               "(subprocess vector env); SUMO through traci (a server per connection) "
+                               "is the other way to several simulations")
+        HighwayReplayEnv._live = weakref.ref(self)
+
     def _features(self, obs: Observation) -> np.ndarray:
         return obs.perception.features(self.scale)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
+        if seed is not None:
+            _check_seed(seed)
+        self._claim()
         super().reset(seed=seed)
         if seed is not None:
             self._seed, self._episode_index = int(seed), 0
@@ -141,8 +175,11 @@ class HighwayReplayEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._episode is None or self._obs is None:
             raise RuntimeError("HighwayReplay-v0: call reset() before step() (and after an episode ends)")
-        a = int(action)
-        if not 0 <= a < len(LANE_ACTIONS):
+        try:
+            a = operator.index(action.item() if isinstance(action, np.ndarray) and action.ndim == 0 else action)
+        except TypeError:
+            raise ValueError(f"action {action!r} not in Discrete(3): an integer 0, 1 or 2") from None
+        if isinstance(action, bool) or not 0 <= a < len(LANE_ACTIONS):
             raise ValueError(f"action {action!r} not in Discrete(3)")
         ep = self._episode
         reward = 0.0
@@ -174,6 +211,8 @@ class HighwayReplayEnv(gym.Env):
 
     def close(self) -> None:
         """Close this process's SUMO session (the next env or episode starts a new one)."""
+        if HighwayReplayEnv._live is not None and HighwayReplayEnv._live() is self:
+            HighwayReplayEnv._live = None
         session = getattr(self.world, "session", None)
         if session is not None:
             session.close()
