@@ -70,3 +70,19 @@ def test_one_live_env_per_process_and_checked_actions_and_seeds(small_highd: Pat
     other.close()
     with pytest.raises(ValueError, match="collision_penalty must be a finite number"):
         HighwayReplayEnv(scenario=str(small_highd), collision_penalty=float("nan"))
+
+
+def test_an_incomplete_fcd_file_fails_its_episode_as_an_io_error(tmp_path: Path) -> None:
+    from sil_sumo.core.spec import EpisodeSpec
+    from sil_sumo.episode.recorder import fcd_args
+    from sil_sumo.experiments.batch import CAUSE_INPUT, run_spec
+    from sil_sumo.metrics import EpisodeResult
+
+    def truncated_fcd(spec):      # SUMO stopped writing half-way (full disk, ulimit -f)
+        Path(fcd_args(spec, spec.protocol)[1]).write_text('<fcd-export>\n  <timestep time="0.00">\n    <veh')
+        return EpisodeResult(spec.scenario, spec.direction, spec.mode, spec.policy, spec.seed, spec.episode)
+
+    spec = EpisodeSpec("highd_25", "l2r", "replay", "keep", 0, 0, record_dir=str(tmp_path), fcd=True)
+    res = run_spec(spec, truncated_fcd)
+    assert res.status == "failed" and res.extra["cause"] == CAUSE_INPUT and "FCD output is incomplete" in res.error
+    assert not list(tmp_path.glob("*.xml")) and not list(tmp_path.glob(".*part"))
