@@ -25,7 +25,7 @@ import sumolib
 from lxml import etree
 
 from converters import demand, netbuild
-from converters.errors import DatasetError, OutputRefused
+from converters.errors import DatasetError, OutputRefused, read_parquet
 from converters.netbuild import NetworkSpec
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, TRACK_COLUMNS, ScenarioFiles
 
@@ -111,7 +111,7 @@ def write_tracks(tracks: pd.DataFrame, path: Path, synthetic: bool | None = None
 def read_tracks(path: Path, columns: list[str] | None = None) -> pd.DataFrame:
     """Read ``tracks.parquet`` back (the simulation side uses the same call); ``columns`` limits
     the read to what the caller needs."""
-    return pq.read_table(str(path), columns=columns).to_pandas()
+    return read_parquet(path, columns).to_pandas()
 
 
 def write_sumocfg(files: ScenarioFiles, step_length_s: float, end_s: float, comment: str = "") -> Path:

@@ -53,14 +53,42 @@ def find_record_file(run: Path, episode: int, direction: str | None, seed: int |
     return hits[0]
 
 
+#: Fields of a stored step record and their types (``format_record`` prints them).
+RECORD_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "t": (int, float), "lane": int, "target_lane": int, "speed_mps": (int, float),
+    "accel_mps2": (int, float), "lane_action": str, "phase": str,
+}
+
+
+def check_record(rec: object, where: str) -> dict:
+    """``rec`` if it is a step record (an object with every field of its type), else a
+    ``SilSumoError`` naming ``where`` (file and line) and the field."""
+    if not isinstance(rec, dict):
+        raise SilSumoError(f"{where}: not a step record (a JSON object), got {type(rec).__name__}")
+    for name, kind in RECORD_FIELDS.items():
+        if name not in rec:
+            raise SilSumoError(f"{where}, field {name!r}: missing")
+        if not isinstance(rec[name], kind) or isinstance(rec[name], bool):
+            raise SilSumoError(f"{where}, field {name!r}: wrong type {type(rec[name]).__name__}")
+    scene = rec.get("scene", {})
+    if not isinstance(scene, dict) or not all(
+            isinstance(v, dict) and isinstance(v.get("gap_m"), (int, float))
+            and isinstance(v.get("rel_speed_mps"), (int, float)) for v in scene.values()):
+        raise SilSumoError(f"{where}, field 'scene': not a map of sector -> {{id, gap_m, rel_speed_mps}}")
+    return rec
+
+
 def nearest(path: Path, time_s: float) -> dict:
     best, best_dt = None, float("inf")
-    with open(path, encoding="utf-8") as f:
-        for lineno, line in enumerate(f, 1):
+    with open(path, "rb") as f:
+        for lineno, raw in enumerate(f, 1):
+            where = f"{path}: line {lineno}"
             try:
-                rec = json.loads(line)
+                rec = check_record(json.loads(raw.decode("utf-8")), where)
+            except UnicodeDecodeError as exc:
+                raise SilSumoError(f"{where}: not UTF-8 text (byte {exc.start})") from None
             except json.JSONDecodeError as exc:
-                raise SilSumoError(f"{path}: line {lineno}: not JSON ({exc})") from None
+                raise SilSumoError(f"{where}: not JSON ({exc})") from None
             dt = abs(rec["t"] - time_s)
             if dt < best_dt:
                 best, best_dt = rec, dt
@@ -78,10 +106,11 @@ def format_record(rec: dict) -> str:
     for sector in SECTORS:
         if sector in scene:
             v = scene[sector]
-            lines.append(f"  {sector:>10}: {v['id'] or '?':<14} gap {v['gap_m']:7.2f} m   dv {v['rel_speed_mps']:+6.2f} m/s")
+            lines.append(f"  {sector:>10}: {str(v.get('id') or '?'):<14} gap {v['gap_m']:7.2f} m   dv {v['rel_speed_mps']:+6.2f} m/s")
         else:
             lines.append(f"  {sector:>10}: -")
-    lines.append("true predicates: " + ", ".join(rec.get("predicates", [])))
+    preds = rec.get("predicates", [])
+    lines.append("true predicates: " + ", ".join(map(str, preds if isinstance(preds, list) else [preds])))
     return "\n".join(lines)
 
 

@@ -10,13 +10,14 @@ import argparse
 import json
 from pathlib import Path
 
-import pyarrow.parquet as pq
 
 from sil_sumo import traffic_stats
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import SCENARIOS_DIR, load_scenario
-from sil_sumo.cache import data_dir_from, ensure_converted
+from converters.errors import read_parquet
+from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
+from sil_sumo.core.schema import ScenarioFiles
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -51,10 +52,10 @@ def _resolve(target: str, data_dir_arg: str | None) -> Path:
 
 def cmd_stats(args: argparse.Namespace) -> int:
     root = _resolve(args.target, args.data_dir)
-    meta = json.loads((root / "meta.json").read_text())
+    meta = read_meta(ScenarioFiles(root))
     # ParquetFile.read, not pq.read_table: the latter goes through pyarrow.dataset, which imports
     # pandas (0.2-0.4 s) that the statistics never use
-    tracks = pq.ParquetFile(root / "tracks.parquet").read(columns=list(traffic_stats.COLUMNS))
+    tracks = read_parquet(root / "tracks.parquet", columns=list(traffic_stats.COLUMNS))
     step = float(meta.get("step_length_s") or 0.0)
     if step <= 0:
         raise SilSumoError(f"{root / 'meta.json'}: no positive step_length_s")

@@ -19,6 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from converters.errors import read_parquet
 from converters.scenario_files import read_tracks
 from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
@@ -111,7 +112,7 @@ def metric_bars(cells: Sequence[dict[str, Any]], mode: str, path: Path) -> Path:
 def load_steps(out: Path) -> dict[str, pd.DataFrame]:
     """Sample-episode step tables by name ('SCEN__DIR_MODE_POLICY_sS_eE')."""
     d = Path(out) / STEPS_DIR
-    return {p.stem: pd.read_parquet(p) for p in sorted(d.glob("*.parquet"))} if d.is_dir() else {}
+    return {p.stem: read_parquet(p).to_pandas() for p in sorted(d.glob("*.parquet"))} if d.is_dir() else {}
 
 
 def parse_step_name(name: str) -> dict[str, Any]:
