@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from converters.errors import DatasetError
+from converters.plausibility import check_int64, check_motion, check_overlaps, check_speed_sign
 from converters.netbuild import EdgeSpec, LaneSpec, NetworkSpec, NodeSpec
 from converters.scenario_files import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
@@ -158,6 +159,9 @@ def _read_csv(path: Path, columns: tuple[str, ...], numeric: tuple[str, ...]) ->
         if col not in df.columns:
             raise DatasetError(f"missing column (header has: {', '.join(df.columns)})",
                                file=path, line=1, column=col)
+    filled = ~df.isna().all(axis=1).to_numpy()
+    if filled.any() and not filled[-1]:   # blank lines at the end of the file are no rows
+        df = df.iloc[: int(np.flatnonzero(filled)[-1]) + 1]
     if len(df) == 0:
         raise DatasetError("no data rows", file=path, line=2)
     df = df.loc[:, list(columns)]
@@ -177,6 +181,8 @@ def _read_csv(path: Path, columns: tuple[str, ...], numeric: tuple[str, ...]) ->
                 raise DatasetError("empty or NaN cell", file=path, line=i + 2, column=col)
             if col in _INT_COLUMNS:
                 v = s.to_numpy()
+                check_int64(v, np.arange(len(v)) + 2, path, col)
+                v = v.astype("float64") if v.dtype.kind in "uO" else v
                 frac = v != np.round(v)
                 if frac.any():
                     i = int(np.flatnonzero(frac)[0])
@@ -294,6 +300,7 @@ def read_recording(data_dir: Path, recording: int) -> HighDRecording:
         i = int(np.flatnonzero(wrong)[0])
         raise DatasetError(f"lane id {int(tr['laneId'].iloc[i])} is not on vehicle {int(tr['id'].iloc[i])}'s "
                            f"carriageway", file=tr_path, line=i + 2, column="laneId")
+    check_plausible(tr, tm, float(meta["frameRate"]), tr_path, tm_path)
     synthetic, info = False, {}
     if files["synthetic"].is_file():
         synthetic = True
@@ -339,6 +346,35 @@ def check_values(tr: pd.DataFrame, path: Path) -> None:
             raise DatasetError(f"position {float(v[i]):g} m is outside the plausible range "
                                f"+-{MAX_POSITION_M:g} m", file=path, line=i + 2, column=col)
     check_sizes(tr, path)
+
+
+def check_plausible(tr: pd.DataFrame, tm: pd.DataFrame, frame_rate_hz: float, tr_path: Path,
+                    tm_path: Path) -> None:
+    """Physical plausibility (``converters.plausibility``): ids >= 1 (HighD numbers its vehicles
+    from 1), frame counts that agree with tracksMeta, no jump beyond the highest plausible speed,
+    no driving backwards or a velocity sign against ``drivingDirection`` (1: upper lanes, to -x;
+    2: lower lanes, to +x), no persistent overlap of two vehicles in one lane."""
+    ids_m = tm["id"].to_numpy()
+    if (i := _first_bad(ids_m <= 0)) is not None:
+        raise DatasetError(f"vehicle id {int(ids_m[i])}: HighD ids are >= 1", file=tm_path, line=i + 2, column="id")
+    ids, fr = tr["id"].to_numpy(), tr["frame"].to_numpy()
+    lines = np.arange(len(tr)) + 2
+    uniq, first, counts = np.unique(ids, return_index=True, return_counts=True)
+    lo = pd.Series(fr).groupby(ids).min().reindex(uniq).to_numpy()
+    hi = pd.Series(fr).groupby(ids).max().reindex(uniq).to_numpy()
+    meta_of = tm.set_index("id")
+    for col, got in (("numFrames", counts), ("initialFrame", lo), ("finalFrame", hi)):
+        want = meta_of[col].reindex(uniq).to_numpy()
+        if (k := _first_bad(want != got)) is not None:
+            line = int(np.flatnonzero(ids_m == uniq[k])[0]) + 2
+            raise DatasetError(f"vehicle {int(uniq[k])}: {col} {int(want[k])}, but {tr_path.name} has "
+                               f"{int(got[k])}", file=tm_path, line=line, column=col)
+    sign = np.where(tr["id"].map(dict(zip(ids_m, tm["drivingDirection"].to_numpy()))).to_numpy() == 2, 1.0, -1.0)
+    x = tr["x"].to_numpy(dtype="float64")
+    check_speed_sign(ids, sign * tr["xVelocity"].to_numpy(dtype="float64"), lines, tr_path, "xVelocity")
+    check_motion(ids, fr, sign * x, 1.0 / frame_rate_hz, lines, tr_path, "x")
+    check_overlaps(ids, fr, tr["laneId"].to_numpy(), x, x + tr["width"].to_numpy(dtype="float64"), lines,
+                   tr_path, "x")
 
 
 def check_sizes(df: pd.DataFrame, path: Path) -> None:

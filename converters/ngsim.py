@@ -20,6 +20,7 @@ import pandas as pd
 
 from converters import us101
 from converters.errors import DatasetError
+from converters.plausibility import check_int64, check_motion
 from converters.scenario_files import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario
 from converters.synth_ngsim_params import PERIODS
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
@@ -46,8 +47,8 @@ INTEGER_COLUMNS: tuple[str, ...] = (
 
 #: Columns kept after the checks (the rest are checked, then not needed by the conversion).
 KEPT_COLUMNS: tuple[str, ...] = (
-    "Vehicle_ID", "Frame_ID", "Global_Time", "Local_X", "Local_Y", "v_Length", "v_Width",
-    "v_Class", "v_Acc", "Lane_ID")
+    "Vehicle_ID", "Frame_ID", "Total_Frames", "Global_Time", "Local_X", "Local_Y", "v_Length",
+    "v_Width", "v_Class", "v_Acc", "Lane_ID")
 
 #: The ``Location`` value of US-101 rows in the combined CSV (compared case-insensitively).
 US101_LOCATION = "us-101"
@@ -164,6 +165,7 @@ def _check_numeric(df: pd.DataFrame, columns: tuple[str, ...], path: Path,
                 i = int(np.flatnonzero(frac)[0])
                 raise DatasetError(f"expected a whole number, got {values[i]!r}", path,
                                    int(line_of[i]), col)
+            check_int64(values, line_of, path, col)
             values = values.astype("int64")
         if col in KEPT_COLUMNS:
             out[col] = values
@@ -226,6 +228,40 @@ def _check_rows(df: pd.DataFrame, path: Path, check_order: bool = True) -> None:
         v = int(short.index.min())
         i = int(np.flatnonzero(df["Vehicle_ID"].to_numpy() == v)[0])
         raise DatasetError(f"vehicle {v} has fewer than 2 frames", path, int(line[i]), "Vehicle_ID")
+    check_plausible(df, path, complete_tracks=check_order)
+
+
+def check_plausible(df: pd.DataFrame, path: Path, complete_tracks: bool = True) -> None:
+    """Physical plausibility (``converters.plausibility``): Vehicle_ID >= 1; in a raw file (whole
+    tracks) Total_Frames equal to the vehicle's rows and Global_Time advancing FRAME_MS per
+    Frame_ID; no driving backwards (Local_Y grows
+    along US-101's direction). Tracks with frame gaps or jumps are dropped and counted by
+    ``smooth_tracks``; overlaps are not refused here (NGSIM's published trajectories are known to
+    hold overlapping vehicles: Coifman & Li 2017)."""
+    line = df["line"].to_numpy()
+    vid = df["Vehicle_ID"].to_numpy()
+    if (bad := vid <= 0).any():
+        i = int(np.flatnonzero(bad)[0])
+        raise DatasetError(f"vehicle id {int(vid[i])}: NGSIM ids are >= 1", path, int(line[i]), "Vehicle_ID")
+    frame = df["Frame_ID"].to_numpy()
+    if complete_tracks:
+        n = pd.Series(vid).map(pd.Series(vid).value_counts()).to_numpy()
+        g = pd.Series(frame).groupby(vid)
+        span = (g.transform("max") - g.transform("min") + 1).to_numpy()
+        total = df["Total_Frames"].to_numpy()
+        # a track with a gap (span > rows) is dropped and counted later (smooth_tracks)
+        if (bad := (total != n) & (span == n)).any():
+            i = int(np.flatnonzero(bad)[0])
+            raise DatasetError(f"vehicle {int(vid[i])}: Total_Frames {int(total[i])}, but the file has {int(n[i])} "
+                               f"rows of it", path, int(line[i]), "Total_Frames")
+        offset = df["Global_Time"].to_numpy() - frame * FRAME_MS
+        first = pd.Series(offset).groupby(vid).transform("first").to_numpy()
+        if (bad := np.abs(offset - first) > 1).any():
+            i = int(np.flatnonzero(bad)[0])
+            raise DatasetError(f"vehicle {int(vid[i])}: Global_Time does not advance {FRAME_MS} ms per Frame_ID",
+                               path, int(line[i]), "Global_Time")
+    y = df["Local_Y"].to_numpy(dtype="float64") * FT_TO_M
+    check_motion(vid, frame, y, STEP_LENGTH_S, line, path, "Local_Y", jumps=False)   # jumps: dropped, counted
 
 
 def _file_period(df: pd.DataFrame, path: Path, period: str | None) -> str:

@@ -11,6 +11,7 @@ into ``<nets>/<name>/`` (real) or ``<nets>/<name>-synthetic/``, where ``<nets>``
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import json
 import logging
 import os
@@ -132,17 +133,24 @@ def _stale_synthetic(files: ScenarioFiles, key: dict) -> str:
 _PINS: dict[str, int] = {}
 
 
+#: Folder (under the scenario cache) of the scenario folders' lock files.
+LOCKS_DIR = ".locks"
+
+
 def lock_path(folder: str | Path) -> Path:
-    """The lock file of a scenario folder: ``.<name>.lock`` beside it."""
-    folder = Path(folder)
-    return folder.parent / f".{folder.name}.lock"
+    """The lock file of a scenario folder (wherever it lies): ``<nets>/.locks/<name>-<hash>.lock``,
+    named by the folder's absolute path, so the folder's own parent gets no extra file."""
+    folder = Path(folder).expanduser().resolve()
+    digest = hashlib.sha256(str(folder).encode()).hexdigest()[:16]
+    return paths.nets_root() / LOCKS_DIR / f"{folder.name}-{digest}.lock"
 
 
 def _lock_fd(folder: Path) -> int:
-    key = str(lock_path(folder).resolve())
+    path = lock_path(folder)
+    key = str(path)
     if key not in _PINS:
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        _PINS[key] = safe_io.open_fd(lock_path(folder), os.O_RDWR | os.O_CREAT)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _PINS[key] = safe_io.open_fd(path, os.O_RDWR | os.O_CREAT)
     return _PINS[key]
 
 
@@ -159,6 +167,8 @@ def lock_for_conversion(folder: str | Path) -> int:
     """An exclusive lock on a scenario folder for ``convert --out``: refused (one line, exit 2)
     while a command uses it or converts it. Released when the process ends (or ``os.close``)."""
     folder = Path(folder)
+    if any(p.exists() and not p.is_dir() for p in (folder.parent, *folder.parent.parents)):
+        return -1   # lies under a file: the converter refuses it with its own message
     fd = _lock_fd(folder)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -200,6 +210,11 @@ def _converted_or_none(scenario: Scenario, data_dir: Path | None, out: Path, qui
     if files.exists():
         if data_dir is not None:
             meta = read_meta(files)
+            got = (meta.get("source") or {}).get("recording")
+            if scenario.info.dataset == "highd" and got is not None and int(got) != scenario.info.recording:
+                raise SilSumoError(f"{out}: holds HighD recording {int(got):02d}, not {scenario.info.recording:02d} "
+                                   f"(scenario {scenario.name}); delete it to reconvert, or convert recording "
+                                   f"{int(got):02d} into its own folder")
             sources = {str(Path(s.get("path", "")).resolve().parent) for s in meta.get("sources", [])}
             if sources and str(data_dir.resolve()) not in sources and str(data_dir.resolve()) not in {
                     str(Path(s.get("path", "")).resolve()) for s in meta.get("sources", [])}:

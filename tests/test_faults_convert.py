@@ -208,3 +208,101 @@ def test_ngsim_inf_refused(tmp_path: Path) -> None:
     with pytest.raises(DatasetError, match="implausible value inf") as e:
         ngsim.read_us101(write_raw(tmp_path / "inf.txt", rows))
     assert (e.value.line, e.value.column) == (5, "Local_Y")
+
+
+# ------------------------------------------------------------------ physical plausibility
+
+def _edit(path: Path, fn) -> None:
+    df = pd.read_csv(path, dtype=str, keep_default_na=False)
+    fn(df)
+    df.to_csv(path, index=False)
+
+
+def _x_of(df, vid: int, fn) -> None:
+    m = df["id"] == str(vid)
+    x = df.loc[m, "x"].astype(float).to_numpy()
+    df.loc[m, "x"] = [repr(float(v)) for v in fn(x)]
+
+
+@pytest.mark.parametrize("tracks, meta, message", [
+    ("both files", None, "outside the 64-bit integer range"),
+    (lambda d: d.__setitem__("id", d["id"].replace("1", "0")), lambda d: d.__setitem__("id", d["id"].replace("1", "0")),
+     "HighD ids are >= 1"),
+    (lambda d: _x_of(d, 2, lambda x: x[0] - (x - x[0])), None, "drives backwards"),
+    (lambda d: _x_of(d, 2, lambda x: x + (x > x[9] + 0.01) * 150.0), None, "faster than 70 m/s"),
+    (lambda d: d.__setitem__("xVelocity", d["xVelocity"].where(d["id"] != "2", "-26.0")), None, "flipped sign"),
+    (None, lambda d: d.__setitem__("numFrames", d["numFrames"].where(d["id"] != "2", "99")),
+     "numFrames 99, but 25_tracks.csv has"),
+])
+def test_highd_implausible_motion_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture, tracks, meta,
+                                             message: str) -> None:
+    data = tmp_path / "data"
+    write_small(data, n=3, frames=20)
+    if tracks is not None:
+        if "64-bit" in message:
+            for name in ("25_tracks.csv", "25_tracksMeta.csv"):
+                _edit(data / name, lambda d: d.__setitem__("id", d["id"].replace("1", str(2**63 + 5))))
+        else:
+            _edit(data / "25_tracks.csv", tracks)
+    if meta is not None:
+        _edit(data / "25_tracksMeta.csv", meta)
+    assert convert(data, tmp_path / "out") == 2
+    assert message in one_line_error(capsys)
+
+
+def test_highd_persistent_overlap_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    data = tmp_path / "data"
+    write_small(data, n=3, frames=60)
+    tr = pd.read_csv(data / "25_tracks.csv")
+    one = tr[tr["id"] == 1].assign(id=3)
+    pd.concat([tr[tr["id"] != 3], one]).to_csv(data / "25_tracks.csv", index=False)
+    tm = pd.read_csv(data / "25_tracksMeta.csv")
+    row = tm[tm["id"] == 1].assign(id=3)
+    pd.concat([tm[tm["id"] != 3], row]).to_csv(data / "25_tracksMeta.csv", index=False)
+    assert convert(data, tmp_path / "out") == 2
+    assert "vehicles 1 and 3 overlap in one lane for 60 frames" in one_line_error(capsys)
+
+
+def test_highd_trailing_blank_line_is_no_row(data: Path, tmp_path: Path) -> None:
+    p = data / "25_tracks.csv"
+    p.write_text(p.read_text() + "\n\n")
+    assert convert(data, tmp_path / "out") == 0
+
+
+def test_a_cached_scenario_of_another_recording_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                           capsys: pytest.CaptureFixture) -> None:
+    nets = tmp_path / "nets"
+    monkeypatch.setenv("SIL_SUMO_NETS", str(nets))
+    data = tmp_path / "data"
+    write_small(data, recording=26, n=3, frames=20)
+    assert cli.main(["convert", "highd", "--data-dir", str(data), "--recording", "26",
+                     "--out", str(nets / "highd_25"), "--no-check"]) == 0
+    capsys.readouterr()
+    code = cli.main(["run", "--scenario", "highd_25", "--data-dir", str(data), "--policy", "keep",
+                     "--episodes", "1", "--out", str(tmp_path / "res")])
+    assert code == 2 and "holds HighD recording 26, not 25" in one_line_error(capsys)
+
+
+def _first_vehicle(rows: list[dict], **change) -> None:
+    v = rows[0]["Vehicle_ID"]
+    for r in rows:
+        if r["Vehicle_ID"] == v:
+            r.update({k: f(r) if callable(f) else f for k, f in change.items()})
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda rows: _first_vehicle(rows, Vehicle_ID=2**70), "outside the 64-bit integer range"),
+    (lambda rows: _first_vehicle(rows, Vehicle_ID=0), "NGSIM ids are >= 1"),
+    (lambda rows: _first_vehicle(rows, Total_Frames=999), "Total_Frames 999"),
+    (lambda rows: rows[3].update(Global_Time=rows[3]["Global_Time"] + 5000), "Global_Time does not advance"),
+    (lambda rows: _first_vehicle(rows, Local_Y=lambda r: 2000.0 - r["Local_Y"]), "drives backwards"),
+])
+def test_ngsim_implausible_tracks_are_refused(tmp_path: Path, edit, message: str) -> None:
+    from converters import ngsim
+    from converters.errors import DatasetError
+    from test_ngsim_data import small_rows, write_raw
+
+    rows = small_rows()
+    edit(rows)
+    with pytest.raises(DatasetError, match=message):
+        ngsim.read_us101(write_raw(tmp_path / "bad.txt", rows))
