@@ -109,3 +109,20 @@ def test_ray_real_cluster_through_its_address(small_highd, tmp_path):
     got, want = rows(tmp_path / "ray"), rows(tmp_path / "local")
     assert len(got) == 1 and got[0]["status"] == "ok"
     assert got == want
+
+
+def test_a_wrong_ray_address_fails_fast_with_one_line(tmp_path, monkeypatch):
+    import time
+
+    import pytest
+
+    from sil_sumo.core.errors import SilSumoError
+    from sil_sumo.experiments.batch import ResultStore, execute, plan
+
+    monkeypatch.setenv("SIL_SUMO_RAY_TIMEOUT_S", "2")
+    specs = plan("s", "keep", ["l2r"], "replay", [0], 1)
+    for address in ("127.0.0.1:1",):     # nothing listening (Ray itself retries it for minutes)
+        t0 = time.monotonic()
+        with pytest.raises(SilSumoError, match=rf"--ray-address {address}: no Ray head answers within 2 s"):
+            execute(specs, ResultStore(tmp_path / address.replace(":", "_")), backend="ray", ray_address=address)
+        assert time.monotonic() - t0 < 10.0

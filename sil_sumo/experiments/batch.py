@@ -625,6 +625,33 @@ def _run_alone(spec: EpisodeSpec) -> EpisodeResult:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+#: How long a Ray head address may take to answer, s (``$SIL_SUMO_RAY_TIMEOUT_S`` overrides it):
+#: Ray itself retries a dead address for minutes.
+RAY_CONNECT_TIMEOUT_S = 30.0
+RAY_TIMEOUT_ENV = "SIL_SUMO_RAY_TIMEOUT_S"
+
+
+def check_ray_address(address: str) -> None:
+    """Refuse (one line naming it) a ``HOST:PORT`` where nothing accepts a connection within
+    ``RAY_CONNECT_TIMEOUT_S`` (or ``$SIL_SUMO_RAY_TIMEOUT_S``)."""
+    raw = os.environ.get(RAY_TIMEOUT_ENV, "")
+    try:
+        timeout = float(raw) if raw else RAY_CONNECT_TIMEOUT_S
+    except ValueError:
+        raise SilSumoError(f"${RAY_TIMEOUT_ENV}: not a number: {raw!r}") from None
+    if not (timeout > 0 and timeout < float("inf")):
+        raise SilSumoError(f"${RAY_TIMEOUT_ENV}: must be a finite number > 0, got {raw!r}")
+    hostport = address.split("://", 1)[-1]
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise SilSumoError(f"--ray-address {address}: expected HOST:PORT (e.g. 10.0.0.5:6379) or auto")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise SilSumoError(f"--ray-address {address}: no Ray head answers within {timeout:g} s "
+                           f"({exc.strerror or exc}); start it with 'ray start --head' or fix the address") from None
+
+
 def _execute_ray(todo: list[EpisodeSpec], record: Callable[[EpisodeSpec, EpisodeResult], None],
                  workers: int, address: str | None) -> None:
     try:
@@ -632,8 +659,14 @@ def _execute_ray(todo: list[EpisodeSpec], record: Callable[[EpisodeSpec, Episode
     except ImportError:
         raise SilSumoError("the ray backend needs Ray: pip install -e '.[ray]'") from None
     if not ray.is_initialized():
-        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False,
-                 **({} if address else {"num_cpus": max(workers, 1)}))
+        if address and address != "auto":
+            check_ray_address(address)
+        try:
+            ray.init(address=address, ignore_reinit_error=True, log_to_driver=False,
+                     **({} if address else {"num_cpus": max(workers, 1)}))
+        except (RuntimeError, ConnectionError, TimeoutError, ValueError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise SilSumoError(f"--ray-address {address}: Ray could not connect ({first[:200]})") from None
     remote = ray.remote(num_cpus=1, max_calls=0)(run_spec)
     refs = {remote.remote(s): s for s in todo}
     while refs:
