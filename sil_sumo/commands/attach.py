@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -92,6 +93,8 @@ def _write_atomic(path: Path, text: str) -> None:
 
 def cmd_attach(args: argparse.Namespace) -> int:
     cfg: Path = args.sumocfg
+    if args.until is not None and not (math.isfinite(args.until) and args.until >= 0):
+        raise SilSumoError(f"--until must be a finite time >= 0 s, got {args.until}")
     if not cfg.is_file():
         raise SilSumoError(f"{cfg}: no such .sumocfg")
     rules = RuleBase.load(args.rules) if args.rules is not None else None

@@ -77,6 +77,17 @@ def open_append(path: str | Path) -> IO[bytes]:
     return os.fdopen(open_fd(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT), "ab")
 
 
+@contextlib.contextmanager
+def named(path: str | Path) -> Iterator[None]:
+    """Re-raise an ``OSError`` without a file name (a full disk on write or fsync) naming ``path``."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
+        raise
+
+
 def temp_path(final: str | Path, suffix: str = ".tmp") -> Path:
     """A fresh temporary file beside ``final`` (created with ``O_EXCL``; the caller fills and
     renames it with ``commit`` or removes it)."""
@@ -115,7 +126,7 @@ def atomic_path(final: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
 @contextlib.contextmanager
 def atomic_open(final: str | Path, mode: str = "w", encoding: str | None = "utf-8") -> Iterator[IO]:
     """An open temporary file whose content replaces ``final`` (fsynced) when the block ends."""
-    with atomic_path(final) as tmp:
+    with atomic_path(final) as tmp, named(final):
         with open(tmp, mode, encoding=None if "b" in mode else encoding) as f:
             yield f
             f.flush()

@@ -399,7 +399,7 @@ class ResultStore:
         if key in self.rows:
             return  # never duplicate an episode
         line = json.dumps(row, sort_keys=True, allow_nan=False, default=float) + "\n"
-        with safe_io.open_append(self.path) as f:
+        with safe_io.named(self.path), safe_io.open_append(self.path) as f:
             f.write(line.encode("utf-8"))
             f.flush()
             os.fsync(f.fileno())

@@ -294,6 +294,8 @@ def rules_from_program(prog: Program, known: Iterable[str] | None = PREDICATES,
             raise RuleError(f"{loc}: rule head {head.predicate}/{head.arity} must be h(S) or h")
         body = c.body
         if head.predicate in with_cut:
+            for x in defs[head.predicate]:
+                _split_cut(x.body, _where(prog, x))   # a bad cut is named at its own clause
             body = clauses_formula([x.body for x in defs[head.predicate]], loc)
             if len({x.head.args[0].name if x.head.arity == 1 and isinstance(x.head.args[0], Var) else None
                     for x in defs[head.predicate]}) > 1:
