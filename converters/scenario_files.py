@@ -222,8 +222,11 @@ def check_output(out: Path, inputs: tuple[Path, ...] = ()) -> Path:
     holds, one of ``inputs`` (the dataset files or folder); a non-empty folder the converter did
     not write (no ``MARKER_FILE``). Checked before anything is read or written.
     """
-    out = Path(out).expanduser().resolve()
     hint = "; choose a new folder for --out (e.g. sumo_nets/NAME)"
+    if Path(out).expanduser().is_symlink():
+        raise OutputRefused(f"is a symbolic link; a scenario folder is never written through a link{hint}",
+                            file=out)
+    out = Path(out).expanduser().resolve()
     if out.exists() and not out.is_dir():
         raise OutputRefused(f"is an existing file, not a scenario folder{hint}", file=out)
     for parent in out.parents:
@@ -340,7 +343,7 @@ def _label_xml(path: Path, text: str) -> None:
 def _install(src: Path, out: Path) -> None:
     """Rename the finished folder into place, replacing an existing one only at the last moment."""
     old = None
-    if out.exists():
+    if out.exists() or out.is_symlink():
         check_output(out)   # re-checked at the last moment: never replace what we did not write
         old = out.parent / f".{out.name}.old-{os.getpid()}"
         os.replace(out, old)

@@ -165,3 +165,20 @@ def test_record_names_carry_the_scenario_and_explain_finds_paper_records(tmp_pat
     f = tmp_path / "explanations" / (episode_stem(a, "paper") + ".jsonl")
     f.write_text(json.dumps({"t": 1.0}) + "\n")
     assert find_record_file(tmp_path, 3, None, None) == f
+
+
+def test_a_scenario_folder_is_never_written_through_a_link(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    import sys
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_highd_data import write_small
+
+    data = tmp_path / "data"
+    write_small(data, n=3, frames=20)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (tmp_path / "scen").symlink_to(elsewhere)
+    code, err = cli_here(capsys, "convert", "highd", "--data-dir", str(data), "--recording", "25",
+                         "--out", str(tmp_path / "scen"), "--no-check")
+    assert code == 2 and "symbolic link" in one_line(err)
+    assert (tmp_path / "scen").is_symlink() and list(elsewhere.iterdir()) == []
