@@ -25,7 +25,8 @@ import sumolib
 from lxml import etree
 
 from converters import demand, netbuild
-from converters.errors import DatasetError, OutputRefused, read_parquet
+from converters.errors import DatasetError, OutputRefused
+from converters.parquet import read_parquet
 from converters.netbuild import NetworkSpec
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, TRACK_COLUMNS, ScenarioFiles
 

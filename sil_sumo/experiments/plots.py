@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from converters.errors import read_parquet
+from converters.parquet import read_parquet
 from converters.scenario_files import read_tracks
 from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
