@@ -26,3 +26,4 @@ class DatasetError(ValueError):
 class OutputRefused(DatasetError):
     """The output path is not one the converter may write: it would replace or delete a folder
     it did not write itself (data, notes, the current folder...). Nothing is touched."""
+

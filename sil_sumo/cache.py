@@ -10,13 +10,15 @@ into ``<nets>/<name>/`` (real) or ``<nets>/<name>-synthetic/``, where ``<nets>``
 """
 from __future__ import annotations
 
+import fcntl
+import hashlib
 import json
 import logging
 import os
 from pathlib import Path
 
 from converters import synth_highd_params, synth_ngsim_params
-from sil_sumo.core import paths
+from sil_sumo.core import paths, safe_io
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import Scenario
@@ -35,6 +37,35 @@ def data_dir_from(arg: str | Path | None) -> Path | None:
     if not path.exists():
         raise SilSumoError(f"data folder {path} does not exist (from {'--data-dir' if arg else DATA_ENV})")
     return path
+
+
+#: A file that marks a folder written by the converter (as converters.scenario_files.MARKER_FILE).
+SCENARIO_MARKER = ".sil_sumo_scenario"
+
+
+def check_results_dir(out: str | Path, data_dir: Path | None = None, option: str = "--out") -> None:
+    """Refuse a results folder inside the scenario cache, inside a converted scenario folder or
+    inside the data folder (a reconversion deletes what is in the cache; data is read-only), one
+    line naming it (exit 2)."""
+    out_r = Path(out).expanduser().resolve()
+    nets = paths.nets_root().expanduser().resolve()
+
+    def inside(parent: Path) -> bool:
+        return out_r == parent or parent in out_r.parents
+
+    if inside(nets):
+        raise SilSumoError(f"{out}: {option} lies inside the scenario cache {nets}, which a reconversion "
+                           f"replaces; choose a folder outside it")
+    for d in (out_r, *out_r.parents):
+        if (d / SCENARIO_MARKER).is_file() or ((d / "meta.json").is_file() and any(d.glob("*.net.xml"))):
+            raise SilSumoError(f"{out}: {option} lies inside the converted scenario folder {d}, which a "
+                               f"reconversion replaces; choose a folder outside it")
+    if data_dir is not None:
+        data_r = Path(data_dir).expanduser().resolve()
+        base = data_r if data_r.is_dir() else data_r.parent
+        if inside(base):
+            raise SilSumoError(f"{out}: {option} lies inside the data folder {base}; results are never "
+                               f"written among the input data: choose a folder outside it")
 
 
 def scenario_dir(scenario: Scenario, data_dir: Path | None) -> Path:
@@ -97,15 +128,92 @@ def _stale_synthetic(files: ScenarioFiles, key: dict) -> str:
     return ", ".join(diff)
 
 
+#: Scenario folders this process has pinned: lock path -> open descriptor (holding ``LOCK_SH``).
+_PINS: dict[str, int] = {}
+
+
+#: Folder (under the scenario cache) of the scenario folders' lock files.
+LOCKS_DIR = ".locks"
+
+
+def lock_path(folder: str | Path) -> Path:
+    """The lock file of a scenario folder (wherever it lies): ``<nets>/.locks/<name>-<hash>.lock``,
+    named by the folder's absolute path, so the folder's own parent gets no extra file."""
+    folder = Path(folder).expanduser().resolve()
+    digest = hashlib.sha256(str(folder).encode()).hexdigest()[:16]
+    return paths.nets_root() / LOCKS_DIR / f"{folder.name}-{digest}.lock"
+
+
+def _lock_fd(folder: Path) -> int:
+    path = lock_path(folder)
+    key = str(path)
+    if key not in _PINS:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _PINS[key] = safe_io.open_fd(path, os.O_RDWR | os.O_CREAT)
+    return _PINS[key]
+
+
+def _flock_waiting(fd: int, kind: int, folder: Path, quiet: bool, why: str) -> None:
+    """``flock(fd, kind)``, saying once on stderr when it has to wait (and for what)."""
+    try:
+        fcntl.flock(fd, kind | fcntl.LOCK_NB)
+    except BlockingIOError:
+        _say(quiet, f"{folder}: waiting for {why}")
+        fcntl.flock(fd, kind)
+
+
+def lock_for_conversion(folder: str | Path) -> int:
+    """An exclusive lock on a scenario folder for ``convert --out``: refused (one line, exit 2)
+    while a command uses it or converts it. Released when the process ends (or ``os.close``)."""
+    folder = Path(folder)
+    if any(p.exists() and not p.is_dir() for p in (folder.parent, *folder.parent.parents)):
+        return -1   # lies under a file: the converter refuses it with its own message
+    fd = _lock_fd(folder)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise SilSumoError(f"{folder}: in use by a running command (run, experiment, train...) or "
+                           f"being converted by one; wait for it to finish, or convert elsewhere") from None
+    return fd
+
+
 def ensure_converted(scenario: Scenario, data_dir: Path | None, quiet: bool = False) -> ScenarioFiles:
     """The scenario's converted SUMO files, converting (and synthesising) them if missing or, for
-    synthetic data, if they were made from another generator version, seed, duration or congestion."""
+    synthetic data, if they were made from another generator version, seed, duration or congestion.
+
+    The folder is pinned for the rest of this process: a shared ``flock`` on its lock file
+    (``lock_path``), which ``convert`` and every other conversion respect, so the scenario a run
+    uses cannot change under it. A conversion happens under the exclusive lock, once: a second
+    process that needs it waits, then finds it done."""
     out = scenario_dir(scenario, data_dir)
+    fd = _lock_fd(out)
+    _flock_waiting(fd, fcntl.LOCK_SH, out, quiet, "another command converting it")
+    files = _converted_or_none(scenario, data_dir, out, quiet)
+    if files is not None:
+        return files
+    fcntl.flock(fd, fcntl.LOCK_UN)   # never upgrade a shared lock in place (two upgraders deadlock)
+    _flock_waiting(fd, fcntl.LOCK_EX, out, quiet, "the commands using it (or converting it) to finish")
+    try:
+        files = _converted_or_none(scenario, data_dir, out, True)   # another process may have done it
+        if files is None:
+            files = _convert(scenario, data_dir, out, quiet)
+    finally:
+        fcntl.flock(fd, fcntl.LOCK_SH)
+    return files
+
+
+def _converted_or_none(scenario: Scenario, data_dir: Path | None, out: Path, quiet: bool) -> ScenarioFiles | None:
+    """The converted files of ``scenario`` when they exist and fit (None: convert)."""
     files = ScenarioFiles(out)
     key = synthetic_source_key(scenario) if data_dir is None else None
     if files.exists():
         if data_dir is not None:
             meta = read_meta(files)
+            got = (meta.get("source") or {}).get("recording")
+            if scenario.info.dataset == "highd" and got is not None and int(got) != scenario.info.recording:
+                raise SilSumoError(f"{out}: holds HighD recording {int(got):02d}, not {scenario.info.recording:02d} "
+                                   f"(scenario {scenario.name}); delete it to reconvert, or convert recording "
+                                   f"{int(got):02d} into its own folder")
             sources = {str(Path(s.get("path", "")).resolve().parent) for s in meta.get("sources", [])}
             if sources and str(data_dir.resolve()) not in sources and str(data_dir.resolve()) not in {
                     str(Path(s.get("path", "")).resolve()) for s in meta.get("sources", [])}:
@@ -116,6 +224,12 @@ def ensure_converted(scenario: Scenario, data_dir: Path | None, quiet: bool = Fa
         if not why:
             return files
         _say(quiet, f"{out} was converted from another synthetic recording ({why}): reconverting")
+    return None
+
+
+def _convert(scenario: Scenario, data_dir: Path | None, out: Path, quiet: bool) -> ScenarioFiles:
+    """Convert (and synthesise) ``scenario`` into ``out`` (the caller holds the exclusive lock)."""
+    key = synthetic_source_key(scenario) if data_dir is None else None
     paths.nets_root().mkdir(parents=True, exist_ok=True)
     if scenario.info.dataset == "highd":
         from converters import highd  # lazy: pandas, libsumo (0.5 s)

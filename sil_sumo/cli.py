@@ -63,11 +63,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    command = next((a for a in argv if not a.startswith("-")), None)
-    parser = build_parser(command)
-    args = parser.parse_args(argv)
-    install_log_handler(args.verbosity)
     try:
+        command = next((a for a in argv if not a.startswith("-")), None)
+        parser = build_parser(command)   # imports the command (Ctrl-C may come here)
+        args = parser.parse_args(argv)
+        install_log_handler(args.verbosity)
         return int(args.func(args) or 0)
     except USER_ERRORS as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -9,6 +9,7 @@ import pytest
 from converters import openscenario as osc
 from sil_sumo.cli import main
 from sil_sumo.core.scenario import load_scenario
+from sil_sumo.episode.recorder import scenario_token
 from sil_sumo.suite import alks
 from sil_sumo.suite.case import LaneChangeAction, LaneOffsetAction, SpeedAction
 from sil_sumo.suite.runtime import run_case
@@ -121,7 +122,9 @@ def test_e2e_cli_runs_one_scenario_and_resumes(tmp_path, capsys):
     out = tmp_path / "alks"
     assert main(["suite", "alks", "--policy", "sil", "--scenario", "4.6_2", "--out", str(out), "--explain"]) == 0
     traces = sorted(p.name for p in (out / "traces" / "4.6_2" / "sil" / "explanations").glob("*.jsonl"))
-    assert traces == [f"l2r_scripted_sil_s0_e{i}.jsonl" for i in (0, 1, 2)]
+    # Record names carry the whole key, the suite's scenario key included.
+    assert traces == [f"{scenario_token('alks/4.6_2')}__l2r_scripted_sil_s0_e{i}.jsonl" for i in (0, 1, 2)]
+    assert traces[0].startswith("alks-4.6_2-")
     rows = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
     assert {r["policy"] for r in rows} == {"sil", "cc"} and len(rows) == 2 * 3   # concrete + 2 variations
     assert all(r["scenario"] == "alks/4.6_2" and r["status"] == "ok" for r in rows)

@@ -11,6 +11,10 @@ AV_ID = "av"
 #: Traffic modes (docs/traffic_data.md): exact replay, SUMO-driven reactive traffic, and replay
 #: handed over to SUMO near the AV.
 TRAFFIC_MODES: tuple[str, ...] = ("replay", "reactive", "hybrid")
+#: The mode of a scenario-suite case's row: scripted actors among SUMO-driven background traffic.
+SCRIPTED_MODE = "scripted"
+#: Every mode a stored row may carry.
+ROW_MODES: tuple[str, ...] = TRAFFIC_MODES + (SCRIPTED_MODE,)
 
 #: Evaluation protocols (docs/protocols.md): 'strict' (ours, the default) or 'paper' (the authors' loop).
 PROTOCOLS: tuple[str, ...] = ("strict", "paper")

@@ -35,6 +35,9 @@ class EpisodeSpec:
     paper_r2l_sign: str = "fixed"
     #: Judge every step with RSS (ad-rss; sil_sumo.episode.rss): the row gets the rss_* fields.
     rss: bool = False
+    #: The SIL rule file's bytes as the command read them once at the start (b'': read the file):
+    #: every episode of a run uses the same rules, whose sha256 the rows record.
+    rules_bytes: bytes = b""
 
     def key(self) -> tuple:
         return (self.scenario, self.direction, self.mode, self.protocol, self.policy, self.seed, self.episode)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from sil_sumo.core.names import SCRIPTED_MODE
 from sil_sumo.core.params import RSSParams, SurrogateParams
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.manoeuvre import AVState
@@ -21,7 +22,7 @@ from sil_sumo.sim.road import Segment
 from sil_sumo.sim.traffic import Nearby
 
 #: Traffic modes in which SUMO drives (some of) the traffic: the surrogate measures are on.
-SUMO_DRIVEN_MODES = ("reactive", "hybrid", "scripted")   # scripted: a suite case (SUMO background)
+SUMO_DRIVEN_MODES = ("reactive", "hybrid", SCRIPTED_MODE)   # scripted: a suite case (SUMO background)
 
 
 def nav_to_math_rad(heading_deg: float) -> float:

@@ -8,8 +8,8 @@ into small ``OUT/steps/*.parquet`` files that the report's profile, space-time a
 """
 from __future__ import annotations
 
+import hashlib
 import json
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -19,6 +19,7 @@ from typing import Any, Callable, Mapping, Sequence
 import pandas as pd
 
 from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
+from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES, PAPER_POLICIES, PROTOCOLS, TRAFFIC_MODES
 from sil_sumo.core.scenario import load_scenario
@@ -28,6 +29,7 @@ from sil_sumo.episode.protocol import DESIRED_SPEED_INPUT, start_window_note
 from sil_sumo.experiments.batch import ResultStore, execute, run_inputs
 from sil_sumo.policies import REGISTRY, make_policy
 from sil_sumo.policies.neural import load_neural_policy
+from sil_sumo.policies.sil import DEFAULT_RULES, read_rules_file
 
 #: The paper's policies (Table 'tabresults'), traffic modes and scenarios.
 MANIFEST_FILE = "experiment.json"
@@ -86,6 +88,8 @@ def experiment_plan(cfg: PaperConfig, out: Path, policies: Sequence[str] | None 
     cell, episode. ``inputs[(scenario, policy)]`` (``cell_inputs``) is recorded in each row."""
     keep = set(cfg.policies if policies is None else policies)
     data_dir = str(Path(cfg.data_dir).resolve()) if cfg.data_dir else ""
+    rules = read_rules_file(DEFAULT_RULES) if "sil" in keep else b""   # read once: every episode uses it
+    rules_sha = hashlib.sha256(rules).hexdigest()
     specs: list[EpisodeSpec] = []
     cells = [c for c in cfg.cells() if c[2] in keep]
     for mode in cfg.modes:
@@ -98,12 +102,15 @@ def experiment_plan(cfg: PaperConfig, out: Path, policies: Sequence[str] | None 
                     for e in range(cfg.episodes_for(policy)):
                         explain = i == 0 and e < cfg.sample_episodes
                         rec = str((out / RECORDS_DIR / scenario_label(scenario)).resolve()) if explain else ""
-                        cell = tuple(sorted((inputs or {}).get((scenario, policy), {}).items()))
+                        cell_d = dict((inputs or {}).get((scenario, policy), {}))
+                        if policy == "sil" and "rules_sha256" in cell_d:
+                            cell_d["rules_sha256"] = rules_sha   # of the bytes the episodes use
+                        cell = tuple(sorted(cell_d.items()))
                         specs.append(EpisodeSpec(scenario, direction, mode, policy, int(seed), e,
                                                  policy_options=options, data_dir=data_dir,
                                                  record_dir=rec, explain=explain, protocol=protocol,
                                                  inputs=cell, paper_r2l_sign=cfg.paper_r2l_sign,
-                                                 rss=cfg.rss))
+                                                 rss=cfg.rss, rules_bytes=rules if policy == "sil" else b""))
     return specs
 
 
@@ -184,9 +191,7 @@ class Manifest:
 
     def write(self, out: Path) -> Path:
         path = out / MANIFEST_FILE
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(asdict(self), indent=2, sort_keys=True))
-        os.replace(tmp, path)
+        safe_io.write_text(path, json.dumps(asdict(self), indent=2, sort_keys=True))
         return path
 
     @classmethod
@@ -195,10 +200,21 @@ class Manifest:
         if not path.is_file():
             return None
         try:
-            d = json.loads(path.read_text())
+            d = json.loads(path.read_bytes().decode("utf-8"))
+        except UnicodeDecodeError as exc:
+            raise SilSumoError(f"{path}: not UTF-8 text (byte {exc.start})") from None
         except json.JSONDecodeError as exc:
             raise SilSumoError(f"{path}: line {exc.lineno}: not JSON ({exc.msg})") from None
-        return cls(**{k: d[k] for k in ("config", "command", "sources", "unavailable", "runs", "renders") if k in d})
+        if not isinstance(d, dict):
+            raise SilSumoError(f"{path}: not a manifest (a JSON object), got {type(d).__name__}")
+        kinds = {"config": dict, "command": str, "sources": dict, "unavailable": dict, "runs": list,
+                 "renders": list}
+        for k, t in kinds.items():
+            if k in d and not isinstance(d[k], t):
+                raise SilSumoError(f"{path}: field {k!r}: expected {t.__name__}, got {type(d[k]).__name__}")
+        if "config" not in d:
+            raise SilSumoError(f"{path}: field 'config': missing")
+        return cls(**{k: d[k] for k in kinds if k in d})
 
 
 def condense_records(out: Path) -> list[Path]:
@@ -211,7 +227,7 @@ def condense_records(out: Path) -> list[Path]:
     dest = Path(out) / STEPS_DIR
     for src in sorted(root.glob("*/explanations/*.jsonl")):
         scen = src.parent.parent.name
-        target = dest / f"{scen}__{src.stem}.parquet"
+        target = dest / f"{scen}__{src.stem.rpartition('__')[2]}.parquet"   # SCEN: the records folder's label
         rows = []
         with open(src, encoding="utf-8") as f:
             for line in f:
@@ -229,9 +245,8 @@ def condense_records(out: Path) -> list[Path]:
                     "winner_rule": d.get("winner_rule") or "", "phase_rule": d.get("phase_rule") or "",
                 })
         dest.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_suffix(".parquet.tmp")
-        pd.DataFrame(rows).to_parquet(tmp, index=False)
-        os.replace(tmp, target)
+        with safe_io.atomic_path(target, ".parquet.tmp") as tmp:
+            pd.DataFrame(rows).to_parquet(tmp, index=False)
         src.unlink()
         made.append(target)
     for d in sorted(root.glob("*/explanations")) + sorted(root.glob("*")):

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.core.names import AV_ID
+from sil_sumo.core.names import AV_ID, SCRIPTED_MODE
 from sil_sumo.core.params import KMH
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.spec import EpisodeSpec
@@ -47,7 +47,7 @@ from sil_sumo.suite.case import (
 from sil_sumo.suite.roads import TEMPLATE_OF_MODEL, VTYPES_FILE
 
 #: Traffic mode recorded in a case's row (scripted actors, SUMO-driven background).
-CASE_MODE = "scripted"
+CASE_MODE = SCRIPTED_MODE
 #: The episode ends when the AV's front is this close to the road's end, m.
 ROAD_END_MARGIN_M = 50.0
 
