@@ -34,9 +34,9 @@ def measure(policies: list[str], highd: str, ngsim: str, episodes: int, mode: st
             clock: str = "cpu") -> dict[str, dict]:
     """Per cell (scenario, policy): mean s per episode (``clock``: 'cpu' or 'wall') over
     ``episodes`` per direction."""
-    from sil_sumo.experiments.batch import EpisodeSpec, run_spec
-    from sil_sumo.core.scenario import load_scenario
     from sil_sumo.cache import ensure_converted
+    from sil_sumo.core.scenario import load_scenario
+    from sil_sumo.experiments.batch import EpisodeSpec, run_spec
 
     cells: dict[str, dict] = {}
     for scen, pols in ((highd, policies), (ngsim, ["sil"] if ngsim and "sil" in policies else [])):

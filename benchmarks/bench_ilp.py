@@ -26,12 +26,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from sil_sumo.core.predicates import HEADS  # noqa: E402
 from sil_sumo.logic.ilp import evaluate, learn_task  # noqa: E402
-from sil_sumo.logic.taskgen import generate_monadic, generate_trains  # noqa: E402
 from sil_sumo.logic.knowledge import NOISE_LEVELS, make_dataset  # noqa: E402
 from sil_sumo.logic.rulebase import equivalent, parse_rules  # noqa: E402
 from sil_sumo.logic.task import load_task  # noqa: E402
-from sil_sumo.core.predicates import HEADS  # noqa: E402
+from sil_sumo.logic.taskgen import generate_monadic, generate_trains  # noqa: E402
 
 #: Paper Table 'rules': Popper's induction time T_i per head, s.
 PAPER_TI = {"rlc_isFatal": 0.365, "llc_isFatal": 0.345, "lk_isRisky": 0.762,

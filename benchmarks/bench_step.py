@@ -19,8 +19,8 @@ import numpy as np
 
 def random_scenes(scenario, n: int = 200):
     """``n`` perceptions of random scenes (0-11 vehicles within 90 m, seeded) and one ego state."""
-    from sil_sumo.core.perception import Ego, Neighbours, perceive
     from sil_sumo.core.decision import EgoState
+    from sil_sumo.core.perception import Ego, Neighbours, perceive
 
     rng = np.random.default_rng(0)
     percs = []
@@ -66,11 +66,10 @@ def main() -> None:
     ap.add_argument("--policy", nargs="+", default=["keep", "sil", "dnnil"])
     ap.add_argument("--episodes", type=int, default=4)
     args = ap.parse_args()
-    from sil_sumo.experiments.bench import format_breakdown, run_bench
-    from sil_sumo.core.scenario import load_scenario
     from sil_sumo.cache import ensure_converted
-
     from sil_sumo.core.names import NEURAL_POLICIES
+    from sil_sumo.core.scenario import load_scenario
+    from sil_sumo.experiments.bench import format_breakdown, run_bench
     from sil_sumo.policies.neural import default_checkpoint
 
     figures = []

@@ -41,8 +41,8 @@ def _cli(args: list[str], models: Path) -> tuple[subprocess.CompletedProcess, fl
 
 def bench_extraction(scenario: str) -> dict:
     """Extract the pairs from scratch into a temporary folder (what ``train`` caches)."""
-    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
     from sil_sumo.cache import ensure_converted  # noqa: PLC0415
+    from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
     from sil_sumo.training.dataset import ExtractionParams, load_or_extract  # noqa: PLC0415
 
     sc = load_scenario(scenario)

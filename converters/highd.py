@@ -23,8 +23,8 @@ import numpy as np
 import pandas as pd
 
 from converters.errors import DatasetError
-from converters.plausibility import check_int64, check_motion, check_overlaps, check_speed_sign
 from converters.netbuild import EdgeSpec, LaneSpec, NetworkSpec, NodeSpec
+from converters.plausibility import check_int64, check_motion, check_overlaps, check_speed_sign
 from converters.scenario_files import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
 

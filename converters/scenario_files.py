@@ -26,8 +26,8 @@ from lxml import etree
 
 from converters import demand, netbuild
 from converters.errors import DatasetError, OutputRefused
-from converters.parquet import read_parquet
 from converters.netbuild import NetworkSpec
+from converters.parquet import read_parquet
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, TRACK_COLUMNS, ScenarioFiles
 
 log = logging.getLogger(__name__)

@@ -19,9 +19,9 @@ from pathlib import Path
 
 from converters import synth_highd_params, synth_ngsim_params
 from sil_sumo.core import paths, safe_io
-from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import Scenario
+from sil_sumo.core.schema import ScenarioFiles
 
 log = logging.getLogger("sil_sumo")
 

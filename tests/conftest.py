@@ -37,8 +37,8 @@ def small_highd(nets_dir) -> Path:
     text = text.replace("track_length_m = 2100.0", "track_length_m = 900.0")
     path = nets_dir / "highd_test.toml"
     path.write_text(text)
-    from sil_sumo.core.scenario import load_scenario
     from sil_sumo.cache import ensure_converted
+    from sil_sumo.core.scenario import load_scenario
 
     ensure_converted(load_scenario(path), None, quiet=True)
     return path

@@ -6,13 +6,10 @@ perception 0.4 s + reaction 0.75 s at the initial speed, braking rising to 0.774
 """
 from __future__ import annotations
 
-import math
-
 import pytest
 
 from sil_sumo.core.params import KMH, CCParams
-from sil_sumo.suite.case import (Actor, Case, Ego, LaneChangeAction, Maneuver, Road, SpeedAction, Start,
-                                 Trigger)
+from sil_sumo.suite.case import Actor, Case, Ego, LaneChangeAction, Maneuver, Road, SpeedAction, Start, Trigger
 from sil_sumo.suite.roads import RoadSpec, build_road
 from sil_sumo.suite.runtime import run_case
 

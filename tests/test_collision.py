@@ -7,8 +7,18 @@ import numpy as np
 import pytest
 
 from sil_sumo.sim.collision import (
-    CUT_IN, INTO_LEADER, KINDS, OTHER, OTHER_CUT_IN, REAR_ENDED, SIDE_SWIPE_AV_LC,
-    SIDE_SWIPE_OTHER_LC, Box, CollisionParams, classify, overlaps,
+    CUT_IN,
+    INTO_LEADER,
+    KINDS,
+    OTHER,
+    OTHER_CUT_IN,
+    REAR_ENDED,
+    SIDE_SWIPE_AV_LC,
+    SIDE_SWIPE_OTHER_LC,
+    Box,
+    CollisionParams,
+    classify,
+    overlaps,
 )
 
 

@@ -1,8 +1,8 @@
 """The paper's acceleration phases and the AV's PI controllers (with their physical bounds)."""
 import math
 
-from sil_sumo.core.params import LateralParams, LongitudinalParams
 from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, MATCH
+from sil_sumo.core.params import LateralParams, LongitudinalParams
 from sil_sumo.policies.longitudinal import phase_acceleration
 from sil_sumo.sim.controllers import LateralController, LongitudinalController
 

@@ -6,10 +6,10 @@ import shutil
 from pathlib import Path
 
 import pytest
+from test_highd_data import write_small
 
 from converters.scenario_files import read_tracks, write_tracks
 from sil_sumo import cli
-from test_highd_data import write_small
 
 pytestmark = pytest.mark.e2e
 

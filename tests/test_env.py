@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import sil_sumo.envs  # noqa: F401 - registers the env
-from sil_sumo.envs.highway import TERMINAL_ENDS
 from sil_sumo.core.perception import FEATURE_NAMES
+from sil_sumo.envs.highway import TERMINAL_ENDS
 
 pytestmark = pytest.mark.e2e
 

@@ -5,9 +5,9 @@ import math
 
 import pytest
 
-from sil_sumo.experiments.batch import EpisodeSpec, ResultStore, execute, plan
 from sil_sumo.core.decision import BRAKE, CATCH_UP, LK, Decision, Policy
 from sil_sumo.episode.episode import Episode, World, run_episode
+from sil_sumo.experiments.batch import EpisodeSpec, ResultStore, execute, plan
 
 pytestmark = pytest.mark.e2e
 
@@ -173,9 +173,9 @@ def test_traci_session_gives_the_same_episode_as_libsumo(small_highd, monkeypatc
 
 def test_bench_stage_breakdown_times_every_stage_and_leaves_the_episode_unchanged(small_highd):
     """The breakdown pass times each stage of the real loop and gives the same episode as a plain run."""
+    from sil_sumo.core.scenario import load_scenario
     from sil_sumo.experiments.bench import STAGES, stage_breakdown
     from sil_sumo.policies import make_policy
-    from sil_sumo.core.scenario import load_scenario
 
     world = World.get(str(small_highd))
     sc = load_scenario(str(small_highd))

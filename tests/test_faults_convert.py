@@ -7,12 +7,12 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from test_highd_data import write_small
 
 from converters.scenario_files import MARKER_FILE
 from sil_sumo import cli
 from sil_sumo.core.errors import ScenarioError
 from sil_sumo.core.scenario import load_scenario
-from test_highd_data import write_small
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -171,9 +171,10 @@ def test_highd_frame_rate_that_does_not_fit_the_duration(tmp_path: Path, capsys:
 # ------------------------------------------------------------------ point 6: NGSIM units and periods
 
 def test_ngsim_in_metres_refused(tmp_path: Path) -> None:
+    from test_ngsim_data import small_rows, write_raw
+
     from converters import ngsim
     from converters.errors import DatasetError
-    from test_ngsim_data import small_rows, write_raw
 
     rows = small_rows()
     for r in rows:
@@ -186,9 +187,10 @@ def test_ngsim_in_metres_refused(tmp_path: Path) -> None:
 
 
 def test_ngsim_two_periods_in_one_raw_file_refused(tmp_path: Path) -> None:
+    from test_ngsim_data import T0750_MS, small_rows, vehicle_rows, write_raw
+
     from converters import ngsim
     from converters.errors import DatasetError
-    from test_ngsim_data import T0750_MS, small_rows, vehicle_rows, write_raw
 
     later = T0750_MS + 15 * 60 * 1000        # 08:05, the next period
     rows = small_rows() + [r for v in (11, 12, 13) for r in vehicle_rows(v, 2 + v % 3, 30, f0=9000, t0_ms=later)]
@@ -199,9 +201,10 @@ def test_ngsim_two_periods_in_one_raw_file_refused(tmp_path: Path) -> None:
 
 
 def test_ngsim_inf_refused(tmp_path: Path) -> None:
+    from test_ngsim_data import small_rows, write_raw
+
     from converters import ngsim
     from converters.errors import DatasetError
-    from test_ngsim_data import small_rows, write_raw
 
     rows = small_rows()
     rows[4]["Local_Y"] = float("inf")
@@ -298,9 +301,10 @@ def _first_vehicle(rows: list[dict], **change) -> None:
     (lambda rows: _first_vehicle(rows, Local_Y=lambda r: 2000.0 - r["Local_Y"]), "drives backwards"),
 ])
 def test_ngsim_implausible_tracks_are_refused(tmp_path: Path, edit, message: str) -> None:
+    from test_ngsim_data import small_rows, write_raw
+
     from converters import ngsim
     from converters.errors import DatasetError
-    from test_ngsim_data import small_rows, write_raw
 
     rows = small_rows()
     edit(rows)

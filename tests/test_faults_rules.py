@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
+from sil_sumo.core.predicates import HEADS
 from sil_sumo.logic.prolog import Literal
 from sil_sumo.logic.rulebase import MAX_CONJUNCTIONS, RuleError, parse_rules
 from sil_sumo.policies.sil import RuleBase, RuleFileError
-from sil_sumo.core.predicates import HEADS
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_RULES = ROOT / "tests" / "data" / "sil_rules_paper.pl"
@@ -89,7 +89,7 @@ def test_a_deep_helper_chain_is_one_line_naming_file_and_line(tmp_path: Path, de
     f = tmp_path / "deep.pl"
     f.write_text(_with_paper_heads("\n".join(lines)) + "\n")
     t0 = time.perf_counter()
-    with pytest.raises(RuleFileError, match=rf"deep\.pl:\d+:\d+: helper rules nest deeper than"):
+    with pytest.raises(RuleFileError, match=r"deep\.pl:\d+:\d+: helper rules nest deeper than"):
         RuleBase.load(f)
     assert time.perf_counter() - t0 < 5.0
 

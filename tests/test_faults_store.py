@@ -16,11 +16,19 @@ from pathlib import Path
 import pytest
 
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.experiments import batch
-from sil_sumo.experiments.batch import (CAUSE_INPUT, CAUSE_WORKER_LOST, ResultStore, canonical_scenario,
-                                        cap_workers, execute, plan, run_inputs)
-from sil_sumo.metrics import EpisodeResult
 from sil_sumo.core.scenario import load_scenario
+from sil_sumo.experiments import batch
+from sil_sumo.experiments.batch import (
+    CAUSE_INPUT,
+    CAUSE_WORKER_LOST,
+    ResultStore,
+    canonical_scenario,
+    cap_workers,
+    execute,
+    plan,
+    run_inputs,
+)
+from sil_sumo.metrics import EpisodeResult
 
 ROOT = Path(__file__).resolve().parents[1]
 

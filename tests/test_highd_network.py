@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import sumolib
 from lxml import etree
+from test_highd_data import LOWER, UPPER, write_small
 
 from converters import highd, netbuild
 from converters.errors import DatasetError
 from converters.scenario_files import read_tracks
 from sil_sumo.core.schema import ScenarioFiles
-from test_highd_data import LOWER, UPPER, write_small
 
 pytestmark = pytest.mark.e2e
 

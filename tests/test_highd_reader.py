@@ -5,11 +5,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_highd_data import LANE_Y, vehicles, write_small
 
 from converters import highd
 from converters.errors import DatasetError
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES
-from test_highd_data import LANE_Y, vehicles, write_small
 
 
 @pytest.fixture()

@@ -7,12 +7,12 @@ from pathlib import Path
 import pytest
 
 from sil_sumo.cli import main as cli_main
+from sil_sumo.core.predicates import ALL_HEADS, HEADS
 from sil_sumo.logic.ilp import Hypothesis, evaluate, learn, learn_task
-from sil_sumo.logic.knowledge import make_dataset, scenarios, SPECS
+from sil_sumo.logic.knowledge import SPECS, make_dataset, scenarios
 from sil_sumo.logic.prolog import Literal
 from sil_sumo.logic.rulebase import equivalent, load_rule_base, parse_rules, truth_table_equal
 from sil_sumo.logic.task import TaskError, UnsupportedTaskError, load_task
-from sil_sumo.core.predicates import ALL_HEADS, HEADS
 
 #: h1-h10 transcribed from the paper's rule boxes (§3.2), used ONLY to check equivalence.
 PAPER_RULES = """

@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sil_sumo.core.schema import TRACK_COLUMN_NAMES
 from sil_sumo.cli import main as cli_main
+from sil_sumo.core.schema import TRACK_COLUMN_NAMES
 from sil_sumo.logic.demonstrations import DemoParams, extract_samples, learn_from_tracks
 from sil_sumo.logic.task import load_task
 

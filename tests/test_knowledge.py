@@ -3,12 +3,18 @@ from __future__ import annotations
 
 import pytest
 
+from sil_sumo.core.predicates import ALL_HEADS, HEADS, PREDICATES, ROAD_HEADS, SAFETY_HEADS
 from sil_sumo.logic.knowledge import (
-    NOISE_LEVELS, SPECS, flip_labels, is_consistent, make_dataset, scenarios, task_name,
+    NOISE_LEVELS,
+    SPECS,
+    flip_labels,
+    is_consistent,
+    make_dataset,
+    scenarios,
+    task_name,
 )
 from sil_sumo.logic.prolog import parse_program
 from sil_sumo.logic.task import load_task
-from sil_sumo.core.predicates import ALL_HEADS, HEADS, PREDICATES, ROAD_HEADS, SAFETY_HEADS
 
 #: Heads whose N+/N- follow from the paper's definitions over 10 free binary predicates.
 MATCHES_PAPER = ("rlc_isFatal", "llc_isFatal", "llc_isBetter", "rlc_isBetter",

@@ -7,8 +7,23 @@ from hypothesis import strategies as st
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.logic.prolog import (
-    CUT, FALSE, TRUE, And, Atom, IfThenElse, Literal, Not, Or, PrologSyntaxError, Struct, Var,
-    format_clause, format_rule, parse_file, parse_program, parse_term,
+    CUT,
+    FALSE,
+    TRUE,
+    And,
+    Atom,
+    IfThenElse,
+    Literal,
+    Not,
+    Or,
+    PrologSyntaxError,
+    Struct,
+    Var,
+    format_clause,
+    format_rule,
+    parse_file,
+    parse_program,
+    parse_term,
 )
 from sil_sumo.logic.rulebase import dnf, parse_rules
 

@@ -1,7 +1,7 @@
 """The manoeuvre executor: a begun lane change is held until it completes; an abort goes back."""
-from sil_sumo.metrics import EpisodeResult
 from sil_sumo.core.decision import CATCH_UP, LK, LLC, RLC, Decision
 from sil_sumo.episode.manoeuvre import AVState, execute_manoeuvre
+from sil_sumo.metrics import EpisodeResult
 
 
 def _av(lane=1):

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 import torch
 
+from sil_sumo.core.decision import EgoState
 from sil_sumo.core.params import LongitudinalParams, PerceptionParams
 from sil_sumo.core.perception import Ego, Neighbours, perceive
 from sil_sumo.policies import make_policy
-from sil_sumo.core.decision import EgoState
+from sil_sumo.policies.networks import BCMDN, DNNIL
 from sil_sumo.policies.neural import NeuralPolicy
 from sil_sumo.policies.reference import paper_phase
-from sil_sumo.policies.networks import BCMDN, DNNIL
 
 
 def _scene():
@@ -53,8 +53,8 @@ def test_stochastic_mdn_policy_is_seeded_by_reset():
 
 def test_missing_checkpoint_names_the_train_command(small_highd, tmp_path, monkeypatch):
     from sil_sumo.core.errors import SilSumoError
-    from sil_sumo.policies.neural import load_neural_policy
     from sil_sumo.core.scenario import load_scenario
+    from sil_sumo.policies.neural import load_neural_policy
 
     monkeypatch.setenv("SIL_SUMO_MODELS", str(tmp_path))
     with pytest.raises(SilSumoError, match="python -m sil_sumo train --policy gail"):
@@ -126,8 +126,8 @@ def test_train_cli_bad_input_is_one_line_exit_2(tmp_path):
 @pytest.mark.parametrize("kind", ["dnnil", "bcmdn", "gail"])
 def test_numpy_inference_gives_torchs_actions_on_a_held_out_batch(kind):
     """The hot path's numpy twin of each network picks the same action as torch, state by state."""
-    from sil_sumo.policies.numpy_nets import export
     from sil_sumo.policies.networks import ActorCritic
+    from sil_sumo.policies.numpy_nets import export
 
     torch.manual_seed(3)
     model = {"dnnil": DNNIL, "bcmdn": BCMDN, "gail": ActorCritic}[kind](17)

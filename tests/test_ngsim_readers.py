@@ -8,8 +8,7 @@ import pytest
 
 from converters import ngsim, us101
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES
-from tests.test_ngsim_data import (LANE_X_FT, T0805_MS, small_rows, vehicle_rows, write_combined,
-                              write_raw)
+from tests.test_ngsim_data import LANE_X_FT, T0805_MS, small_rows, vehicle_rows, write_combined, write_raw
 
 FT = 0.3048
 

@@ -1,7 +1,6 @@
 """The OpenSCENARIO reader on the vendored ALKS files: grids, constraints, resolution, road import."""
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import pytest

@@ -3,6 +3,7 @@ simulated rollouts, a rule is learned from them, and the outcome rule base drive
 from __future__ import annotations
 
 import json
+
 import pytest
 
 from sil_sumo.cli import main as cli_main
@@ -13,8 +14,8 @@ from sil_sumo.episode.episode import Episode, World
 from sil_sumo.episode.outcomes import FORK_SUMO_ARGS, Fork, OutcomeParams, Sampler, label_state
 from sil_sumo.episode.protocol import protocol_scenario
 from sil_sumo.experiments.outcome_rules import learn_head, read_states
-from sil_sumo.policies import make_policy
 from sil_sumo.logic.thresholds import holds_on
+from sil_sumo.policies import make_policy
 from sil_sumo.policies.sil import RuleBase
 
 

@@ -8,15 +8,23 @@ import random
 import numpy as np
 import pytest
 
-from sil_sumo.core.features import FEATURES, FEATURE_INDEX, Threshold, feature_vector, parse_threshold
+from sil_sumo.core.features import FEATURE_INDEX, FEATURES, Threshold, feature_vector, parse_threshold
 from sil_sumo.core.perception import Ego, Neighbours, perceive
 from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
 from sil_sumo.logic.ilp import learn
 from sil_sumo.logic.knowledge import write_task
 from sil_sumo.logic.task import load_task
 from sil_sumo.logic.thresholds import (
-    FScoreParams, ThresholdParams, build_task, entropy_bits, f_beta, holds_on, learn_fscore,
-    learn_thresholds, mutual_information_bits, relevance_filter,
+    FScoreParams,
+    ThresholdParams,
+    build_task,
+    entropy_bits,
+    f_beta,
+    holds_on,
+    learn_fscore,
+    learn_thresholds,
+    mutual_information_bits,
+    relevance_filter,
 )
 
 GAP = FEATURE_INDEX["frontGap_m"]
@@ -127,8 +135,8 @@ def test_fscore_objective_learns_a_rare_rule_mdl_leaves_out(tmp_path):
 
 
 def test_feature_vector_and_rule_base_with_thresholds(tmp_path):
-    from sil_sumo.policies.sil import RuleBase
     from sil_sumo.core.paths import default_rules
+    from sil_sumo.policies.sil import RuleBase
 
     nb = Neighbours.of_arrays(np.array([20.0]), np.array([0.0]), np.array([0], dtype=np.intp), np.array([25.0]),
                               np.array([4.5]), np.array([1.9]), ("lead",))

@@ -8,8 +8,14 @@ from hypothesis import strategies as st
 
 from sil_sumo.core.params import KMH, PerceptionParams
 from sil_sumo.core.perception import (
-    FEATURE_NAMES, FEATURE_NAMES_WITH_SPEEDS, Ego, FeatureScale, Neighbours, front_to_centre,
-    neighbours_from_frame, perceive,
+    FEATURE_NAMES,
+    FEATURE_NAMES_WITH_SPEEDS,
+    Ego,
+    FeatureScale,
+    Neighbours,
+    front_to_centre,
+    neighbours_from_frame,
+    perceive,
 )
 from sil_sumo.core.predicates import GAP, INDEX, PREDICATES, SECTORS
 

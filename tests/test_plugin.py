@@ -11,13 +11,13 @@ from typing import Any
 
 import pytest
 
-from sil_sumo.plugin import ARRIVED, DRIVING, SILController, VehicleNotFoundError
-from sil_sumo.plugin.attach import drive
-from sil_sumo.plugin.studies import grid_study, merge_study
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.params import PerceptionParams
 from sil_sumo.core.predicates import SECTORS
+from sil_sumo.plugin import ARRIVED, DRIVING, SILController, VehicleNotFoundError
+from sil_sumo.plugin.attach import drive
 from sil_sumo.plugin.params import ControllerParams
+from sil_sumo.plugin.studies import grid_study, merge_study
 from sil_sumo.sim.session import import_libsumo
 
 pytestmark = pytest.mark.e2e
@@ -277,6 +277,7 @@ def test_lane_permissions(tmp_path: Path) -> None:
     """A bus lane (lane 0 allow="bus") next to the ego is never a valid side nor entered, on a
     two-edge road whose lane count changes (3 -> 4 with a second, passenger lane added left)."""
     import subprocess
+
     from sumolib import checkBinary
 
     (tmp_path / "bus.nod.xml").write_text(
@@ -365,6 +366,7 @@ def test_lane_drop_while_sil_drives_in_the_ending_lane(tmp_path: Path, dropped: 
     mandatory-merge rule (not the plug-in's route fallback) takes it out in time, through a gap
     its gap rules accept: it arrives without a collision, never on the dropped lane's end."""
     import subprocess
+
     from sumolib import checkBinary
 
     (tmp_path / "d.nod.xml").write_text(

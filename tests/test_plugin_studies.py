@@ -14,8 +14,8 @@ import pytest
 from sil_sumo.plugin import ARRIVED, DRIVING, TELEPORTED
 from sil_sumo.plugin.attach import drive
 from sil_sumo.plugin.compare import compare, run_study
+from sil_sumo.plugin.fleet import FleetSelection
 from sil_sumo.plugin.params import ControllerParams, PluginParams
-from sil_sumo.plugin.fleet import FleetSelection, SILFleet
 from sil_sumo.plugin.studies import grid_study, merge_study
 from sil_sumo.plugin.sumo_log import LOG_OPTIONS, read_message_log
 from sil_sumo.sim.session import import_libsumo

@@ -12,12 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.core.params import LongitudinalParams, PaperProtocolParams, RegimeParams
 from sil_sumo.core.decision import CATCH_UP, LK, Decision, Policy
-from sil_sumo.sim import collision
+from sil_sumo.core.params import LongitudinalParams, PaperProtocolParams, RegimeParams
+from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.entry import start_regime
 from sil_sumo.episode.episode import Episode, World
+from sil_sumo.sim import collision
 from sil_sumo.sim.replay import ReplaySchedule
 from sil_sumo.sim.traffic import TrafficData
 

@@ -7,13 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_highd_data import write_small
 
 from converters import highd
 from converters.scenario_files import read_step_length, read_tracks
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.sim.replay import ReplayEngine, ReplaySchedule, check_replay
 from sil_sumo.sim.session import DEFAULT_LANE_CHANGE_MODE, DEFAULT_SPEED_MODE, Session
-from test_highd_data import write_small
 
 pytestmark = pytest.mark.e2e
 

@@ -5,9 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, LK, LLC, RLC, EgoState
 from sil_sumo.core.params import LongitudinalParams, PerceptionParams
 from sil_sumo.core.perception import Ego, Neighbours, perceive
-from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, LK, LLC, RLC, EgoState
 from sil_sumo.policies.sil import RuleBase, RuleFileError, SILPolicy
 
 PAPER_RULES = Path(__file__).parent / "data" / "sil_rules_paper.pl"
@@ -163,8 +163,8 @@ def test_helper_heads_are_inlined(tmp_path):
 
 # --- issue 12: gap rules (h11/h12), lane ends (h13-h16) and the lane-end fallback -----------
 from sil_sumo.core.params import LaneEndParams  # noqa: E402
-from sil_sumo.policies.sil import DEFAULT_RULES  # noqa: E402
 from sil_sumo.core.predicates import OPTIONAL_HEADS  # noqa: E402
+from sil_sumo.policies.sil import DEFAULT_RULES  # noqa: E402
 
 LE = LaneEndParams()
 

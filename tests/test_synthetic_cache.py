@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 from converters import synth_highd_params, synth_ngsim_params
-from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo import cache
 from sil_sumo.core.errors import ScenarioError
 from sil_sumo.core.scenario import load_scenario
+from sil_sumo.core.schema import ScenarioFiles
 
 
 def _with_congestion(name: str, level: str):

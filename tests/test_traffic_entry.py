@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.policies import make_policy
 from sil_sumo.core.decision import BRAKE, LK, Decision, Policy
+from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.episode import Episode, World
+from sil_sumo.policies import make_policy
 
 pytestmark = pytest.mark.e2e
 

@@ -1,22 +1,26 @@
 """Neural baselines' training: state-action extraction, BC/MDN/GAIL training, checkpoints."""
 from __future__ import annotations
 
-
 import numpy as np
 import pandas as pd
 import pytest
 import torch
-
-from sil_sumo.core.perception import FEATURE_NAMES, Ego, FeatureScale, Neighbours, perceive
-from sil_sumo.core.decision import LANE_ACTIONS
-from sil_sumo.training.bc import (BCConfig, class_weights, classification_report, mean_loss, split_by_vehicle, train_bc)
-from sil_sumo.policies.checkpoint import load_checkpoint, save_checkpoint
-from sil_sumo.training.dataset import (ACTION_INDEX, ExtractionParams, extract_pairs, label_actions,
-                                       load_or_extract, road_lanes)
-from sil_sumo.training.gail import GAILConfig, gae, train_gail
-from sil_sumo.policies.networks import BCMDN, DNNIL, ActorCritic
-
 from conftest import private_dir
+
+from sil_sumo.core.decision import LANE_ACTIONS
+from sil_sumo.core.perception import FEATURE_NAMES, Ego, FeatureScale, Neighbours, perceive
+from sil_sumo.policies.checkpoint import load_checkpoint, save_checkpoint
+from sil_sumo.policies.networks import BCMDN, DNNIL, ActorCritic
+from sil_sumo.training.bc import BCConfig, class_weights, classification_report, mean_loss, split_by_vehicle, train_bc
+from sil_sumo.training.dataset import (
+    ACTION_INDEX,
+    ExtractionParams,
+    extract_pairs,
+    label_actions,
+    load_or_extract,
+    road_lanes,
+)
+from sil_sumo.training.gail import GAILConfig, gae, train_gail
 
 LK, LLC, RLC = (ACTION_INDEX[a] for a in LANE_ACTIONS)
 
@@ -29,8 +33,8 @@ def models_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def small(small_highd, models_dir):
-    from sil_sumo.core.scenario import load_scenario
     from sil_sumo.cache import ensure_converted
+    from sil_sumo.core.scenario import load_scenario
 
     sc = load_scenario(small_highd)
     files = ensure_converted(sc, None, quiet=True)
@@ -130,6 +134,7 @@ def test_a_vehicle_on_the_lane_line_is_perceived_in_both_lanes(small):
 
 def test_extraction_from_the_recording_is_stored_with_its_source_hash(small, pairs):
     import pyarrow.parquet as pq
+
     from converters.scenario_files import read_tracks
     from sil_sumo.training.dataset import file_sha256
 

@@ -11,11 +11,10 @@ from tqdm import tqdm
 from sil_sumo.cache import check_results_dir, data_dir_from
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.core.paths import results_root
 from sil_sumo.core.names import PAPER_POLICIES, PAPER_R2L_SIGNS, PROTOCOLS, TRAFFIC_MODES
+from sil_sumo.core.paths import results_root
 from sil_sumo.experiments.paper import Manifest, PaperConfig, run_experiment
 from sil_sumo.experiments.report import compact_store, render_report
-
 
 
 def register(sub: argparse._SubParsersAction) -> None:

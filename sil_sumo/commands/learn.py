@@ -216,8 +216,13 @@ def _run_tracks(args: argparse.Namespace) -> int:
     # --from-tracks only: demonstrations imports numpy and pandas (via core.perception and the
     # track reader), 0.2 s that learn --task must not pay at start-up
     from sil_sumo.logic.demonstrations import (  # noqa: PLC0415  # lazy: numpy/pandas
-        DEMO_HEADS, DemoParams, HeldOutParams, extract_demonstrations, heldout_evaluation,
-        learn_from_tracks)
+        DEMO_HEADS,
+        DemoParams,
+        HeldOutParams,
+        extract_demonstrations,
+        heldout_evaluation,
+        learn_from_tracks,
+    )
 
     folder = _scenario_folder(args.from_tracks)
     if args.states is not None and args.states < 1:
@@ -274,8 +279,13 @@ def _run_outcomes(args: argparse.Namespace) -> int:
     # lazy: the labeller imports libsumo, numpy and the episode loop; learn --task must not
     from sil_sumo.episode.outcomes import OUTCOME_HEADS, OutcomeParams  # noqa: PLC0415  # lazy: libsumo/numpy
     from sil_sumo.experiments.outcome_rules import (  # noqa: PLC0415  # lazy: libsumo/numpy
-        OutcomeLearnParams, collect_states, disagreements, learn_head, read_states,
-        write_outcome_rule_base)
+        OutcomeLearnParams,
+        collect_states,
+        disagreements,
+        learn_head,
+        read_states,
+        write_outcome_rule_base,
+    )
 
     heads = list(OUTCOME_HEADS) if args.from_outcomes == "all" else [args.from_outcomes]
     for h in heads:

@@ -15,12 +15,12 @@ from sil_sumo.cache import check_results_dir, data_dir_from, ensure_converted, r
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES, PAPER_R2L_SIGNS, PROTOCOLS, TRAFFIC_MODES
-from sil_sumo.core.provenance import compared
+from sil_sumo.core.params import KMH
 from sil_sumo.core.paths import results_root
+from sil_sumo.core.provenance import compared
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.schema import DIRECTIONS, ScenarioFiles
 from sil_sumo.episode.episode import run_episode
-from sil_sumo.core.params import KMH
 from sil_sumo.episode.protocol import DESIRED_SPEED_INPUT, start_window_note
 from sil_sumo.experiments.batch import (
     CAUSE_EPISODE,

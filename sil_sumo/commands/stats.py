@@ -10,13 +10,12 @@ import argparse
 import json
 from pathlib import Path
 
-
+from converters.parquet import read_parquet
 from sil_sumo import traffic_stats
+from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import SCENARIOS_DIR, load_scenario
-from converters.parquet import read_parquet
-from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
 from sil_sumo.core.schema import ScenarioFiles
 
 

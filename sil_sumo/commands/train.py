@@ -9,10 +9,9 @@ from pathlib import Path
 from sil_sumo.commands import help_of
 from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.core.scenario import SEED_RANGE
 from sil_sumo.core.names import NEURAL_POLICIES
+from sil_sumo.core.scenario import SEED_RANGE
 from sil_sumo.training.trainer import fmt_accuracy, train_baseline
-
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -10,15 +10,16 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_type_hints
 
-from sil_sumo.core.schema import DIRECTIONS
+import tomllib
+
 from sil_sumo.core.errors import ScenarioError
 from sil_sumo.core.params import AVParams, LateralParams, LongitudinalParams, PerceptionParams, problems
 from sil_sumo.core.paths import scenarios_dir
+from sil_sumo.core.schema import DIRECTIONS
 
 #: Folder of the shipped scenario definitions (package data, see sil_sumo.core.paths).
 SCENARIOS_DIR = scenarios_dir()

@@ -309,7 +309,7 @@ class RSSObserver:
         self._prev_verdict: StepVerdict | None = None
 
     def observe(self, step: StepInput) -> None:
-        av, p = step.av, self.params
+        av = step.av
         if not step.continuous:
             self.judge.reset()
             self._prev, self._prev_verdict = None, None

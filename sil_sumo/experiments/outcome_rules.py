@@ -27,8 +27,8 @@ from sil_sumo.logic.knowledge import _derived, files_sha256, write_task
 from sil_sumo.logic.prolog import parse_program
 from sil_sumo.logic.result import Hypothesis
 from sil_sumo.logic.task import load_task
-from sil_sumo.policies.sil import RuleBase
 from sil_sumo.logic.thresholds import FScoreParams, ThresholdParams, build_task, holds_on, learn_fscore, scores
+from sil_sumo.policies.sil import RuleBase
 
 #: The SIL heads an outcome head replaces (module ``write_outcome_rule_base``): the outcome rule
 #: judges the whole safety of its action, so the hand-written fatal / gap / risky rules of that

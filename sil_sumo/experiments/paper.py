@@ -22,9 +22,9 @@ from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
 from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES, PAPER_POLICIES, PROTOCOLS, TRAFFIC_MODES
+from sil_sumo.core.params import KMH
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.core.params import KMH
 from sil_sumo.episode.protocol import DESIRED_SPEED_INPUT, start_window_note
 from sil_sumo.experiments.batch import ResultStore, execute, run_inputs
 from sil_sumo.policies import REGISTRY, make_policy

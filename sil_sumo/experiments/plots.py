@@ -21,6 +21,7 @@ import pandas as pd  # noqa: E402
 
 from converters.parquet import read_parquet
 from converters.scenario_files import read_tracks
+from sil_sumo.cache import data_dir_from, ensure_converted
 from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.params import KMH
@@ -28,7 +29,6 @@ from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.experiments.paper import STEPS_DIR, Manifest  # noqa: E402
 from sil_sumo.metrics import PAPER_RESULTS, section_key  # noqa: E402
-from sil_sumo.cache import data_dir_from, ensure_converted
 
 FIG_DIR = "figures"
 #: (aggregate key, axis label, paper key or None, factor applied to the paper's figure).

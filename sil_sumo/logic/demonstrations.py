@@ -18,15 +18,15 @@ from typing import Any
 
 import numpy as np
 
-from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.features import feature_vector
+from sil_sumo.core.perception import Ego, neighbours_from_frame, perceive
+from sil_sumo.core.predicates import PREDICATES
+from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.logic.ilp import Hypothesis, LearnResult, learn_task
 from sil_sumo.logic.knowledge import files_sha256, write_task
 from sil_sumo.logic.task import load_task
 from sil_sumo.logic.thresholds import FScoreParams, build_task, holds_on, learn_fscore, scores
-from sil_sumo.core.features import feature_vector
-from sil_sumo.core.perception import Ego, neighbours_from_frame, perceive
-from sil_sumo.core.predicates import PREDICATES
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,16 @@ from pathlib import Path
 from typing import Callable, Iterable, Mapping
 
 from sil_sumo.core.predicates import (
-    ALL_HEADS, BLOCKED, BUSY, DISTANCE, GAP, LANE_END, PREDICATES, SECTORS, SIGNAL, VALID,
+    ALL_HEADS,
+    BLOCKED,
+    BUSY,
+    DISTANCE,
+    GAP,
+    LANE_END,
+    PREDICATES,
+    SECTORS,
+    SIGNAL,
+    VALID,
     VELOCITY_CLASSES,
 )
 

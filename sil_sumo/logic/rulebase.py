@@ -7,18 +7,28 @@ without arguments, ``;`` and nested negation), so both compile to the same evalu
 from __future__ import annotations
 
 import time
-
 from itertools import product
 from pathlib import Path
 from typing import Iterable
 
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.logic.result import Hypothesis
+from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
 from sil_sumo.logic.prolog import (
-    And, Atom, Clause, Cut, Formula, IfThenElse, Literal, Not, Or, Program, Var, parse_file,
+    And,
+    Atom,
+    Clause,
+    Cut,
+    Formula,
+    IfThenElse,
+    Literal,
+    Not,
+    Or,
+    Program,
+    Var,
+    parse_file,
     parse_program,
 )
-from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
+from sil_sumo.logic.result import Hypothesis
 
 __all__ = ["RuleError", "dnf", "rules_from_program", "load_rule_base", "parse_rules"]
 

@@ -19,8 +19,21 @@ from typing import Iterable
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.logic.prolog import (
-    TRUE, And, Atom, Clause, Cut, Formula, IfThenElse, Not, Or, Program,
-    PrologSyntaxError, Struct, Term, Var, parse_program,
+    TRUE,
+    And,
+    Atom,
+    Clause,
+    Cut,
+    Formula,
+    IfThenElse,
+    Not,
+    Or,
+    Program,
+    PrologSyntaxError,
+    Struct,
+    Term,
+    Var,
+    parse_program,
 )
 
 __all__ = ["TaskError", "UnsupportedTaskError", "Task", "RelTask", "load_task", "BK_ENGINES"]

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 from itertools import product
 from pathlib import Path
 
+from sil_sumo.logic.knowledge import flip_labels, write_task
 from sil_sumo.logic.prolog import Literal
 from sil_sumo.logic.result import Hypothesis
-from sil_sumo.logic.knowledge import flip_labels, write_task
 
 __all__ = ["GeneratedTask", "RelationalTask", "BASE_ATTRIBUTES", "generate_monadic",
            "generate_trains"]

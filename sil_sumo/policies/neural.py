@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from sil_sumo.cache import data_dir_from, scenario_dir
 from sil_sumo.core.decision import LANE_ACTIONS, Decision, EgoState, Policy
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES
@@ -24,7 +25,6 @@ from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale, Perception
 from sil_sumo.core.scenario import Scenario
 from sil_sumo.policies.numpy_nets import export
 from sil_sumo.policies.reference import paper_phase, phase_decision
-from sil_sumo.cache import data_dir_from, scenario_dir
 
 
 class NeuralPolicy(Policy):

@@ -50,7 +50,6 @@ into the follower they fear, so h18 never aborts).
 from __future__ import annotations
 
 import hashlib
-
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,15 +59,14 @@ import numpy as np
 
 from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, LK, LLC, MATCH, RLC, Decision, EgoState, Policy
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.core.paths import default_rules
-from sil_sumo.core.params import AbortParams, LaneEndParams, LongitudinalParams, PerceptionParams
-from sil_sumo.core.perception import Perception
 from sil_sumo.core.features import Threshold, feature_vector, parse_threshold, threshold_values
+from sil_sumo.core.params import AbortParams, LaneEndParams, LongitudinalParams, PerceptionParams
+from sil_sumo.core.paths import default_rules
+from sil_sumo.core.perception import Perception
 from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, OPTIONAL_HEADS, PREDICATES, SECTORS
-from sil_sumo.logic.prolog import Literal
-from sil_sumo.policies.longitudinal import phase_acceleration
-from sil_sumo.logic.prolog import And, Atom, IfThenElse, Not, Or, Program, parse_program
+from sil_sumo.logic.prolog import And, Atom, IfThenElse, Literal, Not, Or, Program, parse_program
 from sil_sumo.logic.rulebase import rules_from_program
+from sil_sumo.policies.longitudinal import phase_acceleration
 
 #: The shipped rule base, produced by ``python -m sil_sumo learn --all`` (package data).
 DEFAULT_RULES = default_rules()

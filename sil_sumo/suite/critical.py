@@ -30,10 +30,11 @@ from __future__ import annotations
 
 import itertools
 import math
-import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Callable
+
+import tomllib
 
 from sil_sumo.core.errors import ScenarioError
 from sil_sumo.core.params import KMH

@@ -15,13 +15,13 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from sil_sumo.cache import data_dir_from, ensure_converted
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.envs.highway import HighwayReplayEnv
 from sil_sumo.policies.checkpoint import KINDS, save_checkpoint
 from sil_sumo.policies.neural import checkpoint_path, default_checkpoint
-from sil_sumo.cache import data_dir_from, ensure_converted
 from sil_sumo.training.bc import BCConfig, classification_report, config_dict, split_by_vehicle, train_bc
 from sil_sumo.training.dataset import ExtractionParams, load_or_extract
 from sil_sumo.training.gail import GAILConfig, train_gail
