@@ -1,4 +1,4 @@
-"""The authors' evaluation loop re-implemented in numpy from issue 22's points, beside ours in SUMO.
+"""The authors' evaluation loop re-implemented in numpy from the points of docs/protocols.md, beside ours in SUMO.
 
 Ours: ``python -m sil_sumo run --protocol paper --policy authors`` (libsumo, the episode loop).
 This file: the same recording (read with the project's loader, no SUMO), driven by a loop written

@@ -3,15 +3,15 @@
     python benchmarks/bench_ilp.py [--json OUT] [--repeat N] [--seeds N] [--only generated,...]
 
 Sections (``--only``): ``sil`` (the paper's ten heads: clean / full bias / noisy 2-20 %),
-``generated`` (issue 16: 1024 scenarios = 2^10 base attributes + 20 random distractors, random
+``generated`` (1024 scenarios = 2^10 base attributes + 20 random distractors, random
 unate DNF targets of 1-6 clauses, noise 0/5/10/20 %; clean-label accuracy, equivalence to the
 true rule, time), ``relational`` (Popper-style tasks with variables introduced in the body),
 ``process`` (whole-process ``python -m sil_sumo learn --task DIR`` wall time). Popper itself is
 not pip-installable here (PyPI has no ``popper-ilp``; ``popper`` is an unrelated tool), so the
-Popper column shows the figures measured earlier (issue 16) instead of a side-by-side run.
+Popper column shows the figures measured earlier instead of a side-by-side run.
 
 Times are whole-task wall clock on one process (read bias/bk/exs, evaluate the BK, search);
-the search alone is shown beside it. Targets (issue 4): all ten clean rules < 1 s total;
+the search alone is shown beside it. Targets: all ten clean rules < 1 s total;
 every candidate predicate in the bias < 1 s per task; 20 % flipped labels: the true rule
 (clean-label accuracy 1.00) in < 2 s per task. The noisy table prints precision/recall on the
 clean labels and on the noisy labels beside the paper's Appendix table (Popper, seed 42).
@@ -82,7 +82,7 @@ def _best_of(folder: Path, repeat: int, **kw):
 GEN_CASES: tuple[tuple[int, int], ...] = ((1, 2), (1, 3), (2, 2), (2, 3), (3, 1), (3, 2),
                                           (3, 3), (4, 2), (5, 1), (6, 1), (6, 2), (4, 3))
 GEN_NOISE: tuple[float, ...] = (0.0, 0.05, 0.10, 0.20)
-#: Popper's figures measured earlier on tasks of this kind (issue 16; v2.1.0 / v3.1.0 --noisy,
+#: Popper's figures measured earlier on tasks of this kind (v2.1.0 / v3.1.0 --noisy,
 #: medians of 3): Popper is not installable here, so these stand in for a side-by-side run.
 POPPER_ISSUE16 = {"clean whole process, 14 tasks": "0.29-4.4 s each",
                   "3 clauses x 3 literals": "303 s", "5 clauses x 1 literal": "found in 300 s",
@@ -227,7 +227,7 @@ def _relational(root: Path, rows) -> bool:
     return ok
 
 
-#: Popper v2.1's figure per generated shape where issue 16 gives one (s; clean labels). The
+#: Popper v2.1's figure per generated shape where the earlier measurement gives one (s; clean labels). The
 #: issue gives 0.29-4.4 s for its 14 clean 1-3-clause tasks without saying which is which,
 #: so the other 1-3-clause shapes are compared with the fastest, 0.29 s (the strictest
 #: reading); 3 x 3 took 303 s and 5 x 1 300 s; the other 4-6-clause shapes were not timed
@@ -282,7 +282,7 @@ def _process(root: Path, rows, repeat: int) -> bool:
     print("\n== whole process: python -m sil_sumo learn --task DIR (best of "
           f"{max(3, repeat)}) ==")
     print("target: learn starts in < 0.3 s; faster than Popper v2.1's whole process on the same "
-          "task (Popper not installable here: its figures from issue 16)")
+          "task (Popper not installable here: its figures measured earlier)")
     repo = Path(__file__).resolve().parents[1]
     # bytecode as `pip install` leaves it (this machine sets PYTHONDONTWRITEBYTECODE, so
     # without this every run would recompile the package: +0.1 s)

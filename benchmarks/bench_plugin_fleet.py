@@ -1,4 +1,4 @@
-"""Cost of many SIL vehicles (issue 23): ``SILFleet`` driving a seeded share of a busy study,
+"""Cost of many SIL vehicles: ``SILFleet`` driving a seeded share of a busy study,
 against the same study with SUMO's models only, measured side by side in one process.
 
     python benchmarks/bench_plugin_fleet.py [--fraction 0.15] [--grid 10] [--period 0.15]

@@ -1,4 +1,4 @@
-"""Issue 23 acceptance matrix and fleet cost: SIL (``SILFleet``, a seeded 15 % of the
+"""The plug-in's acceptance matrix and fleet cost: SIL (``SILFleet``, a seeded 15 % of the
 vehicles) against SUMO's own model for the same vehicles, per study x step length x sublane.
 
     python benchmarks/bench_plugin_studies.py [--studies grid,spider,merge] [--steps 0.1,0.5,1.0]

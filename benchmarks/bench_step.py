@@ -1,4 +1,4 @@
-"""Step-time benchmark of the co-simulation core and the SIL decision (issues 3 and 5).
+"""Step-time benchmark of the co-simulation core and the SIL decision.
 
 Prints, measured side by side in one process, the same table as ``python -m sil_sumo bench``:
 ms (CPU) per step of bare replay vs the full loop for 'keep', 'sil' and a neural policy on highd_25

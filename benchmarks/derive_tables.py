@@ -1,4 +1,4 @@
-"""Re-derive the figures that results/*.md and README.md cite, from their result stores (issue 22).
+"""Re-derive the figures that results/*.md and README.md cite, from their result stores.
 
 Each figure is printed with the file and cell it comes from. ``--check`` exits 1 when a figure's
 text is not in the markdown file that cites it (``tests/test_derive_tables.py`` runs the check
@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SAFETY_MD = ROOT / "results" / "safety.md"
 SAFETY_DIR = ROOT / "results" / "safety"
 PAPER_DIR = ROOT / "results" / "paper"
-#: The commit whose results/safety.md holds session 3's run of the same commands ("the earlier
+#: The commit whose results/safety.md holds the earlier run of the same commands ("the earlier
 #: run" that results/safety.md compares with); its stores were not committed, its table was.
 EARLIER_RUN_COMMIT = "6933743"
 #: Cells of results/safety.md's tables, in its order: (mode, scenario, direction).
@@ -65,7 +65,7 @@ def safety_cells() -> dict[tuple[str, str, str], list[dict[str, Any]]]:
 
 
 def earlier_run() -> dict[tuple[str, str, str], tuple[int, int]]:
-    """Session 3's (collisions, at fault) per cell, from results/safety.md at EARLIER_RUN_COMMIT."""
+    """The earlier run's (collisions, at fault) per cell, from results/safety.md at EARLIER_RUN_COMMIT."""
     text = subprocess.run(["git", "-C", str(ROOT), "show", f"{EARLIER_RUN_COMMIT}:results/safety.md"],
                           capture_output=True, text=True, check=True).stdout
     out = {}
@@ -93,7 +93,7 @@ def safety_figures() -> list[Figure]:
     figs.append(Figure(f"Total: {_n(tot['episodes'])} episodes, {tot['failed']} failed, {tot['fault']} at fault, "
                        f"{tot['off']} off road; {tot['collisions']} collisions"
                        + (", none the AV's." if not tot["fault"] else "."), "sum of the cells above"))
-    # Non-at-fault collisions now against the earlier run (session 3: collisions minus at fault).
+    # Non-at-fault collisions now against the earlier run (collisions minus at fault).
     before = earlier_run()
 
     def other(cell: tuple[str, str, str]) -> tuple[int, int]:
@@ -107,7 +107,7 @@ def safety_figures() -> list[Figure]:
                        f"{nr[1]}, NGSIM hybrid from {nh[0]} to {nh[1]}",
                        f"collisions minus at-fault ones: git {EARLIER_RUN_COMMIT}:results/safety.md (before) and "
                        "results/safety/{highd_25,ngsim_us101}_{replay,hybrid} (now)"))
-    # Behaviour now (the 'after' side of "Behaviour cost"; the 'before' side is session 3's stores,
+    # Behaviour now (the 'after' side of "Behaviour cost"; the 'before' side is the earlier run's stores,
     # which were not committed: not re-derived).
     for mode, scen, d in (("replay", "highd_25", "l2r"), ("replay", "highd_25", "r2l"),
                           ("replay", "ngsim_us101", "l2r"), ("hybrid", "ngsim_us101", "l2r")):

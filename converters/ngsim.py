@@ -447,7 +447,7 @@ def read_us101(path: Path, period: str | None = None) -> NgsimRecording:
 
 
 # --------------------------------------------------------------------------------------------
-# plausibility of a whole recording (issue 13): values, units, one period per file
+# plausibility of a whole recording: values, units, one period per file
 
 #: |Local_X|, |Local_Y| beyond this are not US-101 positions (the study area is ~2100 ft), ft.
 MAX_LOCAL_FT = 100_000.0

@@ -143,7 +143,7 @@ MIN_LANE_ROWS = 25
 @dataclass(frozen=True)
 class LayoutEvidence:
     """How much of the recording the auxiliary lane and each ramp must show before they are
-    placed from the data (issue 12): a real US-101 sample with 11 rows of one vehicle in
+    placed from the data: a real US-101 sample with 11 rows of one vehicle in
     Lane_ID 6 made a 15.9 m auxiliary lane. Below either minimum the documented default
     (``default_layout``: merge at 130 m, diverge at 420 m, aux lane one lane spacing right of
     Lane_ID 5, default ramp shapes) is used for that feature."""

@@ -6,7 +6,7 @@ the number of lane changes in the N episodes of one seed (the paper's table scal
 figures are reported beside it). Aggregates are computed per (scenario, direction, mode,
 protocol, policy, seed) and then as mean and 95 % confidence interval over seeds.
 
-Beside the paper's figures (issue 11): SR_c,AV = (1 - N_C,AV / N) * 100 over at-fault
+Beside the paper's figures: SR_c,AV = (1 - N_C,AV / N) * 100 over at-fault
 collisions only; both SR_c and SR_c,AV split by the traffic regime at the episode's start
 ('free' / 'congested', ``RegimeParams``); episodes that end because the recording ends
 (end_reason 'data_end') are NOT missions that failed: they are left out of N of every metric
@@ -76,7 +76,7 @@ class EpisodeResult:
     steps: int = 0
     wall_s: float = 0.0
     track_length_m: float = 2100.0
-    # --- what the AV does to others (issue 21; sil_sumo.episode.observers, docs/rss.md) ----------
+    # --- what the AV does to others (sil_sumo.episode.observers, docs/rss.md) ----------
     # None = not measured (surrogate measures: on where SUMO drives traffic; RSS: with --rss).
     tet_s: float | None = None               #: time exposed to TTC <= TTC* (1.5 s), AV's pairs, s
     tit_s2: float | None = None              #: time-integrated TTC below TTC*, s^2
@@ -223,7 +223,7 @@ def row_progress(row: dict[str, Any]) -> float:
     return float(row["distance_m"]) / free if free > 0 else math.nan
 
 
-#: What the AV does to others (issue 21): (cell metric stem, row field). Per km = the cell's sum
+#: What the AV does to others: (cell metric stem, row field). Per km = the cell's sum
 #: over its summed distance; per episode = the mean over its episodes; only over the rows that
 #: measured it (the field is None elsewhere: no SUMO-driven traffic, or no --rss).
 OTHERS_FIELDS: tuple[tuple[str, str], ...] = (

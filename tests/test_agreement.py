@@ -1,4 +1,4 @@
-"""The RSS agreement study's selection and classification on synthetic rows (issue 21)."""
+"""The RSS agreement study's selection and classification on synthetic rows."""
 from __future__ import annotations
 
 from sil_sumo.experiments.agreement import classify, report, select, spec_of

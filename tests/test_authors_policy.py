@@ -1,4 +1,4 @@
-"""``--policy authors`` (issue 22, point 8): the authors' loop's hand-written decision logic, on
+"""``--policy authors``: the authors' loop's hand-written decision logic, on
 hand-built scenes (perception of the paper protocol)."""
 from __future__ import annotations
 

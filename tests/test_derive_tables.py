@@ -1,4 +1,4 @@
-"""The figures of results/safety.md equal their derivation from the stores (issue 22)."""
+"""The figures of results/safety.md equal their derivation from the stores."""
 from __future__ import annotations
 
 import importlib.util

@@ -1,4 +1,4 @@
-"""Faults and bad input of ``convert`` (issue 13, points 1 and 6): never delete what the
+"""Faults and bad input of ``convert``: never delete what the
 converter did not write; bad cells and bad scenario files give one line and exit 2."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Rule files that would mean something else than they say (issue 13, point 7): misspelt heads,
+"""Rule files that would mean something else than they say: misspelt heads,
 the cut, exponential DNF expansion."""
 from __future__ import annotations
 

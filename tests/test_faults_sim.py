@@ -1,4 +1,4 @@
-"""Faults in the simulation side (issue 13, points 6 and 8): every FCD file written parses,
+"""Faults in the simulation side: every FCD file written parses,
 attach on a lane no car may use is one line."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Faults of the result store and the batch runner (issue 13, points 2-5): rows know their
+"""Faults of the result store and the batch runner: rows know their
 inputs, one writer per store, failed rows can be retried and make the exit code non-zero, a
 dead worker costs one episode, workers die with their parent, --workers is capped."""
 from __future__ import annotations

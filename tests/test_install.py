@@ -1,4 +1,4 @@
-"""The installed package works outside the checkout (issue 14): a wheel built from this checkout,
+"""The installed package works outside the checkout: a wheel built from this checkout,
 installed into a fresh venv, runs the main command from another folder, reading its scenario and
 rules as package data and writing its caches and results to the documented default places."""
 from __future__ import annotations

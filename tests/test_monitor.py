@@ -1,5 +1,5 @@
 """The collision monitor's cut-in attribution: a leader that came from the side too close for the
-AV to avoid it at its braking limits is the other's fault (issue 12: ngsim_us101 replay s2/e0)."""
+AV to avoid it at its braking limits is the other's fault (ngsim_us101 replay s2/e0)."""
 from __future__ import annotations
 
 import numpy as np

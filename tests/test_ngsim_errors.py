@@ -1,4 +1,4 @@
-"""Every bad-input case of issue 2 §6 for the NGSIM readers: DatasetError naming file, line, column."""
+"""Every bad-input case for the NGSIM readers: DatasetError naming file, line, column."""
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,4 +1,4 @@
-"""US-101 layout from evidence (issue 12): the auxiliary lane and ramps are placed from the data
+"""US-101 layout from evidence: the auxiliary lane and ramps are placed from the data
 only with enough rows AND vehicles, else the documented default; vehicles whose Local_X drifts
 off every lane are dropped and counted, not fatal; the lane check speaks NGSIM's terms."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The surrogate safety observer on synthetic traces (issue 21): TET / TIT against their integrals,
+"""The surrogate safety observer on synthetic traces: TET / TIT against their integrals,
 and the decelerations the AV induces in a SUMO-driven follower."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Issue 26, end to end through libsumo: a forked state restores exactly, states are labelled by
+"""Outcome labelling end to end through libsumo: a forked state restores exactly, states are labelled by
 simulated rollouts, a rule is learned from them, and the outcome rule base drives SIL."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Issue 26, the learning side: learned thresholds, the relevance filter, the best-F-score
+"""Learning from outcome labels: learned thresholds, the relevance filter, the best-F-score
 objective on a rare-positive task, threshold predicates in a SIL rule base."""
 from __future__ import annotations
 

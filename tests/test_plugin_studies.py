@@ -1,4 +1,4 @@
-"""Issue 23: SIL inside SUMO studies at the study's own step length (0.1-1 s), with and
+"""SIL inside SUMO studies at the study's own step length (0.1-1 s), with and
 without the sublane model: steady speed on a free road within the vehicle's own limits, red
 lights without SUMO's emergency stops (h19), lane changes SUMO executes, teleports reported on
 the step, a stopped vehicle passed on the right (h20), SUMO's own counts in the metrics, and

@@ -1,6 +1,6 @@
 """The paper protocol (the authors' evaluation loop) on a hand-built scene, through libsumo:
 its start (frame 1 for the first episode, 2 later, x = 15 px, lane speeds), blind re-entry and
-the collision guard (no check within 200 px of the upstream end); each point of issue 22 (their
+the collision guard (no check within 200 px of the upstream end); each point of docs/protocols.md (their
 lateral PI, the lock-out, sight, laps, the collision test, the R2L sign); the start-regime rule."""
 from __future__ import annotations
 
@@ -187,7 +187,7 @@ def test_a_recording_too_short_for_the_start_window_says_so_in_one_line(small_hi
     assert start_window_note(sc, 50.0, "paper") == ""     # the paper protocol starts at frame 1
 
 
-# --- issue 22: the authors' loop point by point ----------------------------------------------
+# --- the authors' loop point by point ----------------------------------------------
 
 class Changer(Policy):
     """Lane keeping at constant speed, asking a lane change (LLC from the rightmost lane, RLC

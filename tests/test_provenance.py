@@ -1,4 +1,4 @@
-"""Code provenance in every row, and ``verify`` (issue 22)."""
+"""Code provenance in every row, and ``verify``."""
 from __future__ import annotations
 
 import json

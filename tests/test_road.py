@@ -1,4 +1,4 @@
-"""Lanes of a segment: the lane of a centre, and every lane a body reaches into (issue 12)."""
+"""Lanes of a segment: the lane of a centre, and every lane a body reaches into."""
 from __future__ import annotations
 
 import numpy as np

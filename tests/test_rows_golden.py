@@ -1,4 +1,4 @@
-"""Rows stay identical for the same seeds across refactorings (issues 14 and 15).
+"""Rows stay identical for the same seeds across refactorings.
 
 A fixed set of episodes on the shared small HighD scenario (every traffic mode, both
 directions, the ``keep`` and ``sil`` policies, both protocols) is compared field by field with

@@ -1,4 +1,4 @@
-"""RSS through the ad-rss library (issue 21): a safe distance computed by hand from RSS's
+"""RSS through the ad-rss library: a safe distance computed by hand from RSS's
 formula against what ad-rss says, and the observer's counts on synthetic traces."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""End to end through libsumo (issue 21): the safety observers in a short reactive episode.
+"""End to end through libsumo: the safety observers in a short reactive episode.
 
 The AV brakes hard in reactive traffic; the SUMO-driven vehicle behind it must brake. The row's
 induced-braking count is checked against SUMO's own view (``vehicle.getFollower`` and

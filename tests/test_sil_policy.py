@@ -161,7 +161,7 @@ def test_helper_heads_are_inlined(tmp_path):
     assert p.decide(scene(("front", 20.0)), ego()).lane_action == LLC
 
 
-# --- issue 12: gap rules (h11/h12), lane ends (h13-h16) and the lane-end fallback -----------
+# --- gap rules (h11/h12), lane ends (h13-h16) and the lane-end fallback -----------
 from sil_sumo.core.params import LaneEndParams  # noqa: E402
 from sil_sumo.core.predicates import OPTIONAL_HEADS  # noqa: E402
 from sil_sumo.policies.sil import DEFAULT_RULES  # noqa: E402

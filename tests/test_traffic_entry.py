@@ -1,4 +1,4 @@
-"""Reactive and hybrid traffic enter at their recorded state (issue 11 point 3), through libsumo."""
+"""Reactive and hybrid traffic enter at their recorded state, through libsumo."""
 from __future__ import annotations
 
 import numpy as np
@@ -125,7 +125,7 @@ def test_hybrid_handover_keeps_the_vehicle_s_speed(small_highd):
 
 def test_sumo_driven_lateral_speed_is_the_centre_s_move_over_the_step(small_highd):
     """SUMO's lane changes move a car a lane sideways in one step with its heading unchanged:
-    the lateral speed of a SUMO-driven vehicle is that move over the step (issue 12: such a
+    the lateral speed of a SUMO-driven vehicle is that move over the step (such a
     car landing on the AV was the AV's fault with a heading-based lateral speed of 0)."""
     world = World.get(str(small_highd))
     dt = world.step_length_s
@@ -151,7 +151,7 @@ def test_sumo_driven_lateral_speed_is_the_centre_s_move_over_the_step(small_high
 
 
 def test_the_entry_gap_counts_a_truck_whose_body_reaches_into_the_lane(small_highd):
-    """Issue 12 (highd_25 R2L s2/e50): a re-entry put the AV 0.08 m behind a truck centred in
+    """A straddling truck (highd_25 R2L s2/e50): a re-entry put the AV 0.08 m behind a truck centred in
     the next lane whose body reached 0.4 m into the AV's lane; that truck now blocks the gap."""
     from sil_sumo.episode.entry import Entry
     from sil_sumo.sim.traffic import Nearby

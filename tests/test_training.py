@@ -109,7 +109,7 @@ def test_features_of_a_hand_made_frame_equal_perceive(small):
 
 
 def test_a_vehicle_on_the_lane_line_is_perceived_in_both_lanes(small):
-    """As in the simulation (issue 12): 'c', centred in lane 1 but 0.5 m into lane 0, is both
+    """As in the simulation: 'c', centred in lane 1 but 0.5 m into lane 0, is both
     behind 'a' in its lane and behind-left; with a larger overlap margin it is behind-left only."""
     from dataclasses import replace
 

@@ -1,4 +1,4 @@
-"""``verify STORE [--sample N]``: does a result store reproduce with the installed code? (issue 22)"""
+"""``verify STORE [--sample N]``: does a result store reproduce with the installed code?"""
 from __future__ import annotations
 
 import argparse

@@ -1,4 +1,4 @@
-"""Numeric perception features and the threshold predicates learned over them (issue 26).
+"""Numeric perception features and the threshold predicates learned over them.
 
 The boolean predicate vector (``sil_sumo.core.predicates``) fixes its thresholds by hand (C = 15 m,
 eta_v = 5 km/h). Learned rules may instead use a *threshold predicate* over one numeric feature

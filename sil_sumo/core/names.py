@@ -19,7 +19,7 @@ ROW_MODES: tuple[str, ...] = TRAFFIC_MODES + (SCRIPTED_MODE,)
 #: Evaluation protocols (docs/protocols.md): 'strict' (ours, the default) or 'paper' (the authors' loop).
 PROTOCOLS: tuple[str, ...] = ("strict", "paper")
 
-#: The paper protocol's R2L lateral sign (issue 22, point 7): 'fixed' (the default: R2L lane
+#: The paper protocol's R2L lateral sign: 'fixed' (the default: R2L lane
 #: changes converge as L2R ones do) or 'as-coded' (the authors' code: R2L lane changes diverge).
 PAPER_R2L_SIGNS: tuple[str, ...] = ("fixed", "as-coded")
 

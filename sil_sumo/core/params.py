@@ -26,7 +26,7 @@ class PerceptionParams:
     side_buffer_m: float = 5.0
     #: Distance reported for an empty sector in the continuous features (the DNNIL normaliser), m.
     empty_distance_m: float = 250.0
-    # --- ours (issue 12): gaps in the adjacent lanes, ``<diagonal sector>Gap_isSafe`` ---------
+    # --- ours: gaps in the adjacent lanes, ``<diagonal sector>Gap_isSafe`` ---------
     # A vehicle behind (ahead) in an adjacent lane leaves a safe gap when its bumper gap to the
     # AV exceeds  gap_min_m + gap_headway_s * v_rear + c * gap_reaction_s + c^2 / (2 b),
     # c = max(closing speed, 0) (behind: v_TV - v_AV; ahead: v_AV - v_TV), v_rear the speed of
@@ -51,18 +51,18 @@ class PerceptionParams:
     #: Vehicles in the adjacent lanes are judged up to this bumper gap, m (beyond the radar range
     #: of the sectors: a vehicle 25 m/s faster needs ~150 m).
     gap_range_m: float = 160.0
-    # --- ours (issue 12): lanes that end, ``lane_isEnding``/``leftLane_isEnding``/... --------
+    # --- ours: lanes that end, ``lane_isEnding``/``leftLane_isEnding``/... --------
     #: A lane 'ends' when its remaining length ahead of the AV's front bumper is below
     #: v_AV * lane_end_time_s + lane_end_margin_m (time to find a gap and merge at speed), s.
     lane_end_time_s: float = 10.0
     #: Distance part of the lane-end threshold, m (ours: room to stop and still merge).
     lane_end_margin_m: float = 50.0
-    # --- ours (issue 12): vehicles on a lane line ---------------------------------------------
+    # --- ours: vehicles on a lane line ---------------------------------------------
     #: A vehicle counts in every lane its body reaches into by more than this, not only in the
     #: lane of its centre (a car changing lanes, or a wide truck on the line), m. 0.3 m: about
     #: the AV's lateral tracking error, so a car merely off-centre stays in one lane.
     body_overlap_m: float = 0.3
-    # --- ours (issue 23): signals and stopped vehicles ahead (``SIGNAL``/``BLOCKED``) --------
+    # --- ours: signals and stopped vehicles ahead (``SIGNAL``/``BLOCKED``) --------
     #: Comfortable deceleration for a signal stop, m/s^2 (below a car's decel, 4.5 in SUMO).
     signal_decel_mps2: float = 3.0
     #: Time and distance parts of the signal range (the stopping distance plus v * time +
@@ -77,7 +77,7 @@ class PerceptionParams:
 
 @dataclass(frozen=True)
 class LaneEndParams:
-    """The SIL aggregation's fallback in a lane that ends (ours, issue 12): when no change out
+    """The SIL aggregation's fallback in a lane that ends (ours): when no change out
     of the lane is allowed, the AV slows so that it can always stop before the lane's end, and
     merges behind the next gap the rules accept (never drives off the end)."""
 
@@ -90,7 +90,7 @@ class LaneEndParams:
 
 @dataclass(frozen=True)
 class AbortParams:
-    """When the SIL aggregation may abort a lane change in progress (ours, issue 12).
+    """When the SIL aggregation may abort a lane change in progress (ours).
 
     An abort steers back to the origin lane and keeps it, so it is a lane-keeping decision: it
     needs the origin lane to be safe to stay in, and the AV to be still able to stay in it."""
@@ -310,7 +310,7 @@ class SafetyParams:
 
 @dataclass(frozen=True)
 class SurrogateParams:
-    """What the AV does to others (issue 21): time-exposed / time-integrated TTC (TET / TIT,
+    """What the AV does to others: time-exposed / time-integrated TTC (TET / TIT,
     Minderhoud & Bovy 2001, as in FHWA's SSAM) and the decelerations it induces in SUMO-driven
     followers (``sil_sumo.episode.observers.SurrogateObserver``)."""
 
@@ -318,9 +318,9 @@ class SurrogateParams:
     ttc_threshold_s: float = 1.5
     #: An induced deceleration is counted within this time after an AV lane change or AV brake, s.
     induced_window_s: float = 5.0
-    #: A follower's deceleration above it is a hard induced brake (issue 21: 3 m/s^2), m/s^2.
+    #: A follower's deceleration above it is a hard induced brake (3 m/s^2), m/s^2.
     induced_decel_mps2: float = 3.0
-    #: ... and above it a severe one (issue 21: 4.5 m/s^2), m/s^2.
+    #: ... and above it a severe one (4.5 m/s^2), m/s^2.
     induced_severe_decel_mps2: float = 4.5
     #: The AV 'brakes' when its acceleration is at or below minus this (ours: well beyond the
     #: speed controller's ripple, a clear brake light), m/s^2.

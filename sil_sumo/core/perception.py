@@ -28,7 +28,7 @@ B = ``side_buffer_m`` of ``PerceptionParams``; L = vehicle lengths):
 * ``frontDist_isSafe``/``backDist_isSafe``: true when the sector is empty or its gap > C
   (strictly); a gap of exactly C is unsafe.
 
-Ours (issue 12, thresholds in ``PerceptionParams``):
+Ours (thresholds in ``PerceptionParams``):
 
 * ``backRightGap_isSafe``/``frontRightGap_isSafe``/``backLeftGap_isSafe``/``frontLeftGap_isSafe``:
   false when ANY vehicle of that adjacent lane behind (ds <= 0) / ahead (ds > 0), within
@@ -161,11 +161,11 @@ class Ego:
     #: A lane exists right of the AV's lane.
     right_valid: bool
     #: Remaining length of the AV's lane / of its left / right neighbour ahead of the AV's
-    #: front bumper, m; +inf when the lane continues to the end of the road (ours, issue 12).
+    #: front bumper, m; +inf when the lane continues to the end of the road (ours).
     lane_remaining_m: float = float("inf")
     left_remaining_m: float = float("inf")
     right_remaining_m: float = float("inf")
-    #: The next signal on the AV's route (ours, issue 23): distance from the front bumper to its
+    #: The next signal on the AV's route (ours): distance from the front bumper to its
     #: stop line, m (+inf: none), and its state: 'r' red (or red-yellow), 'y' yellow, 'g' go.
     signal_distance_m: float = float("inf")
     signal_state: str = ""

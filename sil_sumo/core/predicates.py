@@ -19,31 +19,31 @@ VALID: tuple[str, ...] = ("right_isValid", "left_isValid")
 VELOCITY: tuple[str, ...] = tuple(f"{s}Vel_{c}" for s in SECTORS for c in VELOCITY_CLASSES)
 DISTANCE: tuple[str, ...] = ("backDist_isSafe", "frontDist_isSafe")
 
-#: Ours (issue 12): the gap to every vehicle behind / ahead in an adjacent lane is longer than
+#: Ours: the gap to every vehicle behind / ahead in an adjacent lane is longer than
 #: the gap needed at the current speeds (``sil_sumo.core.perception``, ``PerceptionParams``):
 #: gap_m > gap_min_m + c * gap_reaction_s + c^2 / (2 * gap_closing_decel_mps2), c = the closing
 #: speed (follower minus AV behind, AV minus leader ahead), 0 when they separate. True when no
 #: vehicle is within ``gap_range_m``. Diagonal sectors only: alongside is h1/h2's business.
 GAP: tuple[str, ...] = ("backRightGap_isSafe", "frontRightGap_isSafe",
                         "backLeftGap_isSafe", "frontLeftGap_isSafe")
-#: Ours (issue 12): the vehicles behind in the AV's own lane that close in on it leave a gap
+#: Ours: the vehicles behind in the AV's own lane that close in on it leave a gap
 #: > gap_min_m + c * gap_reaction_s + c^2 / (2 * gap_closing_decel_mps2) (no headway term: the
 #: follower chose its headway; c = max(v_TV - v_AV, 0), a vehicle not closing in is safe).
 #: ``backTtc_isShort``: that vehicle reaches the AV (gap / c) within lane_clear_time_s, before
 #: a lane change begun now could take the AV out of its lane: starting one is fatal.
 BACK_GAP: tuple[str, ...] = ("backGap_isSafe", "backTtc_isShort")
-#: Ours (issue 12): the AV's lane / its left / its right neighbour lane ends ahead within the
+#: Ours: the AV's lane / its left / its right neighbour lane ends ahead within the
 #: speed-dependent distance v * lane_end_time_s + lane_end_margin_m (remaining length measured
 #: from the AV's front bumper; a lane that continues to the end of the road never 'ends').
 LANE_END: tuple[str, ...] = ("lane_isEnding", "leftLane_isEnding", "rightLane_isEnding")
 
-#: Ours (issue 23, SUMO studies with traffic lights): the next signal on the AV's route is red
+#: Ours (SUMO studies with traffic lights): the next signal on the AV's route is red
 #: (or red-yellow) / yellow and its stop line is within the signal range
 #: v * signal_time_s + v^2 / (2 signal_decel_mps2) + signal_margin_m ahead of the front
 #: bumper; ``signalDist_isStoppable``: the AV can stop signal_stop_margin_m before that line
 #: braking at signal_decel_mps2 (v^2 / (2 b) <= D - margin). False without a signal ahead.
 SIGNAL: tuple[str, ...] = ("signal_isRed", "signal_isYellow", "signalDist_isStoppable")
-#: Ours (issue 23): the vehicle in the front sector stands or crawls (slower than
+#: Ours: the vehicle in the front sector stands or crawls (slower than
 #: stopped_speed_mps): a vehicle stopped in the lane, a queue, a breakdown.
 BLOCKED: tuple[str, ...] = ("front_isStopped",)
 
@@ -62,7 +62,7 @@ HEADS: tuple[str, ...] = (
     "reachDesiredSpeed", "reachFrontSpeed", "brake",
 )
 
-#: Our additions (issue 12), h11-h17, learned the paper's way from their own labelled datasets:
+#: Our additions, h11-h17, learned the paper's way from their own labelled datasets:
 #: a lane change into a gap the vehicles there cannot absorb is fatal (h11 RLC, h12 LLC); a
 #: lane change into a lane that ends is risky (h13 RLC, h14 LLC); leaving a lane that ends is
 #: mandatory (h15 LLC, h16 RLC: left first, the paper's LLC priority); keeping the lane while a
@@ -75,7 +75,7 @@ SAFETY_HEADS: tuple[str, ...] = (
     "lkGap_isRisky", "lc_isTooLate",
 )
 
-#: Ours (issue 23), h19-h20, learned the same way: stop for the next signal (h19: red, or
+#: Ours, h19-h20, learned the same way: stop for the next signal (h19: red, or
 #: yellow while the AV can still stop comfortably); a right lane change is better when the
 #: vehicle ahead stands in the lane, the right side is free and no red signal explains the
 #: standstill (h20: passing a stopped vehicle on either side; a moving leader is still passed

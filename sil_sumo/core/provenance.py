@@ -1,4 +1,4 @@
-"""Which code made a result row (issue 22): package version, a hash of the deciding sources, git state.
+"""Which code made a result row: package version, a hash of the deciding sources, git state.
 
 ``code_provenance()`` hashes the Python sources of the installed ``sil_sumo`` and ``converters``
 packages (the files Python imports, so a wheel install works the same as a checkout) and, when
@@ -23,7 +23,7 @@ DISTRIBUTION = "sil_sumo"
 #: state is recorded but not compared (a commit that changes no source changes no row).
 COMPARED_KEYS: tuple[str, ...] = ("code_sha256", "package_version")
 RECORDED_KEYS: tuple[str, ...] = ("git_commit", "git_dirty")
-#: What a row without a code hash (made before issue 22) reports as its code.
+#: What a row without a code hash (made before rows carried one) reports as its code.
 UNKNOWN = "code unknown"
 #: Characters of the hash shown in reports.
 SHORT = 12

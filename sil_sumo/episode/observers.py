@@ -1,4 +1,4 @@
-"""Per-step safety observers: what the AV's driving does to the others, step by step (issue 21).
+"""Per-step safety observers: what the AV's driving does to the others, step by step.
 
 The API is pure: an observer sees only kinematic states, never SUMO, the policy or the episode,
 so the episode loop (``Episode``), the critical-scenario suite and a unit test on a synthetic

@@ -1,4 +1,4 @@
-"""Labels from simulated outcomes (issue 26): states from the real closed loop, labelled by what
+"""Labels from simulated outcomes: states from the real closed loop, labelled by what
 happens when an action and its alternatives are run forward in SUMO.
 
 States. Episodes of a scenario run with the shipped SIL policy (strict protocol); at seeded random

@@ -1,5 +1,5 @@
 """RSS as an independent judge: the ad-rss library (Intel's C++ Responsibility-Sensitive Safety,
-the one CARLA uses) evaluates the AV against its neighbours at every step (issue 21, docs/rss.md).
+the one CARLA uses) evaluates the AV against its neighbours at every step (docs/rss.md).
 
 Nothing of RSS is computed here: each step becomes an ad-rss ``WorldModel`` (one straight road
 segment along the AV's direction of travel, every checked neighbour a ``SameDirection``

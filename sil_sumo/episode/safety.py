@@ -1,4 +1,4 @@
-"""The episode's side of the safety observers: each step's SUMO scene as ``StepInput`` (issue 21).
+"""The episode's side of the safety observers: each step's SUMO scene as ``StepInput``.
 
 Which observers run (``SafetyFeed.for_spec``): the surrogate measures (TET/TIT, induced
 braking; ``observers.SurrogateObserver``) wherever SUMO drives traffic (reactive, hybrid), the

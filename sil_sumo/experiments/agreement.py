@@ -1,4 +1,4 @@
-"""RSS responsibility against our own at-fault classifier, on the stored strict SIL episodes (issue 21).
+"""RSS responsibility against our own at-fault classifier, on the stored strict SIL episodes.
 
 The stores under ``results/safety/*/episodes.jsonl.gz`` hold SIL episodes with their keys.
 Every collision episode, plus a seeded sample of the others, is run again with the RSS judge on

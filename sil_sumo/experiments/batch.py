@@ -7,7 +7,7 @@ loses no finished episode and a rerun of the same command skips every episode al
 (a failed episode is stored too, with its message and cause, and is retried only when asked:
 ``ResultStore.drop_failed``).
 
-Faults (issue 13): each row carries its inputs (``inputs``: canonical scenario, data source and
+Faults: each row carries its inputs (``inputs``: canonical scenario, data source and
 hash, rules / checkpoint hash, protocol) and a rerun with other inputs into the same store is
 refused (``ResultStore.check_inputs``); one writer per store (``ResultStore.lock``, an flock
 released by the kernel when its holder dies); a worker process that dies (SIGKILL, out of

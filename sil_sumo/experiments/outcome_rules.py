@@ -1,4 +1,4 @@
-"""Rules learned from simulated outcomes (issue 26): labelled states -> Popper tasks with built
+"""Rules learned from simulated outcomes: labelled states -> Popper tasks with built
 biases -> our learner -> a rule per head, its thresholds, and its agreement with the hand rule;
 and the SIL rule base that drives with them (``write_outcome_rule_base``).
 
@@ -208,7 +208,7 @@ def write_outcome_rule_base(learned: dict[str, dict[str, Any]], hand_rules: Path
     prog = parse_program(text, str(hand_rules))
     lines = text.splitlines()
     keep = [lines[c.line - 1] for c in prog.clauses if c.head.predicate not in replaced]
-    blocks = ["% SIL rule base with outcome-learned heads (issue 26), written by",
+    blocks = ["% SIL rule base with outcome-learned heads, written by",
               "% python -m sil_sumo learn --from-outcomes ... --rules-out FILE.",
               f"% The hand rules of {hand_rules.name} except: "
               + "; ".join(f"{REPLACES[h][0]} := not {h}" if REPLACES[h][0] != "brake" else f"brake := {h}"

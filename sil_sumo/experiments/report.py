@@ -47,7 +47,7 @@ ROWS: tuple[tuple[str, str, str, bool], ...] = (
     ("min_THW_median_s", "min time headway to leader, median (s)", "{:.2f}", False),
     ("share_THW_below", "episodes with min THW < 0.5 s (%)", "{:.1f}", False),
 )
-#: What the AV does to others (issue 21, docs/rss.md): shown where any column measured them.
+#: What the AV does to others (docs/rss.md): shown where any column measured them.
 OTHERS_ROWS: tuple[tuple[str, str, str, bool], ...] = (
     ("TET_per_km", "TET, time with TTC <= 1.5 s, AV's pairs (s/km)", "{:.2f}", False),
     ("TET_per_episode", "TET per episode (s)", "{:.2f}", False),

@@ -1,4 +1,4 @@
-"""``verify STORE``: do the stored rows reproduce with the installed code? (issue 22)
+"""``verify STORE``: do the stored rows reproduce with the installed code?
 
 A sample of stored keys, spread over the store's cells (mode, protocol, scenario, direction,
 policy), is rerun with the installed code into a temporary store (``batch.execute``, so the

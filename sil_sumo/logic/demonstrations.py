@@ -240,7 +240,7 @@ def learn_from_tracks(folder: str | Path, tasks_dir: str | Path,
 # ----------------------------------------------------------------------------- held-out vehicles
 @dataclass(frozen=True)
 class HeldOutParams:
-    """Held-out evaluation of rules from demonstrations (issue 26)."""
+    """Held-out evaluation of rules from demonstrations."""
 
     #: Folds over the recorded vehicles: every state of a vehicle is in the same fold.
     folds: int = 5

@@ -1,5 +1,5 @@
 """Knowledge acquisition (paper §3.1): the labelled induction datasets, in Popper's format:
-the paper's ten (h1-h10) and our eight on gaps and lanes that end (h11-h18, issue 12).
+the paper's ten (h1-h10) and our eight on gaps and lanes that end (h11-h18).
 
 Each dataset enumerates every assignment of ten perception predicates (2^10 = 1024 scenarios,
 constants ``s0``..``s1023``) and labels each scenario with an *expert labelling function* written
@@ -112,7 +112,7 @@ def brake(s: Scenario) -> bool:
     return s["front_isBusy"] and not s["frontDist_isSafe"] and s["frontVel_isLower"]
 
 
-# --- ours (issue 12): gaps and lane ends ---------------------------------------------------
+# --- ours: gaps and lane ends ---------------------------------------------------
 def rlc_gap_is_fatal(s: Scenario) -> bool:
     """Fatal RLC by gap: a vehicle behind or ahead in the right lane is closer than the gap
     it needs at the current speeds (``backRightGap_isSafe``/``frontRightGap_isSafe`` false):
@@ -164,14 +164,14 @@ def lk_gap_is_risky(s: Scenario) -> bool:
 
 
 def signal_is_stop(s: Scenario) -> bool:
-    """Stop for the signal (ours, issue 23): the next signal is red within the signal range,
+    """Stop for the signal (ours): the next signal is red within the signal range,
     or yellow while the AV can still stop before the line at a comfortable deceleration (a
     driver who cannot passes on yellow, as the traffic rules allow)."""
     return s["signal_isRed"] or (s["signal_isYellow"] and s["signalDist_isStoppable"])
 
 
 def rlc_blocked_is_better(s: Scenario) -> bool:
-    """Passing a stopped vehicle on the right (ours, issue 23): the vehicle ahead stands in the
+    """Passing a stopped vehicle on the right (ours): the vehicle ahead stands in the
     lane, the right side (alongside and ahead) is free, and no red signal explains the
     standstill (a queue at a light is not overtaken)."""
     return s["front_isStopped"] and not s["right_isBusy"] and not s["frontRight_isBusy"] \
@@ -251,7 +251,7 @@ _SPECS: tuple[DatasetSpec, ...] = (
                  "frontVel_isLower", "back_isBusy", "backDist_isSafe", "backVel_isBigger",
                  "left_isBusy", "right_isBusy"),
                 brake, 43, 253, 771, "h10", "h10"),
-    # Ours (issue 12): not in the paper (paper_* = 0); distractors are the predicates a rule
+    # Ours: not in the paper (paper_* = 0); distractors are the predicates a rule
     # on the same side might wrongly use (busy sectors, speed classes, the other side's gaps).
     DatasetSpec("rlcGap_isFatal", "Fatal Lane Changing (gap)", "RLC",
                 ("backRightGap_isSafe", "frontRightGap_isSafe", "backRight_isBusy",
@@ -293,7 +293,7 @@ _SPECS: tuple[DatasetSpec, ...] = (
                  "backDist_isSafe", "right_isBusy", "left_isBusy", "backRightGap_isSafe",
                  "backLeftGap_isSafe", "front_isBusy"),
                 lc_is_too_late, 0, 0, 0, "h18", "-"),
-    # Ours (issue 23): signals and stopped vehicles in SUMO studies.
+    # Ours: signals and stopped vehicles in SUMO studies.
     DatasetSpec("signal_isStop", "Signal", "Stop",
                 ("signal_isRed", "signal_isYellow", "signalDist_isStoppable", "front_isBusy",
                  "frontDist_isSafe", "frontVel_isLower", "lane_isEnding", "back_isBusy",

@@ -1,4 +1,4 @@
-"""Biases built from data, not written (issue 26): learned numeric thresholds, a relevance filter,
+"""Biases built from data, not written: learned numeric thresholds, a relevance filter,
 and the best-F-score objective for rare labels.
 
 * ``learn_thresholds``: per numeric feature (``sil_sumo.core.features``), the cut points with the

@@ -1,4 +1,4 @@
-"""SIL against SUMO's own model for the same vehicles of a study (issue 23's acceptance).
+"""SIL against SUMO's own model for the same vehicles of a study.
 
 ``run_study`` runs a ``.sumocfg`` once with SUMO's models and once with ``SILFleet`` driving
 the selected vehicles (same seed, same options), each with SUMO's message log, and returns

@@ -33,7 +33,7 @@ decides with ``SILPolicy`` and applies the decision:
   look-aheads per needed change is left towards the route as soon as no fatal rule of SIL
   (h1/h2, the gap rules h11/h12) removes that side, unless SIL's own mandatory merge already
   does it; SIL's own choices never enter a lane the route cannot continue from.
-* lanes that end (issue 12): the sensor gives SIL the lane-end distances of the route
+* lanes that end: the sensor gives SIL the lane-end distances of the route
   (``Sensor.lane_end_m``), so SIL's own mandatory-merge rules (h15/h16) leave such a lane,
   its gap rules (h11/h12) choose the gap, and its lane-end fallback slows down to merge behind
   the next gap; the route change above remains the plug-in's last resort.

@@ -1,4 +1,4 @@
-"""``--policy authors``: the hand-written decision logic of the authors' evaluation loop (issue 22, point 8).
+"""``--policy authors``: the hand-written decision logic of the authors' evaluation loop.
 
 Written by us from the issue's description of their loop and from the paper, not from their code.
 Each step (C = the safe distance of perception; under ``--protocol paper`` 15 px = 4.62 m):

@@ -23,14 +23,14 @@ Aggregation, in this fixed, documented order:
 Longitudinal phase: brake (h10) before follow-up (h9) before catch-up (h8); none -> 'match'
 (drop back to C behind the leader, critically damped, never faster than it while closer than
 C; see ``phase_acceleration``). a_x then follows the paper's equation (``sil_sumo.sim.controllers``).
-Rear-threat fallback (ours, issue 12), applied after the phase: while a vehicle behind in the
+Rear-threat fallback (ours), applied after the phase: while a vehicle behind in the
 AV's lane closes in faster than its gap allows (h5, h17 or h18) or follows inside the gap the
 gap rules demand of a rear vehicle (gap_min_m + gap_headway_s v_TV; keeping or changing lanes),
 a_x is raised to what the leader alone requires: -(v - v_TV)^2 / (2 (D - g)) with g the gap the
 gap rules demand of a rear vehicle (gap_min_m + gap_headway_s v), or the catch-up law when the
 leader is not slower or absent (never when closer than g). The paper's follow-up law brakes at
 ~2.8 m/s^2 for a leader 0.9 m/s slower 23 m ahead (D - C = 8 m), straight into the follower.
-Lane-end fallback (ours, issue 12; ``LaneEndParams``), applied after that:
+Lane-end fallback (ours; ``LaneEndParams``), applied after that:
   * whenever the AV's lane ends ahead (``Perception.lane_remaining_m`` finite, D), a_x is capped
     by the catch-up law towards the lane-end speed profile v_end = sqrt(2 b max(D - m, 0)):
     a_x <= (v_end - v) / dt. The AV can always stop m before the end, so it never drives off it;

@@ -73,7 +73,7 @@ _FILE = re.compile(r"alks_scenario_(\d)_(\d)_(\d)_(.+?)_(template|variation|vari
 class AlksParams:
     """The ALKS suite's own parameters."""
 
-    #: Variations drawn per scenario for the default run (seeded), at least 20 (issue 21).
+    #: Variations drawn per scenario for the default run (seeded), at least 20.
     sample_per_scenario: int = 20
     #: Cap of a case whose stop trigger waits for a storyboard element that may never end, s.
     event_stop_cap_s: float = 120.0

@@ -67,7 +67,7 @@ DIMENSIONS: tuple[str, ...] = ("rate", "time", "distance")
 TRIGGERS: tuple[str, ...] = ("start", "time", "distance", "headway", "ttc", "after")
 #: Who drives an actor.
 DRIVERS: tuple[str, ...] = ("script", "sumo")
-#: The paper's desired speed, and the second standard setting (issue 21), km/h.
+#: The paper's desired speed, and the second standard setting, km/h.
 DESIRED_SPEED_KMH = 110.0
 DESIRED_SPEED_FAST_KMH = 130.0
 

@@ -36,7 +36,7 @@ from sil_sumo.sim.road import Carriageway, read_carriageways
 
 #: Integer code of each lane action in datasets and model outputs (LANE_ACTIONS order).
 ACTION_INDEX: dict[str, int] = {a: i for i, a in enumerate(LANE_ACTIONS)}
-DATASET_VERSION = 3   # 3: vehicles on a lane line are perceived in both lanes (issue 12)
+DATASET_VERSION = 3   # 3: vehicles on a lane line are perceived in both lanes
 #: Neighbours considered per frame: within this longitudinal distance, m (> radar range + lengths).
 NEIGHBOUR_REACH_M = 150.0
 

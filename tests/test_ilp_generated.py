@@ -1,4 +1,4 @@
-"""Issue 16: noise with distractors (MDL + significance), bounds that name themselves,
+"""The learner on generated tasks: noise with distractors (MDL + significance), bounds that name themselves,
 many-clause programs (covering), relational rules, declared negation, fast CLI start."""
 from __future__ import annotations
 
