@@ -62,3 +62,23 @@ def test_bad_dataset_and_syntax(tmp_path):
         load_scenario(_write(tmp_path, '[scenario\nname = '))
     with pytest.raises(ScenarioError, match="no such scenario"):
         load_scenario("does_not_exist")
+
+
+def test_c_is_one_parameter_that_perception_and_the_controller_read(tmp_path) -> None:
+    import dataclasses
+
+    from sil_sumo.core.errors import SilSumoError
+    from sil_sumo.core.scenario import load_scenario
+
+    text = (Path(__file__).resolve().parents[1] / "scenarios" / "highd_25.toml").read_text()
+    assert "safe_distance_m = 15.0" in text
+    wider = tmp_path / "wider_c.toml"
+    wider.write_text(text.replace("safe_distance_m = 15.0", "safe_distance_m = 22.0", 1))
+    sc = load_scenario(wider)
+    assert sc.perception.safe_distance_m == sc.longitudinal.critical_distance_m == 22.0
+    moved = dataclasses.replace(sc, perception=dataclasses.replace(sc.perception, safe_distance_m=9.0))
+    assert moved.longitudinal.critical_distance_m == 9.0
+    second = tmp_path / "second_c.toml"
+    second.write_text(text + "\n[longitudinal]\ncritical_distance_m = 20.0\n")
+    with pytest.raises(SilSumoError, match=r"\[longitudinal\] critical_distance_m: C is one parameter"):
+        load_scenario(second)

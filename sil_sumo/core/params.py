@@ -109,7 +109,8 @@ class LongitudinalParams:
 
     #: V_d: the catch-up phase's desired speed (paper: 110 km/h).
     desired_speed_mps: float = 110.0 * KMH
-    #: C: critical braking distance in the follow-up and brake phases (paper: 15 m).
+    #: C: critical braking distance in the follow-up and brake phases (paper: 15 m). Within a
+    #: ``Scenario`` it is always ``PerceptionParams.safe_distance_m`` (one C for both).
     critical_distance_m: float = 15.0
     #: Delta t in the catch-up equation and v_d = v + a*dt (paper: 0.04 s, HighD's frame period).
     dt_s: float = 0.04

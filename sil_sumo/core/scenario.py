@@ -116,6 +116,13 @@ class Scenario:
     #: The file it was read from.
     source: Path | None = None
 
+    def __post_init__(self) -> None:
+        # C, the paper's one critical distance, is [perception] safe_distance_m: the controllers'
+        # copy (LongitudinalParams.critical_distance_m) always follows it, also through replace().
+        c = self.perception.safe_distance_m
+        if self.longitudinal.critical_distance_m != c:
+            object.__setattr__(self, "longitudinal", dataclasses.replace(self.longitudinal, critical_distance_m=c))
+
     @property
     def name(self) -> str:
         return self.info.name
@@ -253,6 +260,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                             f"(known: {', '.join(_SECTIONS)})")
     if "scenario" not in raw:
         raise ScenarioError(f"{path}: missing section [scenario]")
+    if "critical_distance_m" in (raw.get("longitudinal") or {}):
+        raise ScenarioError(f"{path}: [longitudinal] critical_distance_m: C is one parameter, "
+                            f"[perception] safe_distance_m (the controllers read the same value)")
     parts: dict[str, Any] = {}
     for section, cls in _SECTIONS.items():
         if section in raw:
