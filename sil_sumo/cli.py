@@ -38,7 +38,6 @@ def install_log_handler(verbosity: int) -> None:
             logger.removeHandler(old)
         logger.addHandler(handler)
         logger.setLevel(levels[max(-1, min(1, verbosity)) + 1])
-        logger.propagate = False
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
