@@ -17,6 +17,7 @@ import numpy as np
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.plugin.controller import DRIVING, ControlStep, SILController
 from sil_sumo.sim.collision import Box, overlaps
+from sil_sumo.sim.session import sumo_errors
 
 __all__ = ["AttachResult", "wait_for_departure", "drive", "OVERLAP_CHECK_GAP_M"]
 
@@ -67,9 +68,7 @@ def _step(conn: Any, vehicle_id: str) -> None:
     its departure edge, such as a pedestrian-only one) becomes a one-line ``SilSumoError``."""
     try:
         conn.simulationStep()
-    except Exception as exc:  # noqa: BLE001 - libsumo and traci raise their own classes
-        if type(exc).__name__ not in ("FatalTraCIError", "TraCIException"):
-            raise
+    except sumo_errors(conn) as exc:
         raise SilSumoError(f"SUMO stopped the study while running vehicle {vehicle_id!r}: "
                            f"{str(exc).strip()}") from None
 

@@ -56,6 +56,7 @@ from sil_sumo.plugin.params import FORCED_LANE_CHANGE_MODE, LANE_CHANGE_MODE, SP
 from sil_sumo.plugin.sensing import Sensor, Surroundings
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase, SILPolicy
 from sil_sumo.sim.controllers import LongitudinalController
+from sil_sumo.sim.session import DEFAULT_LANE_CHANGE_MODE, DEFAULT_SPEED_MODE, traci_errors
 
 __all__ = ["SILController", "ControlStep", "StepEvents", "VehicleLimits", "VehicleNotFoundError",
            "stop_speed_mps", "DRIVING", "ARRIVED", "COLLIDED", "TELEPORTED", "LEFT"]
@@ -139,20 +140,6 @@ def _collision_action(conn: Any) -> str:
 
 class VehicleNotFoundError(SilSumoError):
     """The vehicle to control is not in the simulation."""
-
-
-def _traci_errors(conn: Any) -> tuple[type[BaseException], ...]:
-    errs: list[type[BaseException]] = []
-    err = getattr(conn, "TraCIException", None)
-    if isinstance(err, type):
-        errs.append(err)
-    try:
-        from traci.exceptions import TraCIException  # lazy: traci: only sumo-gui / --traci runs use it
-
-        errs.append(TraCIException)
-    except ImportError:  # pragma: no cover - traci ships with SUMO
-        pass
-    return tuple(errs) or (RuntimeError,)
 
 
 @dataclass(frozen=True)
@@ -277,7 +264,7 @@ class SILController:
                  params: Any = None) -> None:
         self.conn = conn
         self.vehicle_id = str(vehicle_id)
-        self._errors = _traci_errors(conn)
+        self._errors = traci_errors(conn)
         if self.vehicle_id not in conn.vehicle.getIDList():
             t = conn.simulation.getTime()
             raise VehicleNotFoundError(
@@ -350,8 +337,8 @@ class SILController:
             try:
                 v = self.conn.vehicle
                 v.setSpeed(self.vehicle_id, -1)
-                v.setSpeedMode(self.vehicle_id, 31)
-                v.setLaneChangeMode(self.vehicle_id, 1621)
+                v.setSpeedMode(self.vehicle_id, DEFAULT_SPEED_MODE)
+                v.setLaneChangeMode(self.vehicle_id, DEFAULT_LANE_CHANGE_MODE)
             except self._errors:
                 pass
 

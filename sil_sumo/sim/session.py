@@ -104,6 +104,17 @@ def traci_errors(conn: SumoConnection) -> tuple[type[BaseException], ...]:
 
 
 
+def sumo_errors(conn: SumoConnection) -> tuple[type[BaseException], ...]:
+    """``traci_errors`` plus traci's ``FatalTraCIError`` (the SUMO process ended or refused the
+    simulation): every error SUMO itself can raise on ``conn``."""
+    found = list(traci_errors(conn))
+    mod = sys.modules.get("traci.exceptions")
+    fatal = getattr(mod, "FatalTraCIError", None) if mod else None
+    if isinstance(fatal, type):
+        found.append(fatal)
+    return tuple(found)
+
+
 #: Open sessions of this process (closed at exit, and by ``close_outputs``).
 _OPEN: "weakref.WeakSet[Session]" = weakref.WeakSet()
 
