@@ -108,11 +108,12 @@ def sumo_errors(conn: SumoConnection) -> tuple[type[BaseException], ...]:
     """``traci_errors`` plus traci's ``FatalTraCIError`` (the SUMO process ended or refused the
     simulation): every error SUMO itself can raise on ``conn``."""
     found = list(traci_errors(conn))
-    mod = sys.modules.get("traci.exceptions")
-    fatal = getattr(mod, "FatalTraCIError", None) if mod else None
-    if isinstance(fatal, type):
-        found.append(fatal)
-    return tuple(found)
+    fatal = [getattr(conn, "FatalTraCIError", None)]
+    for name in ("libsumo", "libsumo.libsumo", "traci.exceptions"):
+        mod = sys.modules.get(name)
+        fatal.append(getattr(mod, "FatalTraCIError", None) if mod else None)
+    found += [e for e in fatal if isinstance(e, type)]
+    return tuple(dict.fromkeys(found))
 
 
 #: Open sessions of this process (closed at exit, and by ``close_outputs``).
