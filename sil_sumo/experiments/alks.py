@@ -22,10 +22,10 @@ from typing import Any, Callable, Sequence
 from converters.scenario_files import sha256_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import POLICY_NAMES
+from sil_sumo.core.provenance import code_provenance
 from sil_sumo.core.scenario import load_scenario
-from sil_sumo.experiments.batch import ResultStore, failed_result, failure_cause
+from sil_sumo.experiments.batch import ResultStore, failed_result, failure_cause, policy_inputs
 from sil_sumo.policies.neural import default_checkpoint
-from sil_sumo.policies.sil import DEFAULT_RULES
 from sil_sumo.suite.alks import AlksParams, AlksScenario, Selection, catalogue, select
 from sil_sumo.suite.runtime import case_spec, run_case
 
@@ -68,12 +68,12 @@ def runnable_policies(policies: Sequence[str], av_scenario: str) -> tuple[list[s
 
 
 def _inputs(sc: AlksScenario, policy: str) -> dict[str, Any]:
-    """What a row is made from besides its key: the scenario files' hashes (and SIL's rules)."""
-    out: dict[str, Any] = {"alks_template": sha256_of(sc.template)}
+    """What a row is made from besides its key: the code, the scenario files' hashes and the
+    policy's inputs (SIL's rules)."""
+    out: dict[str, Any] = {**code_provenance(), "alks_template": sha256_of(sc.template)}
     if sc.variation is not None:
         out["alks_variation"] = sha256_of(sc.variation)
-    if policy == "sil":
-        out["rules"] = sha256_of(DEFAULT_RULES)
+    out.update(policy_inputs(policy, {}))
     return out
 
 

@@ -174,6 +174,14 @@ def run_inputs(scenario: Scenario, meta: dict[str, Any], policy: str,
     inputs["converter_version"] = str(meta.get("converter_version", ""))
     fig = meta.get("replay_fidelity")
     inputs["replay_check"] = "not run" if not fig else ("passed" if fig.get("passed") else "FAILED")
+    inputs.update(policy_inputs(policy, options, checkpoint))
+    return inputs
+
+
+def policy_inputs(policy: str, options: dict[str, Any], checkpoint: str | Path | None = None) -> dict[str, Any]:
+    """What a policy adds to a row's inputs: the rules file's hash (SIL), the checkpoint's
+    (neural) and the other policy options (shared by ``run_inputs`` and the scenario suites)."""
+    inputs: dict[str, Any] = {}
     opts = dict(options)
     if policy == "sil":
         inputs["rules_sha256"] = file_hash(opts.pop("rules", None) or DEFAULT_RULES)

@@ -10,7 +10,6 @@ Nothing in the report runs a simulation.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections import defaultdict
@@ -20,10 +19,10 @@ from typing import Any, Sequence
 import numpy as np
 
 from sil_sumo.core.names import NEURAL_POLICIES
+from sil_sumo.core.provenance import code_provenance
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.experiments.batch import file_hash
-from sil_sumo.policies.sil import DEFAULT_RULES
+from sil_sumo.experiments.batch import file_hash, policy_inputs
 from sil_sumo.suite.case import Case
 from sil_sumo.suite.critical import SUITE, Family
 from sil_sumo.suite.runtime import case_spec
@@ -39,19 +38,13 @@ SUMMARY_FILE = "suite_summary.csv"
 def suite_inputs(family: Family, case: Case, policy: str, desired_speed_kmh: float,
                  options: dict[str, Any], checkpoint: str | Path | None = None) -> dict[str, Any]:
     """What a suite row is made from besides its key (``ResultStore.check_inputs``)."""
-    inputs: dict[str, Any] = {"suite": SUITE, "family_sha256": file_hash(family.source) if family.source else "",
+    inputs: dict[str, Any] = {**code_provenance(), "suite": SUITE,
+                              "family_sha256": file_hash(family.source) if family.source else "",
                               "desired_speed_kmh": float(desired_speed_kmh)}
     av = load_scenario(case.av_scenario)
     if av.source is not None:
         inputs["scenario_sha256"] = file_hash(av.source)
-    opts = dict(options)
-    if policy == "sil":
-        inputs["rules_sha256"] = file_hash(opts.pop("rules", None) or DEFAULT_RULES)
-    if checkpoint is not None:
-        inputs["checkpoint_sha256"] = file_hash(checkpoint)
-    opts.pop("checkpoint", None)
-    if opts:
-        inputs["policy_options"] = json.dumps(opts, sort_keys=True, default=str)
+    inputs.update(policy_inputs(policy, options, checkpoint))
     return inputs
 
 
