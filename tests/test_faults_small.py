@@ -80,7 +80,10 @@ def test_rules_from_stdin_keep_their_name_and_missing_safety_heads_warn(small_hi
 def test_ctrl_c_while_starting_is_one_line(tmp_path: Path) -> None:
     p = subprocess.Popen([sys.executable, "-m", "sil_sumo", "run", "--scenario", "highd_25", "--policy", "keep",
                           "--out", str(tmp_path / "o")], cwd=ROOT, stderr=subprocess.PIPE, text=True,
-                         env={**os.environ, "SIL_SUMO_NETS": str(tmp_path / "nets")})
+                         env={**os.environ, "SIL_SUMO_NETS": str(tmp_path / "nets")},
+                         # A job started in the background of a shell inherits SIGINT ignored, and
+                         # Python then installs no handler: give the child the default action.
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(0.4)                    # importing the command
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
