@@ -7,22 +7,9 @@ import shutil
 from pathlib import Path
 
 import pytest
+from cli_helpers import cli_here, one_line
 
 from sil_sumo.metrics import EpisodeResult
-
-
-def cli_here(capsys: pytest.CaptureFixture, *args: str) -> tuple[int, str]:
-    from sil_sumo.cli import main
-
-    code = main(list(args))
-    return code, capsys.readouterr().err
-
-
-def one_line(err: str) -> str:
-    lines = [x for x in err.strip().splitlines() if x.startswith("error: ")]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
-
 
 GOOD = {"t": 1.0, "lane": 1, "target_lane": 1, "speed_mps": 30.0, "accel_mps2": 0.0, "lane_action": "LK",
         "phase": "FOLLOW_UP", "scene": {}}

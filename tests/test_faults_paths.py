@@ -9,6 +9,7 @@ import stat
 from pathlib import Path
 
 import pytest
+from cli_helpers import cli_here, one_line
 
 from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
@@ -19,17 +20,8 @@ from sil_sumo.metrics import EpisodeResult
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def cli_here(capsys: pytest.CaptureFixture, *args: str) -> tuple[int, str]:
-    from sil_sumo.cli import main
-
-    code = main(list(args))
-    return code, capsys.readouterr().err
 
 
-def one_line(err: str) -> str:
-    lines = [x for x in err.strip().splitlines() if x.startswith("error: ")]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 def row(**over) -> dict:

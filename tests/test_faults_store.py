@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_helpers import cli_here, one_line
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import load_scenario
@@ -38,12 +39,6 @@ def cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
                           env=env or os.environ.copy(), timeout=300, cwd=ROOT)
 
 
-def cli_here(capsys: pytest.CaptureFixture, *args: str) -> tuple[int, str]:
-    """The CLI in this process (for refusals that happen before any simulation starts)."""
-    from sil_sumo.cli import main
-
-    code = main(list(args))
-    return code, capsys.readouterr().err
 
 
 def rows(out: Path) -> list[dict]:
@@ -51,10 +46,6 @@ def rows(out: Path) -> list[dict]:
     return [json.loads(x) for x in p.read_text().splitlines()] if p.exists() else []
 
 
-def one_line(err: str) -> str:
-    lines = [x for x in err.strip().splitlines() if x.startswith("error: ")]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 def ok_episode(spec):
