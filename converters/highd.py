@@ -26,7 +26,7 @@ from converters.errors import DatasetError
 from converters.netbuild import EdgeSpec, LaneSpec, NetworkSpec, NodeSpec
 from converters.plausibility import check_int64, check_motion, check_overlaps, check_speed_sign
 from converters.scenario_files import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario
-from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
+from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles, ScenarioMeta
 
 log = logging.getLogger(__name__)
 
@@ -539,22 +539,22 @@ def convert(data_dir: Path, recording: int, out: Path,
             "recorded_x_range_m": [round(float(sub["x_m"].min()), 3), round(float(sub["x_m"].max()), 3)]
             if len(sub) else None,
         }
-    meta = {
-        "dataset": "highd",
-        "synthetic": rec.synthetic,
-        "sources": [source_entry(p) for p in rec.files.values()],
-        "source": {"recording": rec.recording, "data_dir": str(Path(data_dir).expanduser().resolve()),
-                   "synthetic_generator": rec.synthetic_info or None},
-        "recording_meta": {k: (v.item() if hasattr(v, "item") else v) for k, v in rm.items()},
-        "speed_limit_mps": rec.speed_limit_mps,
-        "speed_limit_source": "recordingMeta.speedLimit" if float(rm["speedLimit"]) > 0
-        else f"default {DEFAULT_SPEED_LIMIT_MPS:.3f} m/s (130 km/h advisory; recording has no limit)",
-        "frame_rate_hz": rec.frame_rate_hz,
-        "frame_offset": frame_offset,
-        "dropped_vehicles": {"count": 0, "reasons": {}},
-        "lane_index_vs_dataset_lane": _lane_agreement(rec, tracks),
-        "geometry": geometry,
-    }
+    meta = ScenarioMeta(
+        dataset="highd", synthetic=rec.synthetic,
+        sources=tuple(source_entry(p) for p in rec.files.values()),
+        synthetic_generator=rec.synthetic_info or {}, recording=rec.recording,
+        vehicles_read=int(rec.tracks_meta["id"].nunique()), vehicles_dropped=0, vehicles_dropped_by_reason={},
+        geometry=geometry,
+        extra={
+            "data_dir": str(Path(data_dir).expanduser().resolve()),
+            "recording_meta": {k: (v.item() if hasattr(v, "item") else v) for k, v in rm.items()},
+            "speed_limit_mps": rec.speed_limit_mps,
+            "speed_limit_source": "recordingMeta.speedLimit" if float(rm["speedLimit"]) > 0
+            else f"default {DEFAULT_SPEED_LIMIT_MPS:.3f} m/s (130 km/h advisory; recording has no limit)",
+            "frame_rate_hz": rec.frame_rate_hz,
+            "frame_offset": frame_offset,
+            "lane_index_vs_dataset_lane": _lane_agreement(rec, tracks),
+        })
     return write_scenario(tracks, net, out, meta, step_length_s=1.0 / rec.frame_rate_hz,
                           validate=validate, source_file=rec.files["recordingMeta"],
                           inputs=(Path(data_dir), *rec.files.values()),

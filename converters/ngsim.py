@@ -23,7 +23,7 @@ from converters.errors import DatasetError
 from converters.plausibility import check_int64, check_motion
 from converters.scenario_files import LANE_CENTRE_TOLERANCE_M, check_output, source_entry, write_scenario
 from converters.synth_ngsim_params import PERIODS
-from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles
+from sil_sumo.core.schema import TRACK_COLUMN_NAMES, ScenarioFiles, ScenarioMeta
 
 log = logging.getLogger(__name__)
 
@@ -777,29 +777,23 @@ def convert(source: Path, out: Path, period: str | None = None,
         if c:
             log.warning("%sUS-101 %s: dropped %d vehicle(s) with broken tracks (%s)", tag,
                         period_name, c, n.replace("_", " "))
-    src = source_entry(path)
-    src["path"] = str(path.resolve())
-    src["format"] = fmt
-    meta = {
-        "dataset": "ngsim",
-        "location": US101_LOCATION,
-        "period": period_name,
-        "synthetic": synthetic,
-        "data_origin": ("SYNTHETIC recording in NGSIM US-101 format (not real data)" if synthetic
-                        else "NGSIM US-101 recording"),
-        "sources": [src],
-        "vehicles_read": sm.vehicles_read,
-        "vehicles_dropped": sm.dropped_total + drift["vehicles"],
-        "vehicles_dropped_by_reason": dropped,
-        "rows_dropped_off_every_lane": drift["rows"],
-        "smoothing": {**asdict(params), "method": "Savitzky-Golay on front-centre positions",
-                      **sm.noise},
-        "us101_layout": layout.to_meta(),
-        "us101_layout_source": layout_source,
-        "us101_lane_centres_by_lane_id": lane_means,
-    }
-    if synthetic:
-        meta["synthetic_generator"] = json.loads(marker.read_text())
+    meta = ScenarioMeta(
+        dataset="ngsim", synthetic=synthetic, sources=(source_entry(path, fmt),),
+        synthetic_generator=json.loads(marker.read_text()) if synthetic else {},
+        vehicles_read=sm.vehicles_read, vehicles_dropped=sm.dropped_total + drift["vehicles"],
+        vehicles_dropped_by_reason=dropped,
+        extra={
+            "location": US101_LOCATION,
+            "period": period_name,
+            "data_origin": ("SYNTHETIC recording in NGSIM US-101 format (not real data)" if synthetic
+                            else "NGSIM US-101 recording"),
+            "rows_dropped_off_every_lane": drift["rows"],
+            "smoothing": {**asdict(params), "method": "Savitzky-Golay on front-centre positions",
+                          **sm.noise},
+            "us101_layout": layout.to_meta(),
+            "us101_layout_source": layout_source,
+            "us101_lane_centres_by_lane_id": lane_means,
+        })
     files = write_scenario(tracks, us101.network_spec(layout), Path(out), meta, STEP_LENGTH_S,
                            validate=validate, routes=vehicle_routes(tracks), source_file=path,
                            lane_tolerance_m=LANE_CENTRE_TOLERANCE_M if lane_tolerance_m is None

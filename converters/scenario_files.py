@@ -8,6 +8,7 @@ nothing is left behind.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import logging
@@ -28,7 +29,7 @@ from converters import demand, netbuild
 from converters.errors import DatasetError, OutputRefused
 from converters.netbuild import NetworkSpec
 from converters.parquet import read_parquet
-from sil_sumo.core.schema import TRACK_COLUMN_NAMES, TRACK_COLUMNS, ScenarioFiles
+from sil_sumo.core.schema import TRACK_COLUMN_NAMES, TRACK_COLUMNS, ScenarioFiles, ScenarioMeta, SourceFile
 
 log = logging.getLogger(__name__)
 
@@ -59,10 +60,10 @@ def sha256_of(path: Path, chunk: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
-def source_entry(path: Path) -> dict[str, Any]:
-    """The meta.json record of one source file: absolute path, name, size, sha256."""
+def source_entry(path: Path, fmt: str = "") -> SourceFile:
+    """The meta.json record of one source file: absolute path, name, size, sha256 (``fmt``: its format)."""
     p = Path(path).resolve()
-    return {"path": str(p), "file": p.name, "bytes": p.stat().st_size, "sha256": sha256_of(p)}
+    return SourceFile(path=str(p), file=p.name, bytes=p.stat().st_size, sha256=sha256_of(p), format=fmt)
 
 
 def check_track_table(tracks: pd.DataFrame) -> pd.DataFrame:
@@ -248,7 +249,7 @@ def check_output(out: Path, inputs: tuple[Path, ...] = ()) -> Path:
     return out
 
 
-def write_scenario(tracks: pd.DataFrame, network: NetworkSpec, out: Path, meta: Mapping[str, Any],
+def write_scenario(tracks: pd.DataFrame, network: NetworkSpec, out: Path, meta: ScenarioMeta,
                    step_length_s: float, validate: Validate | None = None,
                    routes: Mapping[str, tuple[str, ...]] | None = None,
                    source_file: Path | None = None,
@@ -257,7 +258,8 @@ def write_scenario(tracks: pd.DataFrame, network: NetworkSpec, out: Path, meta: 
                    inputs: tuple[Path, ...] = ()) -> ScenarioFiles:
     """Build ``out/`` atomically from a normalised track table and a network spec.
 
-    ``meta`` is merged into meta.json (dataset, source files, synthetic flag, ...). ``validate``
+    ``meta`` is the converter's part of meta.json (dataset, source files, synthetic flag, drops,
+    its own records in ``extra``); this function fills in the rest (name, counts, geometry, checks). ``validate``
     (e.g. the replay check) receives the temporary ``ScenarioFiles`` before the rename; its dict
     goes into meta.json as ``replay_fidelity``. ``routes`` overrides per-vehicle route edges
     (default: the vehicle's first-frame edge). ``source_file`` is named in lane-check errors;
@@ -273,7 +275,7 @@ def write_scenario(tracks: pd.DataFrame, network: NetworkSpec, out: Path, meta: 
     try:
         files.root.mkdir()
         t = check_track_table(tracks)
-        synthetic = bool(meta.get("synthetic", False))
+        synthetic = meta.synthetic
         netbuild.build(network, files.net)
         if synthetic:
             _label_xml(files.net, "SYNTHETIC recording (not real data)")
@@ -295,37 +297,31 @@ def write_scenario(tracks: pd.DataFrame, network: NetworkSpec, out: Path, meta: 
         end_s = float(t["time_s"].max()) + step_length_s
         write_sumocfg(files, step_length_s, end_s,
                       comment=("SYNTHETIC recording (not real data); " if synthetic else "")
-                      + f"{meta.get('dataset', '')} scenario {out.name}")
+                      + f"{meta.dataset} scenario {out.name}")
         readback = _readback(files, len(deps), {e.id for e in network.edges})
         geometry = netbuild.edge_geometry(files.net)
-        full_meta: dict[str, Any] = {
-            "name": out.name,
-            **dict(meta),
-            "synthetic": synthetic,
-            "converter_version": CONVERTER_VERSION,
-            "step_length_s": step_length_s,
-            "counts": {"vehicles": int(len(deps)), "rows": int(len(t)),
-                       "frames": int(t["frame"].nunique()),
-                       "first_frame": int(t["frame"].min()), "last_frame": int(t["frame"].max()),
-                       "by_class": {k: int(v) for k, v in deps["vclass"].value_counts().sort_index().items()},
-                       "by_direction": {k: int(v) for k, v in
-                                        t.drop_duplicates("vehicle_id")["direction"].value_counts().sort_index().items()},
-                       "vtypes": readback["vtypes"]},
-            "duration_s": round(float(t["time_s"].max() - t["time_s"].min()), 3),
-            "geometry": {eid: {**meta.get("geometry", {}).get(eid, {}), **g} for eid, g in geometry.items()},
-            "lane_centre_check": lane_check,
-            "speed_factor": {"definition": "mean recorded speed / edge speed limit (reactive-mode desired speed)",
-                             "min": round(float(deps["speed_factor"].min()), 4),
-                             "max": round(float(deps["speed_factor"].max()), 4)},
-            "replay_fidelity": None,
-        }
-        _write_json(full_meta, files.meta)
+        full_meta = dataclasses.replace(
+            meta, name=out.name, converter_version=CONVERTER_VERSION, step_length_s=step_length_s,
+            counts={"vehicles": int(len(deps)), "rows": int(len(t)),
+                    "frames": int(t["frame"].nunique()),
+                    "first_frame": int(t["frame"].min()), "last_frame": int(t["frame"].max()),
+                    "by_class": {k: int(v) for k, v in deps["vclass"].value_counts().sort_index().items()},
+                    "by_direction": {k: int(v) for k, v in
+                                     t.drop_duplicates("vehicle_id")["direction"].value_counts().sort_index().items()},
+                    "vtypes": readback["vtypes"]},
+            duration_s=round(float(t["time_s"].max() - t["time_s"].min()), 3),
+            geometry={eid: {**meta.geometry.get(eid, {}), **g} for eid, g in geometry.items()},
+            lane_centre_check=lane_check,
+            speed_factor={"definition": "mean recorded speed / edge speed limit (reactive-mode desired speed)",
+                          "min": round(float(deps["speed_factor"].min()), 4),
+                          "max": round(float(deps["speed_factor"].max()), 4)},
+            replay_fidelity=None)
+        _write_json(full_meta.to_json(), files.meta)
         (files.root / MARKER_FILE).write_text(f"written by converters {CONVERTER_VERSION}; this folder "
                                               "is replaced on reconversion\n")
         if validate is not None:
-            figures = dict(validate(files))
-            full_meta["replay_fidelity"] = figures
-            _write_json(full_meta, files.meta)
+            full_meta = dataclasses.replace(full_meta, replay_fidelity=dict(validate(files)))
+            _write_json(full_meta.to_json(), files.meta)
         _install(files.root, out)
         log.info("%swrote scenario %s (%d vehicles, %d rows)", "SYNTHETIC data: " if synthetic else "",
                  out, len(deps), len(t))

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import fcntl
 import hashlib
-import json
 import logging
 import os
 from pathlib import Path
@@ -21,7 +20,7 @@ from converters import synth_highd_params, synth_ngsim_params
 from sil_sumo.core import paths, safe_io
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import Scenario
-from sil_sumo.core.schema import ScenarioFiles
+from sil_sumo.core.schema import META_LAYOUT, ScenarioFiles, ScenarioMeta
 
 log = logging.getLogger("sil_sumo")
 
@@ -101,25 +100,25 @@ def _synthetic_stem(key: dict) -> str:
             f"_{key['params_sha256'][:8]}")
 
 
-def _generator_of(meta: dict) -> dict:
-    """The synthetic generator's marker recorded in a converted scenario's meta.json (or {})."""
-    return meta.get("synthetic_generator") or (meta.get("source") or {}).get("synthetic_generator") or {}
+#: Scenario folders whose older-layout meta.json this process has already reported.
+_OLD_LAYOUT_SAID: set[str] = set()
 
 
-def read_meta(files: ScenarioFiles) -> dict:
-    """The scenario folder's meta.json; a corrupt one is one line (exit 2) saying how to repair."""
-    try:
-        meta = json.loads(files.meta.read_text())
-        if not isinstance(meta, dict):
-            raise ValueError("not a JSON object")
-    except ValueError as exc:
-        raise SilSumoError(f"{files.meta}: corrupt ({exc}); delete {files.root} to reconvert it") from None
+def read_meta(files: ScenarioFiles) -> ScenarioMeta:
+    """The scenario folder's ``ScenarioMeta``; a corrupt meta.json is one line (exit 2) saying how
+    to repair. An older layout is mapped, never rewritten (what a row's inputs are computed from
+    stays the same), and said once per folder on stderr."""
+    meta = ScenarioMeta.read(files)
+    if meta.meta_layout < META_LAYOUT and str(files.root) not in _OLD_LAYOUT_SAID:
+        _OLD_LAYOUT_SAID.add(str(files.root))
+        log.warning("%s: meta.json has the older layout %d (read mapped onto layout %d; delete the folder "
+                    "to reconvert it)", files.root, meta.meta_layout, META_LAYOUT)
     return meta
 
 
 def _stale_synthetic(files: ScenarioFiles, key: dict) -> str:
     """Why the converted synthetic scenario does not come from the recording ``key`` ('' = it does)."""
-    gen = _generator_of(read_meta(files))
+    gen = read_meta(files).synthetic_generator
     got = {"version": gen.get("version"), "seed": gen.get("seed"),
            "duration_s": None if gen.get("duration_s") is None else float(gen["duration_s"]),
            "congestion": gen.get("congestion", "jam" if str(gen.get("version", "")).startswith("1.") else None),
@@ -209,14 +208,14 @@ def _converted_or_none(scenario: Scenario, data_dir: Path | None, out: Path, qui
     if files.exists():
         if data_dir is not None:
             meta = read_meta(files)
-            got = (meta.get("source") or {}).get("recording")
+            got = meta.recording
             if scenario.info.dataset == "highd" and got is not None and int(got) != scenario.info.recording:
                 raise SilSumoError(f"{out}: holds HighD recording {int(got):02d}, not {scenario.info.recording:02d} "
                                    f"(scenario {scenario.name}); delete it to reconvert, or convert recording "
                                    f"{int(got):02d} into its own folder")
-            sources = {str(Path(s.get("path", "")).resolve().parent) for s in meta.get("sources", [])}
+            sources = {str(Path(s.path).resolve().parent) for s in meta.sources}
             if sources and str(data_dir.resolve()) not in sources and str(data_dir.resolve()) not in {
-                    str(Path(s.get("path", "")).resolve()) for s in meta.get("sources", [])}:
+                    str(Path(s.path).resolve()) for s in meta.sources}:
                 log.warning("%s was converted from %s, not %s; reusing it (delete it to reconvert)",
                             out, ", ".join(sorted(sources)), data_dir)
             return files

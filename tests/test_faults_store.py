@@ -18,6 +18,7 @@ from cli_helpers import cli_here, one_line
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import load_scenario
+from sil_sumo.core.schema import ScenarioMeta
 from sil_sumo.experiments import batch
 from sil_sumo.experiments.batch import (
     CAUSE_INPUT,
@@ -76,8 +77,10 @@ def test_one_key_per_scenario(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_data_source_rules_and_checkpoint_are_inputs(tmp_path: Path) -> None:
     sc = load_scenario("highd_25")
-    synth = {"synthetic": True, "sources": [{"file": "25_tracks.csv", "sha256": "a", "path": "/x/25_tracks.csv"}]}
-    real = {"synthetic": False, "sources": [{"file": "25_tracks.csv", "sha256": "b", "path": "/d/25_tracks.csv"}]}
+    synth = ScenarioMeta.from_json({"synthetic": True, "sources": [
+        {"file": "25_tracks.csv", "sha256": "a", "path": "/x/25_tracks.csv"}]})
+    real = ScenarioMeta.from_json({"synthetic": False, "sources": [
+        {"file": "25_tracks.csv", "sha256": "b", "path": "/d/25_tracks.csv"}]})
     a, b = run_inputs(sc, synth, "keep", {}), run_inputs(sc, real, "keep", {})
     assert a["data"].startswith("synthetic") and b["data"] == "real: /d" and a["data_sha256"] != b["data_sha256"]
     r1, r2 = tmp_path / "r1.pl", tmp_path / "r2.pl"

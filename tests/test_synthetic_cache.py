@@ -74,11 +74,11 @@ def test_ensure_converted_regenerates_a_stale_conversion(tmp_path: Path, monkeyp
                              data=dataclasses.replace(sc.data, synthetic_duration_s=20.0))
     files = cache.ensure_converted(sc, None, quiet=True)
     meta = json.loads(files.meta.read_text())
-    assert meta["source"]["synthetic_generator"]["congestion"] == "none"
-    meta["source"]["synthetic_generator"]["version"] = "1.0.0"          # as if made by the old generator
+    assert meta["synthetic_generator"]["congestion"] == "none"
+    meta["synthetic_generator"]["version"] = "1.0.0"          # as if made by the old generator
     files.meta.write_text(json.dumps(meta))
     again = cache.ensure_converted(sc, None, quiet=True)
-    assert json.loads(again.meta.read_text())["source"]["synthetic_generator"]["version"] == \
+    assert json.loads(again.meta.read_text())["synthetic_generator"]["version"] == \
         synth_highd_params.GENERATOR_VERSION
     digest = synth_highd_params.params_digest(synth_highd_params.SynthHighDParams())[:8]
     assert sorted(p.name for p in (tmp_path / "_synthetic").iterdir()) == \

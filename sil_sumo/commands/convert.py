@@ -14,6 +14,7 @@ Bad input exits 2 with the file, line and column (``DatasetError``), leaving no 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -21,9 +22,9 @@ from pathlib import Path
 from typing import Any
 
 from converters import highd, ngsim, synth_highd, synth_ngsim
-from sil_sumo.cache import lock_for_conversion
+from sil_sumo.cache import lock_for_conversion, read_meta
 from sil_sumo.commands import help_of
-from sil_sumo.core import paths
+from sil_sumo.core import paths, safe_io
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.sim.replay import check_replay, format_figures
@@ -98,12 +99,12 @@ def _run_convert(convert: Any, out: Path, check: bool, **kwargs: Any) -> int:
     """Run a converter with the replay check as its validate step; print the outcome."""
     lock_for_conversion(out)   # refused while a run uses the folder or another command converts it
     files = convert(out=out, validate=_validate if check else None, **kwargs)
-    meta = json.loads(files.meta.read_text())
-    tag = "SYNTHETIC data (not real): " if meta.get("synthetic") else ""
-    c = meta["counts"]
+    meta = read_meta(files)
+    tag = "SYNTHETIC data (not real): " if meta.synthetic else ""
+    c = meta.counts
     print(f"{tag}wrote {files.root} ({c['vehicles']} vehicles, {c['rows']} vehicle-frames, "
-          f"{meta['duration_s']:.1f} s)")
-    fig = meta.get("replay_fidelity")
+          f"{meta.duration_s:.1f} s)")
+    fig = meta.replay_fidelity
     if fig is None:
         return 0
     return _print_figures(fig)
@@ -199,18 +200,13 @@ def cmd_check_replay(args: argparse.Namespace) -> int:
     if not files.exists():
         raise SilSumoError(f"{args.scenario_dir}: not a converted scenario folder (needs {files.net.name}, "
                            f"{files.routes.name}, {files.sumocfg.name}, tracks.parquet, meta.json)")
-    try:
-        meta = json.loads(files.meta.read_text())
-    except ValueError as exc:
-        raise SilSumoError(f"{files.meta}: corrupt ({exc}); reconvert the scenario") from None
+    meta = read_meta(files)
     fig = check_replay(files.root)
-    if meta.get("synthetic"):
+    if meta.synthetic:
         print(f"note: {files.root} was converted from SYNTHETIC data", file=sys.stderr)
     if args.write_meta:
-        meta["replay_fidelity"] = fig
-        tmp = files.meta.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(meta, indent=2) + "\n")
-        os.replace(tmp, files.meta)
+        safe_io.write_text(files.meta, json.dumps(dataclasses.replace(meta, replay_fidelity=fig).to_json(),
+                                                  indent=2) + "\n")
     if args.json:
         print(json.dumps(fig, indent=2))
         return 0 if fig["passed"] else 1

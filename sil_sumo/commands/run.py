@@ -19,7 +19,7 @@ from sil_sumo.core.params import KMH
 from sil_sumo.core.paths import results_root
 from sil_sumo.core.provenance import compared
 from sil_sumo.core.scenario import Scenario, load_scenario
-from sil_sumo.core.schema import DIRECTIONS, ScenarioFiles
+from sil_sumo.core.schema import DIRECTIONS, ScenarioFiles, ScenarioMeta
 from sil_sumo.episode.episode import run_episode
 from sil_sumo.episode.protocol import DESIRED_SPEED_INPUT, start_window_note
 from sil_sumo.experiments.batch import (
@@ -115,16 +115,11 @@ MAX_EPISODES_PER_RUN = 1_000_000
 SEED_RANGE: tuple[int, int] = (0, 2**31 - 1)
 
 
-def _read_meta(files: ScenarioFiles) -> dict[str, Any]:
-    """The scenario folder's meta.json (a corrupt one is one line, exit 2: ``cache.read_meta``)."""
-    return read_meta(files)
-
-
 def _check_scenario_use(args: argparse.Namespace, scenario: Scenario, files: ScenarioFiles,
-                        meta: dict[str, Any]) -> None:
+                        meta: ScenarioMeta) -> None:
     """Refuse a scenario whose replay check failed (unless accepted) or whose start window lies
     beyond its recording; warn about one never checked."""
-    fig = meta.get("replay_fidelity")
+    fig = meta.replay_fidelity
     if fig is None:
         print(f"warning: {files.root} was converted without its replay check "
               f"(python -m sil_sumo check-replay {files.root} --write-meta)", file=sys.stderr)
@@ -136,7 +131,7 @@ def _check_scenario_use(args: argparse.Namespace, scenario: Scenario, files: Sce
                                f"pass --accept-failed-replay to run on it anyway")
         print(f"warning: running on {files.root}, whose replay check FAILED (--accept-failed-replay)",
               file=sys.stderr)
-    duration = float(meta.get("duration_s", 0.0))
+    duration = meta.duration_s
     start = scenario.episode.start_time_min_s
     if start >= duration:
         raise SilSumoError(f"{scenario.source or scenario.name}: [episode] start_time_min_s: {start:g} s "
@@ -176,7 +171,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_results_dir(args.out, data_dir_from(args.data_dir))
     scenario, files = _prepare(args)
-    meta = _read_meta(files)
+    meta = read_meta(files)
     _check_scenario_use(args, scenario, files, meta)
     directions = list(scenario.episode.directions) if args.direction == "both" else [args.direction]
     suffix = "" if args.protocol == "strict" else f"_{args.protocol}"
@@ -218,7 +213,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                  fcd=args.fcd, explain=args.explain, protocol=args.protocol,
                  inputs=tuple(sorted(inputs.items())), paper_r2l_sign=args.paper_r2l_sign, rss=args.rss,
                  rules_bytes=rules_bytes)
-    note = start_window_note(scenario, float(meta.get("duration_s", float("inf"))), args.protocol)
+    note = start_window_note(scenario, meta.duration_s, args.protocol)
     if note:
         print(f"note: {note}", file=sys.stderr)
     store = ResultStore(out)
@@ -228,7 +223,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         n = store.drop_failed(specs)
         print(f"--retry-failed: {n} failed episode(s) will run again", file=sys.stderr)
     todo = [s for s in specs if not store.done(s)]
-    synthetic = bool(meta.get("synthetic"))
+    synthetic = meta.synthetic
     label = "SYNTHETIC traffic (no real data configured)" if synthetic else f"real data: {files.root}"
     print(f"{scenario.name}: {label}; {len(specs)} episodes ({len(specs) - len(todo)} already done) "
           f"-> {store.path}", file=sys.stderr)

@@ -55,13 +55,13 @@ def cmd_stats(args: argparse.Namespace) -> int:
     # ParquetFile.read, not pq.read_table: the latter goes through pyarrow.dataset, which imports
     # pandas (0.2-0.4 s) that the statistics never use
     tracks = read_parquet(root / "tracks.parquet", columns=list(traffic_stats.COLUMNS))
-    step = float(meta.get("step_length_s") or 0.0)
+    step = meta.step_length_s
     if step <= 0:
         raise SilSumoError(f"{root / 'meta.json'}: no positive step_length_s")
     stats = traffic_stats.compute(tracks, step)
     stats["scenario"] = str(root)
-    stats["synthetic"] = bool(meta.get("synthetic"))
-    gen = meta.get("synthetic_generator") or (meta.get("source") or {}).get("synthetic_generator")
+    stats["synthetic"] = meta.synthetic
+    gen = meta.synthetic_generator
     if gen:
         stats["synthetic_generator"] = {k: gen.get(k) for k in ("generator", "version", "seed", "duration_s",
                                                                   "congestion") if k in gen}

@@ -30,7 +30,6 @@ theirs ('as-coded': R2L lane changes diverge). docs/protocols.md lists each poin
 """
 from __future__ import annotations
 
-import json
 import math
 import tempfile
 import time as _time
@@ -48,7 +47,7 @@ from sil_sumo.core.names import AV_ID
 from sil_sumo.core.params import LongitudinalParams, PaperProtocolParams
 from sil_sumo.core.perception import Ego, Neighbours, Perception, perceive
 from sil_sumo.core.scenario import Scenario, load_scenario
-from sil_sumo.core.schema import ScenarioFiles
+from sil_sumo.core.schema import ScenarioFiles, ScenarioMeta
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode import entry as entry_mod
 from sil_sumo.episode.entry import Entry, add_av, reinsert_av, start_regime, start_time
@@ -181,8 +180,8 @@ class World:
     def __init__(self, scenario: Scenario, files: ScenarioFiles) -> None:
         self.scenario = scenario
         self.files = files
-        self.meta: dict[str, Any] = json.loads(files.meta.read_text())
-        self.synthetic = bool(self.meta.get("synthetic", False))
+        self.meta = ScenarioMeta.read(files)
+        self.synthetic = self.meta.synthetic
         self.carriageways: dict[str, Carriageway] = read_carriageways(files.net)
         self.traffic_data = ReplayTraffic.load_data(files)
         self.step_length_s = self.traffic_data.step_length_s

@@ -44,7 +44,7 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import PROTOCOLS, ROW_MODES
 from sil_sumo.core.provenance import code_provenance, compared
 from sil_sumo.core.scenario import SCENARIOS_DIR, Scenario
-from sil_sumo.core.schema import DIRECTIONS
+from sil_sumo.core.schema import DIRECTIONS, ScenarioMeta
 from sil_sumo.core.spec import EpisodeSpec, spec_inputs
 from sil_sumo.episode.episode import World, run_episode
 from sil_sumo.episode.recorder import finish_fcd
@@ -144,14 +144,13 @@ def canonical_scenario(arg: str, scenario: Scenario) -> str:
     return str(src)
 
 
-def data_sha256(meta: dict[str, Any]) -> str:
+def data_sha256(meta: ScenarioMeta) -> str:
     """A sha256 over the names and sha256 sums of a converted scenario's source files (meta.json)."""
-    srcs = sorted((str(s.get("file", "")), str(s.get("sha256", ""))) for s in meta.get("sources", [])
-                  if isinstance(s, dict))
+    srcs = sorted((s.file, s.sha256) for s in meta.sources)
     return hashlib.sha256(json.dumps(srcs).encode()).hexdigest()
 
 
-def run_inputs(scenario: Scenario, meta: dict[str, Any], policy: str,
+def run_inputs(scenario: Scenario, meta: ScenarioMeta, policy: str,
                options: dict[str, Any], checkpoint: str | Path | None = None) -> dict[str, Any]:
     """What the rows of a batch are made from, besides their key: the scenario file's hash
     (every parameter that changes behaviour lives in it), the data source ('synthetic' with
@@ -162,18 +161,15 @@ def run_inputs(scenario: Scenario, meta: dict[str, Any], policy: str,
     inputs: dict[str, Any] = dict(code_provenance())
     if scenario.source is not None:
         inputs["scenario_sha256"] = file_hash(scenario.source)
-    synthetic = bool(meta.get("synthetic"))
-    if synthetic:
+    if meta.synthetic:
         inputs["data"] = (f"synthetic (seed {scenario.data.synthetic_seed}, "
                           f"{scenario.data.synthetic_duration_s:g} s)")
     else:
-        folders = sorted({str(Path(s["path"]).parent) for s in meta.get("sources", [])
-                          if isinstance(s, dict) and s.get("path")})
+        folders = sorted({str(Path(s.path).parent) for s in meta.sources if s.path})
         inputs["data"] = "real: " + ", ".join(folders)
     inputs["data_sha256"] = data_sha256(meta)
-    inputs["converter_version"] = str(meta.get("converter_version", ""))
-    fig = meta.get("replay_fidelity")
-    inputs["replay_check"] = "not run" if not fig else ("passed" if fig.get("passed") else "FAILED")
+    inputs["converter_version"] = meta.converter_version
+    inputs["replay_check"] = meta.replay_check
     inputs.update(policy_inputs(policy, options, checkpoint))
     return inputs
 

@@ -137,12 +137,12 @@ def scenario_sources(cfg: PaperConfig) -> dict[str, dict[str, Any]]:
     for name in [cfg.highd] + ([cfg.ngsim] if cfg.ngsim else []):
         sc = load_scenario(name)
         files = ensure_converted(sc, data_dir_from(cfg.data_dir or None))
-        meta = json.loads(files.meta.read_text())
+        meta = read_meta(files)
         out[name] = {"name": sc.name, "dataset": "ngsim" if name == cfg.ngsim else "highd",
-                     "synthetic": bool(meta.get("synthetic")), "folder": str(files.root),
+                     "synthetic": meta.synthetic, "folder": str(files.root),
                      "directions": list(sc.episode.directions),
                      "track_length_m": sc.episode.track_length_m,
-                     "duration_s": meta.get("duration_s")}
+                     "duration_s": meta.duration_s}
     return out
 
 

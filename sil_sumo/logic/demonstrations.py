@@ -10,7 +10,6 @@ the paper's rules h1-h10 would have done in the same states.
 """
 from __future__ import annotations
 
-import json
 import random
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -22,11 +21,14 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.features import feature_vector
 from sil_sumo.core.perception import Ego, neighbours_from_frame, perceive
 from sil_sumo.core.predicates import PREDICATES
-from sil_sumo.core.schema import ScenarioFiles
+from sil_sumo.core.schema import ScenarioFiles, ScenarioMeta
 from sil_sumo.logic.ilp import Hypothesis, LearnResult, learn_task
 from sil_sumo.logic.knowledge import files_sha256, write_task
 from sil_sumo.logic.task import load_task
 from sil_sumo.logic.thresholds import FScoreParams, build_task, holds_on, learn_fscore, scores
+
+#: Replay step of a folder without meta.json (HighD's 25 Hz frame period), s.
+DEFAULT_STEP_S = 0.04
 
 
 @dataclass(frozen=True)
@@ -112,12 +114,11 @@ def extract_demonstrations(folder: str | Path, params: DemoParams = DemoParams()
     files = ScenarioFiles(Path(folder))
     if not files.tracks.is_file():
         raise SilSumoError(f"{files.tracks}: no converted tracks (convert the scenario first)")
-    meta = json.loads(files.meta.read_text()) if files.meta.is_file() else {}
-    step = float(meta.get("step_length_s", 0.04))
+    meta = ScenarioMeta.read(files) if files.meta.is_file() else ScenarioMeta()
+    step = meta.step_length_s or DEFAULT_STEP_S
     t = pd.read_parquet(files.tracks)
     lanes = _lane_counts(files, t)
-    widths = [w for g in (meta.get("geometry") or {}).values() if isinstance(g, dict)
-              for w in g.get("lane_widths_m", [])]
+    widths = meta.lane_widths_m()
     lane_width = float(np.mean(widths)) if widths else 3.75
     every = max(1, round(params.sample_period_s / step))
     horizon = max(1, round(params.lane_change_horizon_s / step))
@@ -169,7 +170,7 @@ def extract_demonstrations(folder: str | Path, params: DemoParams = DemoParams()
         labels["brake_taken"].append(float(col["accel_mps2"][i]) < -params.brake_decel_mps2)
     info = {"scenario": files.name, "rows": int(len(t)), "samples": len(samples),
             "vehicles": int(t["vehicle_id"].nunique()), "params": asdict(params),
-            "synthetic": bool(meta.get("synthetic", False))}
+            "synthetic": meta.synthetic}
     return Demonstrations(samples, feats, owners, labels, info)
 
 

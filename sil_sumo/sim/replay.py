@@ -14,7 +14,6 @@ the recording (the AV, ``av``) are never touched; vehicles someone else removed 
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -28,7 +27,7 @@ from lxml import etree
 # The replay vTypes' maxSpeed caps an entering vehicle's departSpeed (above it is fatal in SUMO).
 from converters.demand import REPLAY_MAX_SPEED_MPS
 from converters.scenario_files import read_step_length, read_tracks
-from sil_sumo.core.schema import ScenarioFiles
+from sil_sumo.core.schema import ScenarioFiles, ScenarioMeta
 from sil_sumo.sim.session import (
     DEFAULT_LANE_CHANGE_MODE,
     DEFAULT_SPEED_MODE,
@@ -312,9 +311,7 @@ def check_replay(scenario_dir: Path, position_bound_m: float | None = None,
     recorded vehicle-frames present, and count of extra vehicle-frames), and ``passed``.
     """
     files = ScenarioFiles(Path(scenario_dir))
-    dataset = "highd"
-    if files.meta.is_file():
-        dataset = str(json.loads(files.meta.read_text()).get("dataset", "highd")).lower()
+    dataset = (ScenarioMeta.read(files).dataset.lower() or "highd") if files.meta.is_file() else "highd"
     bound = float(position_bound_m if position_bound_m is not None else REPLAY_BOUNDS_M.get(dataset, 0.05))
     step_length = read_step_length(files.sumocfg)
     tracks = read_tracks(files.tracks, columns=list(SCHEDULE_COLUMNS))
