@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS: tuple[tuple[int, tuple[str, ...]], ...] = (
     (0, ("sil_sumo.core",)),
     (1, ("converters", "sil_sumo.logic", "sil_sumo.metrics")),
-    (2, ("sil_sumo.sim", "sil_sumo.cache", "sil_sumo.cache", "sil_sumo.traffic_stats")),
+    (2, ("sil_sumo.sim", "sil_sumo.cache")),
     (3, ("sil_sumo.policies",)),
     (4, ("sil_sumo.episode",)),
     (5, ("sil_sumo.envs", "sil_sumo.training", "sil_sumo.plugin", "sil_sumo.suite")),

@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from sil_sumo import traffic_stats
+from converters import traffic_stats
 from sil_sumo.cli import main
 
 

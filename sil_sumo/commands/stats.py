@@ -2,7 +2,7 @@
 
 SCENARIO is a scenario name or ``.toml`` path (converted first if needed, from ``--data-dir`` /
 ``SIL_SUMO_DATA`` or the synthetic stand-in); DIR is a converted scenario folder holding
-``tracks.parquet`` and ``meta.json``. The figures are computed by ``sil_sumo.traffic_stats``.
+``tracks.parquet`` and ``meta.json``. The figures are computed by ``converters.traffic_stats``.
 """
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import argparse
 import json
 from pathlib import Path
 
+from converters import traffic_stats
 from converters.parquet import read_parquet
-from sil_sumo import traffic_stats
 from sil_sumo.cache import data_dir_from, ensure_converted, read_meta
 from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
