@@ -520,9 +520,18 @@ def network(rec: HighDRecording, tracks: pd.DataFrame, margin_m: float = EDGE_MA
 def convert(data_dir: Path, recording: int, out: Path,
             validate: Callable[[ScenarioFiles], Mapping[str, Any]] | None = None,
             margin_m: float = EDGE_MARGIN_M, lane_tolerance_m: float | None = None) -> ScenarioFiles:
-    """Read recording ``recording`` from ``data_dir`` and write the scenario folder ``out``
-    (``validate``: see ``write_scenario``; ``lane_tolerance_m``: lane-centre check bound, default
-    ``scenario.LANE_CENTRE_TOLERANCE_M``)."""
+    """Read HighD recording ``recording`` from ``data_dir`` and write the scenario folder ``out``.
+
+    Args:
+        data_dir: the folder of ``NN_tracks.csv``, ``NN_tracksMeta.csv``, ``NN_recordingMeta.csv``.
+        recording: the recording id NN (1-60).
+        out: the scenario folder to (re)write atomically (``check_output`` says what is refused).
+        validate: run on the finished folder before it is moved into place (e.g. the replay
+            check); its figures go into meta.json (``write_scenario``).
+        margin_m: road beyond the recorded x range at each end, m.
+        lane_tolerance_m: the lane-centre check's bound, m (default ``LANE_CENTRE_TOLERANCE_M``).
+    Bad data is a ``DatasetError`` naming file, line and field.
+    """
     check_output(out, (Path(data_dir),))   # refuse a bad --out before any reading
     rec = read_recording(data_dir, recording)
     tracks = normalise(rec)

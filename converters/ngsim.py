@@ -729,7 +729,9 @@ def convert(source: Path, out: Path, period: str | None = None,
 
     ``period`` None = the file's (first) period. ``validate`` (e.g. the replay check) runs on
     the finished folder before it is moved into place; its figures go into meta.json.
-    ``lane_tolerance_m``: the lane-centre check's bound (default ``LANE_CENTRE_TOLERANCE_M``).
+    ``lane_tolerance_m``: the lane-centre check's bound, m (default ``LANE_CENTRE_TOLERANCE_M``);
+    ``params``: the smoothing (Savitzky-Golay window, frames, and order; the broken-track jump, m).
+    Bad data is a ``DatasetError`` naming file, line and field.
     Vehicles drifting off every lane are dropped and counted (``place_layout``).
     """
     check_output(out, (Path(source),))   # refuse a bad --out before any reading

@@ -61,6 +61,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m sil_sumo``: run one command (``argv``, default ``sys.argv[1:]``) and return its
+    exit code: 0 done, 1 a failed check or an I/O error, 2 bad input (one ``error:`` line), 130
+    interrupted."""
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         command = next((a for a in argv if not a.startswith("-")), None)

@@ -103,6 +103,8 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def cmd_attach(args: argparse.Namespace) -> int:
+    """``attach``: let SIL drive one vehicle of your own SUMO study.
+    ``args``: the parsed command line; returns the exit code."""
     cfg: Path = args.sumocfg
     if args.until is not None and not (math.isfinite(args.until) and args.until >= 0):
         raise SilSumoError(f"--until must be a finite time >= 0 s, got {args.until}")

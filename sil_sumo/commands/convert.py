@@ -116,12 +116,16 @@ def _print_figures(fig: dict[str, Any]) -> int:
 
 
 def cmd_convert_highd(args: argparse.Namespace) -> int:
+    """``convert highd``: convert one HighD recording into a scenario folder (exit 1 when the replay check fails).
+    ``args``: the parsed command line; returns the exit code."""
     out = args.out or _default_out(f"highd_{args.recording:02d}")
     return _run_convert(highd.convert, out, not args.no_check, data_dir=_data_dir(args.data_dir),
                         recording=args.recording, lane_tolerance_m=args.lane_tolerance_m)
 
 
 def cmd_synth_highd(args: argparse.Namespace) -> int:
+    """``synth highd``: write a synthetic recording in HighD's file format.
+    ``args``: the parsed command line; returns the exit code."""
     paths = synth_highd.write_recording(args.out, recording=args.recording, seed=args.seed,
                                         duration_s=args.duration_s, congestion=args.congestion)
     print(f"SYNTHETIC HighD recording {args.recording:02d} (seed {args.seed}, {args.duration_s:.0f} s, "
@@ -168,6 +172,8 @@ def _register_ngsim(conv_sub: argparse._SubParsersAction, synth_sub: argparse._S
 
 
 def cmd_convert_ngsim(args: argparse.Namespace) -> int:
+    """``convert ngsim``: convert one US-101 period into a scenario folder (exit 1 when the replay check fails).
+    ``args``: the parsed command line; returns the exit code."""
     value = args.source or os.environ.get("SIL_SUMO_DATA", "")
     if not value:
         raise SilSumoError("no NGSIM source: pass --source FILE (or a folder) or set SIL_SUMO_DATA")
@@ -179,6 +185,8 @@ def cmd_convert_ngsim(args: argparse.Namespace) -> int:
 
 
 def cmd_synth_ngsim(args: argparse.Namespace) -> int:
+    """``synth ngsim``: write a synthetic recording in NGSIM US-101's file format.
+    ``args``: the parsed command line; returns the exit code."""
     if not 1.0 <= args.duration_s <= 900.0:
         raise SilSumoError("--duration-s must be in [1, 900] (a US-101 period is 15 min), "
                            f"got {args.duration_s}")
@@ -196,6 +204,8 @@ def cmd_synth_ngsim(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------ check-replay
 
 def cmd_check_replay(args: argparse.Namespace) -> int:
+    """``check-replay DIR``: replay a converted scenario with no AV and print its fidelity.
+    ``args``: the parsed command line; returns the exit code (1 when a bound is missed)."""
     files = ScenarioFiles(args.scenario_dir)
     if not files.exists():
         raise SilSumoError(f"{args.scenario_dir}: not a converted scenario folder (needs {files.net.name}, "

@@ -71,6 +71,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
+    """``experiment``: reproduce the paper's experiment into a result store, then its table and figures.
+    ``args``: the parsed command line; returns the exit code."""
     if args.seeds < 1:
         raise SilSumoError("--seeds must be >= 1")
     if args.samples < 0:
@@ -126,6 +128,8 @@ def cmd_paper(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    """``report``: re-render an experiment's table and figures from its stored rows.
+    ``args``: the parsed command line; returns the exit code."""
     if args.compact:
         compact_store(args.dir)
     manifest = Manifest.read(args.dir)

@@ -115,6 +115,8 @@ def format_record(rec: dict) -> str:
 
 
 def cmd_explain(args: argparse.Namespace) -> int:
+    """``explain``: print a stored decision and its scene (needs ``run --explain``).
+    ``args``: the parsed command line; returns the exit code."""
     path = find_record_file(args.run, args.episode, args.direction, args.seed)
     rec = nearest(path, args.time)
     print(json.dumps(rec, indent=2) if args.json else f"{path.name}\n{format_record(rec)}")

@@ -129,6 +129,8 @@ def _learn(path: str | Path, args: argparse.Namespace, noisy: bool | None = None
 
 
 def run(args: argparse.Namespace) -> int:
+    """``learn``: learn rules with the ILP learner (Popper task folders, or ``--all`` the SIL heads).
+    ``args``: the parsed command line; returns the exit code."""
     _check(args)
     if args.write_tasks:
         paths = write_all(args.write_tasks)

@@ -156,6 +156,8 @@ def desired_speed_inputs(scenario: Scenario, kmh: float | None) -> dict[str, flo
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    """``run``: run episodes of one policy on a scenario into a result store and print the paper's metrics.
+    ``args``: the parsed command line; returns the exit code."""
     if args.episodes < 1:
         raise SilSumoError("--episodes must be >= 1")
     if args.workers < 1:
@@ -273,6 +275,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    """``bench``: ms per step of bare replay vs the full AV loop, and the SIL decision time (µs).
+    ``args``: the parsed command line; returns the exit code."""
     figures = []
     for name in args.scenario:
         scenario = load_scenario(name)

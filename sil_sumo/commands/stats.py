@@ -50,6 +50,8 @@ def _resolve(target: str, data_dir_arg: str | None) -> Path:
 
 
 def cmd_stats(args: argparse.Namespace) -> int:
+    """``stats``: traffic statistics of a converted scenario (flow veh/h, speeds m/s, lane changes, headways s).
+    ``args``: the parsed command line; returns the exit code."""
     root = _resolve(args.target, args.data_dir)
     meta = read_meta(ScenarioFiles(root))
     # ParquetFile.read, not pq.read_table: the latter goes through pyarrow.dataset, which imports

@@ -65,6 +65,8 @@ def _cpu_s() -> float:
 
 
 def cmd_suite(args: argparse.Namespace) -> int:
+    """``suite``: run a scenario suite (cut-in, cut-out, braking, merge...) and write its pass maps.
+    ``args``: the parsed command line; returns the exit code."""
     if args.workers < 1:
         raise SilSumoError("--workers must be >= 1")
     lo, hi = DESIRED_SPEED_RANGE_KMH

@@ -41,6 +41,7 @@ def register_alks(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_alks(args: argparse.Namespace) -> int:
+    """``suite alks``: run the UN R157 ALKS scenarios. ``args``: the parsed command line; returns the exit code."""
     out = args.out or results_root() / "suite" / "alks"
     known = [s.key for s in catalogue()]
     bad = [k for k in args.scenario or () if k not in known]

@@ -45,6 +45,8 @@ MAX_CLASS_WEIGHT_POWER = 4.0
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    """``train``: train a neural imitation baseline (dnnil, bcmdn, gail) from the recordings.
+    ``args``: the parsed command line; returns the exit code."""
     for name in ("epochs", "iterations", "steps_per_iteration"):
         v = getattr(args, name)
         if v is not None and v < 1:

@@ -28,6 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
+    """``verify``: rerun a sample of a result store's keys with the installed code and compare the rows.
+    ``args``: the parsed command line; returns the exit code."""
     if args.sample < 1:
         raise SilSumoError("--sample must be >= 1")
     if args.workers < 1:

@@ -103,7 +103,12 @@ class TrafficParams:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A whole scenario definition."""
+    """A whole scenario definition (``scenarios/*.toml``): one typed section per table.
+
+    ``info`` names the dataset and recording; ``data`` the synthetic stand-in (seed, duration s);
+    ``episode`` the starts, track length (m) and time limit (s); ``traffic`` the other vehicles;
+    ``perception``, ``longitudinal``, ``lateral`` and ``av`` the AV's parameters (m, m/s, m/s²).
+    """
 
     info: ScenarioInfo
     data: DataParams = field(default_factory=DataParams)
@@ -233,7 +238,9 @@ def _validate(s: Scenario, file: Path) -> None:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a scenario by name (``scenarios/<name>.toml``) or from a ``.toml`` path."""
+    """Load a scenario by name (``scenarios/<name>.toml``), as ``highd_NN`` (the highd_25
+    protocol on HighD recording NN) or from a ``.toml`` path. An unknown key, a wrong type or an
+    out-of-range value is a ``ScenarioError`` naming the file and the key."""
     path = Path(name_or_path)
     if path.suffix != ".toml":
         path = SCENARIOS_DIR / f"{name_or_path}.toml"

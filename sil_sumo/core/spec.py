@@ -11,7 +11,12 @@ from typing import Any
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """Everything that determines one episode (same spec -> identical result row)."""
+    """Everything that determines one episode (same spec -> identical result row).
+
+    ``scenario``: a scenario name or .toml path; ``direction``: 'l2r' or 'r2l'; ``mode``: the
+    traffic mode ('replay', 'reactive', 'hybrid'); ``policy``: a ``policies.REGISTRY`` name;
+    ``seed`` and ``episode``: which start (time s, lane, speed m/s) is drawn. The rest below.
+    """
 
     scenario: str
     direction: str

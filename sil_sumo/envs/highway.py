@@ -81,7 +81,14 @@ def _check_seed(seed: Any) -> None:
 
 
 class HighwayReplayEnv(gym.Env):
-    """See the module docstring."""
+    """The AV among recorded traffic as a Gymnasium env (observation, action, reward: module docstring).
+
+    Args (or one ``config``, which wins): ``scenario`` (name or .toml path), ``mode`` ('replay',
+    'reactive', 'hybrid'), ``direction`` ('l2r', 'r2l'), ``seed`` (for ``reset()`` without one),
+    ``data_dir`` (real data; '' = synthetic), ``frames_per_action`` (simulation steps per
+    decision, >= 1), ``collision_penalty`` (reward on a collision or leaving the road, finite).
+    A bad value is a ``ValueError`` naming it. One live env per process (libsumo).
+    """
 
     metadata = {"render_modes": []}
     #: The live env of this process (reset and not closed; a weak reference, None when there is

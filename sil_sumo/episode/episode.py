@@ -578,7 +578,14 @@ class Episode:
 
 
 def run_episode(spec: EpisodeSpec, gui: bool = False) -> EpisodeResult:
-    """Run the episode ``spec`` in this process (its scenario must be converted already)."""
+    """Run the episode ``spec`` in this process and return its result row.
+
+    Args:
+        spec: the episode (scenario, direction, traffic mode, policy, seed, episode index,
+            protocol...); the same spec gives the same row.
+        gui: run under sumo-gui instead of libsumo (for watching; rows are not meant to be stored).
+    The scenario must be converted already (``cache.ensure_converted``); running never converts.
+    """
     world = World.get(spec.scenario, spec.data_dir)
     scenario = spec_scenario(world.scenario, spec)
     options = dict(spec.policy_options)

@@ -201,7 +201,14 @@ class ResultStore:
 
     Opening reads the rows and changes nothing. Every change (unpacking ``episodes.jsonl.gz``,
     repairing a partial last line left by a kill, appending) happens under the lock (``lock``).
-    ``readonly=True`` (``report``) takes a shared lock and never writes the store."""
+    ``readonly=True`` (``report``) takes a shared lock and never writes the store.
+
+    Args:
+        out_dir: the results folder (created unless ``readonly``); a file there is a
+            ``SilSumoError``.
+        readonly: read the rows only (a shared lock; nothing is unpacked, repaired or appended).
+    Rows are keyed by ``metrics.episode_key`` (scenario, direction, mode, protocol, policy, seed, episode).
+    """
 
     def __init__(self, out_dir: str | Path, readonly: bool = False) -> None:
         self._lock_fd: int | None = None

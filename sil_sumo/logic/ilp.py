@@ -216,7 +216,19 @@ def learn_task(folder: str | Path, *, noisy: bool = False, max_body: int | None 
                max_clauses: int | None = None, timeout_s: float | None = None,
                engine: str = "auto", allow_unknown_constants: bool = False,
                negation: str = "auto") -> LearnResult:
-    """Load a Popper task folder and learn; ``time_s`` includes reading and BK evaluation."""
+    """Load a Popper task folder and learn; ``time_s`` includes reading and BK evaluation.
+
+    Args:
+        folder: a folder with ``bias.pl``, ``bk.pl`` and ``exs.pl`` (a bad one is a ``TaskError``
+            naming file:line:column).
+        noisy: minimise errors + size (Popper's ``--noisy``) instead of an exact cover.
+        max_body, max_clauses: bounds on literals per clause and clauses (None: the bias's, else
+            the defaults).
+        timeout_s: wall-clock budget for loading and search, s (None: no limit).
+        engine: how the BK is evaluated, one of ``task.BK_ENGINES``.
+        allow_unknown_constants: accept example constants the BK never mentions.
+        negation: which ``not(p)`` literals may appear, one of ``NEGATION_MODES``.
+    """
     t0 = time.perf_counter()
     task = load_task(folder, engine=engine, allow_unknown_constants=allow_unknown_constants)
     t_load = time.perf_counter() - t0

@@ -516,9 +516,18 @@ def write_task(folder: str | os.PathLike, files: Mapping[str, str]) -> Path:
 def make_dataset(head: str, *, noise: float = 0.0, seed: int = NOISE_SEED,
                  full_bias: bool = False, inconsistent: str = "keep",
                  fill: str = "road") -> Dataset:
-    """Generate one task; ``full_bias`` declares all base predicates (and their derived
-    negations) instead of the dataset's ten; ``noise`` flips that fraction of labels;
-    ``fill="random"`` gives the non-enumerated predicates random consistent values."""
+    """Generate one knowledge-acquisition task (paper §3.2) as its three Popper files.
+
+    Args:
+        head: the rule head, one of ``ALL_HEADS`` (e.g. ``rlc_isFatal``).
+        noise: the fraction of labels flipped, in [0, 1).
+        seed: seeds the label flips and a random fill.
+        full_bias: declare all base predicates (and their derived negations) instead of the
+            dataset's enumerated ones.
+        inconsistent: 'keep' physically inconsistent scenarios (the paper's counts) or 'drop' them.
+        fill: 'road' completes the non-enumerated predicates as an empty road, 'random' with
+            random consistent values.
+    """
     if head not in SPECS:
         raise ValueError(f"unknown head {head!r}; expected one of {', '.join(ALL_HEADS)}")
     spec = SPECS[head]

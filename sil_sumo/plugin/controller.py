@@ -254,10 +254,14 @@ class ControlStep:
 class SILController:
     """SIL drives ``vehicle_id`` of the running simulation ``conn`` (libsumo or a traci connection).
 
-    ``rules``: a rule-base file or a loaded ``RuleBase`` (default ``rules/sil_rules.pl``);
-    ``params``: ``ControllerParams`` (or anything with ``perception`` and ``longitudinal``,
-    e.g. ``sil_sumo.core.params.Config``). The vehicle must be in the network (departed). Raises
-    ``VehicleNotFoundError`` naming it otherwise.
+    Args:
+        conn: the ``libsumo`` module or a ``traci`` connection of a running simulation.
+        vehicle_id: the SUMO id of the vehicle to drive; it must be in the network (departed),
+            else ``VehicleNotFoundError`` naming it.
+        rules: a rule-base file or a loaded ``RuleBase`` (default ``rules/sil_rules.pl``).
+        params: ``ControllerParams`` (or anything with ``perception`` and ``longitudinal``,
+            e.g. ``sil_sumo.core.params.Config``); distances in m, speeds in m/s. A value out of
+            range is a ``SilSumoError`` naming the field.
     """
 
     def __init__(self, conn: Any, vehicle_id: str, rules: str | Path | RuleBase | None = None,

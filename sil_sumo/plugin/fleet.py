@@ -50,7 +50,11 @@ class FleetSelection:
 class SILFleet:
     """Drives every vehicle ``selection`` chooses; call ``step()`` once after each
     ``simulationStep``. ``finished`` keeps each let-go vehicle's last ``ControlStep`` and its
-    controller's counters."""
+    controller's counters.
+
+    Fields: ``conn`` (libsumo or a traci connection), ``selection`` (``FleetSelection``: which
+    vehicle ids or types to drive), ``rules`` and ``params`` (as for ``SILController``; one
+    ``RuleBase`` is shared by every controller)."""
 
     conn: Any
     selection: FleetSelection

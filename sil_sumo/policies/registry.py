@@ -59,7 +59,11 @@ def policy_names() -> list[str]:
 
 
 def make_policy(name: str, scenario: Scenario, **options: Any) -> Policy:
-    """Build the policy ``name`` for ``scenario`` (options are policy-specific, e.g. rules=...)."""
+    """Build the policy ``name`` (a ``REGISTRY`` key) for ``scenario``; nothing else happens.
+
+    ``options`` are policy-specific: ``rules`` (a rule file, SIL), ``checkpoint`` (a neural
+    policy's weights; missing is an error naming ``python -m sil_sumo train``), ...
+    """
     if name not in REGISTRY:
         raise SilSumoError(f"unknown policy {name!r} (known: {', '.join(REGISTRY)})")
     return REGISTRY[name](scenario, **options)

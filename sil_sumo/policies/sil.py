@@ -1,51 +1,5 @@
-"""The SIL driving policy (paper §3.3): learned rules h1–h10 filter and rank lane changes and pick
-the longitudinal phase; the controllers execute. Every decision carries its explanation.
-
-Behaviour comes from the rule-base file only (default ``rules/sil_rules.pl``, produced by the
-learner): its clauses are compiled into Python closures over the perception predicate vector
-(``sil_sumo.core.predicates.PREDICATES``), so no rule is written here.
-
-Aggregation, in this fixed, documented order:
-  1. fatal actions are removed: h1 ``rlc_isFatal``, h2 ``llc_isFatal`` and ours h11
-     ``rlcGap_isFatal``, h12 ``llcGap_isFatal`` (a gap in the target lane too short for the
-     closing speed); when no change is in progress also both changes by h18 ``lc_isTooLate``
-     (the follower in the AV's lane would hit it before a change completes);
-  2. a mandatory change that is not fatal is chosen at once: h15 ``llc_isMandatory`` (the AV's
-     lane ends, the left lane does not), else h16 ``rlc_isMandatory``; it overrides the risky
-     rules (the gap rules h11/h12 already judged the gap) and the efficiency rules;
-  3. risky actions (h3 ``rlc_isRisky``, h4 ``llc_isRisky``, h5 ``lk_isRisky``, and ours h13
-     ``rlcLaneEnd_isRisky``, h14 ``llcLaneEnd_isRisky``: into a lane that ends; h17
-     ``lkGap_isRisky``: a vehicle behind closes in faster than the gap allows) are removed but
-     kept as the fallback when no other action remains;
-  4. among what remains, the efficiency rules choose: LLC if h6 ``llc_isBetter`` holds, else RLC
-     if h7 ``rlc_isBetter`` holds (LLC first: the paper's priority);
-  5. otherwise lane keeping if it remains, else the remaining lane change (LLC before RLC).
-Longitudinal phase: brake (h10) before follow-up (h9) before catch-up (h8); none -> 'match'
-(drop back to C behind the leader, critically damped, never faster than it while closer than
-C; see ``phase_acceleration``). a_x then follows the paper's equation (``sil_sumo.sim.controllers``).
-Rear-threat fallback (ours), applied after the phase: while a vehicle behind in the
-AV's lane closes in faster than its gap allows (h5, h17 or h18) or follows inside the gap the
-gap rules demand of a rear vehicle (gap_min_m + gap_headway_s v_TV; keeping or changing lanes),
-a_x is raised to what the leader alone requires: -(v - v_TV)^2 / (2 (D - g)) with g the gap the
-gap rules demand of a rear vehicle (gap_min_m + gap_headway_s v), or the catch-up law when the
-leader is not slower or absent (never when closer than g). The paper's follow-up law brakes at
-~2.8 m/s^2 for a leader 0.9 m/s slower 23 m ahead (D - C = 8 m), straight into the follower.
-Lane-end fallback (ours; ``LaneEndParams``), applied after that:
-  * whenever the AV's lane ends ahead (``Perception.lane_remaining_m`` finite, D), a_x is capped
-    by the catch-up law towards the lane-end speed profile v_end = sqrt(2 b max(D - m, 0)):
-    a_x <= (v_end - v) / dt. The AV can always stop m before the end, so it never drives off it;
-  * when a mandatory change (h15/h16) fired but is removed as fatal (h2/h12 or h1/h11), the AV
-    keeps its lane and slows to merge behind the next gap: a_x <= (v_TV - eta_v - v) / dt for
-    the target lane's vehicle alongside or ahead (the nearest of the two), so it drops behind it.
-A mandatory change is marked ``Decision.mandatory``: the executor's lane-change cooldown (against
-flip-flopping between lanes) does not delay a merge out of a lane that ends.
-A lane change, once begun, is held by the simulation's manoeuvre executor until it completes;
-this policy aborts it (back to the origin lane) when, still in the origin lane, the safety rules
-now remove it: always when h1/h2 remove it (a car alongside in the target lane, or no lane);
-when a gap rule (h11/h12) or a risky rule (not of a mandatory change) removes it, only while
-the AV can still stay in its origin lane (centre within ``AbortParams.max_offset_m`` of the
-lane centre) and staying there is safe (h5, h17 and h18 do not hold: an abort drives back
-into the follower they fear, so h18 never aborts).
+"""The SIL driving policy (paper §3.3): the learned rules (h1–h10 the paper's, ours after) filter and rank lane
+changes and pick the longitudinal phase; every decision carries its explanation. Order: docs/sil_policy.md.
 """
 from __future__ import annotations
 
