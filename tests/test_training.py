@@ -11,7 +11,7 @@ from sil_sumo.core.decision import LANE_ACTIONS
 from sil_sumo.core.perception import FEATURE_NAMES, Ego, FeatureScale, Neighbours, perceive
 from sil_sumo.policies.checkpoint import load_checkpoint, save_checkpoint
 from sil_sumo.policies.networks import BCMDN, DNNIL, ActorCritic
-from sil_sumo.training.bc import BCConfig, class_weights, classification_report, mean_loss, split_by_vehicle, train_bc
+from sil_sumo.training.bc import BCParams, class_weights, classification_report, mean_loss, split_by_vehicle, train_bc
 from sil_sumo.training.dataset import (
     ACTION_INDEX,
     ExtractionParams,
@@ -20,7 +20,7 @@ from sil_sumo.training.dataset import (
     load_or_extract,
     road_lanes,
 )
-from sil_sumo.training.gail import GAILConfig, gae, train_gail
+from sil_sumo.training.gail import GAILParams, gae, train_gail
 
 LK, LLC, RLC = (ACTION_INDEX[a] for a in LANE_ACTIONS)
 
@@ -175,7 +175,7 @@ def test_split_is_by_vehicle_and_weights_counter_imbalance(pairs):
 def test_a_few_steps_reduce_the_loss_and_seed_fixes_the_weights(pairs, kind):
     x, y = pairs.states, pairs.actions
     v = pairs.table["vehicle_id"].to_numpy(dtype=object)
-    cfg = BCConfig(epochs=1, lr=1e-3, seed=3)
+    cfg = BCParams(epochs=1, lr=1e-3, seed=3)
     torch.manual_seed(3)
     from sil_sumo.training.bc import build_model
 
@@ -191,7 +191,7 @@ def test_a_few_steps_reduce_the_loss_and_seed_fixes_the_weights(pairs, kind):
     again = train_bc(kind, x, y, v, cfg, max_steps=60)
     for (n1, p1), (n2, p2) in zip(res.model.state_dict().items(), again.model.state_dict().items()):
         assert n1 == n2 and torch.equal(p1, p2), n1
-    other = train_bc(kind, x, y, v, BCConfig(epochs=1, lr=1e-3, seed=4), max_steps=60)
+    other = train_bc(kind, x, y, v, BCParams(epochs=1, lr=1e-3, seed=4), max_steps=60)
     assert not all(torch.equal(p1, p2) for p1, p2 in zip(res.model.state_dict().values(),
                                                          other.model.state_dict().values()))
     assert set(res.report) >= {"accuracy", "LK", "LLC", "RLC", "macro_f1"}
@@ -258,7 +258,7 @@ def test_gail_trains_by_rollouts_in_the_env_and_is_seeded(small_highd, pairs):
     from sil_sumo.envs.highway import HighwayReplayEnv
 
     x, y = pairs.states[:20000], pairs.actions[:20000]
-    cfg = GAILConfig(iterations=2, steps_per_iteration=192, minibatch_size=64, bc_init_epochs=1, seed=5)
+    cfg = GAILParams(iterations=2, steps_per_iteration=192, minibatch_size=64, bc_init_epochs=1, seed=5)
     env = HighwayReplayEnv(scenario=str(small_highd), seed=5)
     try:
         r1 = train_gail(env, x, y, cfg)

@@ -20,7 +20,7 @@ from sil_sumo.policies.networks import BCMDN, DNNIL, N_ACTIONS
 
 
 @dataclass(frozen=True)
-class BCConfig:
+class BCParams:
     """Training hyper-parameters (paper §5.1: Adam, lr 1e-4, batch 256, 128-128 hidden)."""
 
     epochs: int = 40
@@ -84,7 +84,7 @@ def classification_report(y_true: np.ndarray, y_pred: np.ndarray) -> dict[str, A
 
 
 def _loss(model: torch.nn.Module, kind: str, x: torch.Tensor, y: torch.Tensor, w: torch.Tensor,
-          cfg: BCConfig) -> torch.Tensor:
+          cfg: BCParams) -> torch.Tensor:
     if kind == "dnnil":
         return (F.cross_entropy(model(x), y, reduction="none") * w).mean()
     nll = model.nll(x, y)
@@ -107,7 +107,7 @@ def predict(model: torch.nn.Module, kind: str, states: np.ndarray, batch: int = 
     return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
 
 
-def build_model(kind: str, n_in: int, cfg: BCConfig) -> torch.nn.Module:
+def build_model(kind: str, n_in: int, cfg: BCParams) -> torch.nn.Module:
     if kind == "dnnil":
         return DNNIL(n_in, tuple(cfg.hidden))
     if kind == "bcmdn":
@@ -126,7 +126,7 @@ class TrainResult:
 
 
 def fit(model: torch.nn.Module, kind: str, x_tr: torch.Tensor, y_tr: torch.Tensor, w_tr: torch.Tensor,
-        cfg: BCConfig, gen: torch.Generator,
+        cfg: BCParams, gen: torch.Generator,
         on_epoch: Callable[[int, dict[str, float]], None] | None = None,
         max_steps: int | None = None) -> list[dict[str, float]]:
     """Adam on the per-sample weighted loss (``kind`` 'dnnil': cross-entropy of logits; 'bcmdn': NLL)."""
@@ -158,7 +158,7 @@ def fit(model: torch.nn.Module, kind: str, x_tr: torch.Tensor, y_tr: torch.Tenso
 
 
 def train_bc(kind: str, states: np.ndarray, actions: np.ndarray, vehicle_ids: np.ndarray,
-             cfg: BCConfig = BCConfig(), on_epoch: Callable[[int, dict[str, float]], None] | None = None,
+             cfg: BCParams = BCParams(), on_epoch: Callable[[int, dict[str, float]], None] | None = None,
              max_steps: int | None = None) -> TrainResult:
     """Train DNNIL or BC-MDN on (states, actions); held-out report on the held-out vehicles.
 
@@ -180,7 +180,7 @@ def train_bc(kind: str, states: np.ndarray, actions: np.ndarray, vehicle_ids: np
 
 
 def mean_loss(model: torch.nn.Module, kind: str, states: np.ndarray, actions: np.ndarray,
-              cfg: BCConfig) -> float:
+              cfg: BCParams) -> float:
     """The weighted training loss over a whole set (for tests and reports)."""
     w = torch.as_tensor(class_weights(actions, cfg.class_weight_power), dtype=torch.float32)
     y = torch.as_tensor(actions, dtype=torch.int64)
@@ -193,5 +193,5 @@ def config_dict(cfg: Any) -> dict[str, Any]:
     return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
 
 
-__all__ = ["BCConfig", "TrainResult", "train_bc", "fit", "predict", "build_model", "classification_report",
+__all__ = ["BCParams", "TrainResult", "train_bc", "fit", "predict", "build_model", "classification_report",
            "class_weights", "split_by_vehicle", "seed_everything", "mean_loss", "config_dict"]

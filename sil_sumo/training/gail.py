@@ -22,12 +22,12 @@ import torch
 from torch.nn import functional as F
 
 from sil_sumo.policies.networks import ActorCritic
-from sil_sumo.training.bc import BCConfig, class_weights, fit, seed_everything
+from sil_sumo.training.bc import BCParams, class_weights, fit, seed_everything
 from sil_sumo.training.discriminator import Discriminator
 
 
 @dataclass(frozen=True)
-class GAILConfig:
+class GAILParams:
     """GAIL + PPO hyper-parameters (alpha_w, alpha_theta, lambda, epsilon of the appendix)."""
 
     iterations: int = 150
@@ -127,7 +127,7 @@ class GAILResult:
 
 
 def train_gail(env: Any, expert_states: np.ndarray, expert_actions: np.ndarray,
-               cfg: GAILConfig = GAILConfig(),
+               cfg: GAILParams = GAILParams(),
                on_iteration: Callable[[int, dict[str, float]], None] | None = None) -> GAILResult:
     """Train a PPO policy against a discriminator on ``env`` (a HighwayReplay env)."""
     gen = seed_everything(cfg.seed)
@@ -139,7 +139,7 @@ def train_gail(env: Any, expert_states: np.ndarray, expert_actions: np.ndarray,
     ae = torch.as_tensor(expert_actions, dtype=torch.int64)
     we = torch.as_tensor(class_weights(expert_actions, cfg.disc_class_weight_power), dtype=torch.float32)[ae]
     if cfg.bc_init_epochs > 0:
-        bc = BCConfig(epochs=cfg.bc_init_epochs, lr=cfg.bc_init_lr, seed=cfg.seed,
+        bc = BCParams(epochs=cfg.bc_init_epochs, lr=cfg.bc_init_lr, seed=cfg.seed,
                       class_weight_power=cfg.class_weight_power)
         wb = torch.as_tensor(class_weights(expert_actions, cfg.class_weight_power), dtype=torch.float32)[ae]
         fit(policy.actor, "dnnil", xe, ae, wb, bc, gen)
@@ -208,4 +208,4 @@ def train_gail(env: Any, expert_states: np.ndarray, expert_actions: np.ndarray,
     return GAILResult(policy, disc, history)
 
 
-__all__ = ["GAILConfig", "GAILResult", "train_gail", "collect", "gae"]
+__all__ = ["GAILParams", "GAILResult", "train_gail", "collect", "gae"]

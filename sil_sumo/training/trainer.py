@@ -22,9 +22,9 @@ from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.envs.highway import HighwayReplayEnv
 from sil_sumo.policies.checkpoint import KINDS, save_checkpoint
 from sil_sumo.policies.neural import checkpoint_path, default_checkpoint
-from sil_sumo.training.bc import BCConfig, classification_report, config_dict, split_by_vehicle, train_bc
+from sil_sumo.training.bc import BCParams, classification_report, config_dict, split_by_vehicle, train_bc
 from sil_sumo.training.dataset import ExtractionParams, load_or_extract
-from sil_sumo.training.gail import GAILConfig, train_gail
+from sil_sumo.training.gail import GAILParams, train_gail
 
 #: The paper trains every baseline on left-to-right traffic only.
 TRAIN_DIRECTIONS = ("l2r",)
@@ -69,7 +69,7 @@ def train_baseline(kind: str, scenario: str, data_dir: str | None = None, *, see
     vehicles = ds.table["vehicle_id"].to_numpy(dtype=object)
     t1 = time.perf_counter()
     if kind in ("dnnil", "bcmdn"):
-        cfg = BCConfig(seed=seed)
+        cfg = BCParams(seed=seed)
         if epochs is not None:
             cfg = replace(cfg, epochs=int(epochs))
         if class_weight_power is not None:
@@ -94,14 +94,14 @@ def train_baseline(kind: str, scenario: str, data_dir: str | None = None, *, see
         config = config_dict(cfg)
         extra: dict[str, Any] = {"class_weights": res.class_weights}
     else:
-        gcfg = GAILConfig(seed=seed)
+        gcfg = GAILParams(seed=seed)
         if iterations is not None:
             gcfg = replace(gcfg, iterations=int(iterations))
         if steps_per_iteration is not None:
             gcfg = replace(gcfg, steps_per_iteration=int(steps_per_iteration))
         if class_weight_power is not None:
             gcfg = replace(gcfg, class_weight_power=float(class_weight_power))
-        tr, va = split_by_vehicle(vehicles, BCConfig().val_fraction, seed)
+        tr, va = split_by_vehicle(vehicles, BCParams().val_fraction, seed)
         env = HighwayReplayEnv(scenario=scenario, mode=gcfg.mode, direction=gcfg.direction,
                                seed=seed, data_dir=str(Path(data_dir).resolve()) if data_dir else "")
         bar = _bar(quiet, gcfg.iterations, "train gail", "iter")
