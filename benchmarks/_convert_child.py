@@ -23,6 +23,7 @@ def peak_rss_mb() -> float:
 def timed_convert(convert: Callable[[Any], Any], check: bool) -> dict[str, Any]:
     """Run ``convert(validate)`` (validate = the replay check, timed apart, or None) and return
     total and check seconds, counts, fidelity figures and peak RSS; also printed as JSON."""
+    from sil_sumo.core.schema import ScenarioMeta  # noqa: PLC0415
     from sil_sumo.sim.replay import check_replay  # noqa: PLC0415
 
     timing = {"check_s": 0.0}
@@ -36,9 +37,9 @@ def timed_convert(convert: Callable[[Any], Any], check: bool) -> dict[str, Any]:
     t0 = time.perf_counter()
     files = convert(validate if check else None)
     total = time.perf_counter() - t0
-    meta = json.loads(files.meta.read_text())
-    out = {"total_s": total, "check_s": timing["check_s"], "rows": meta["counts"]["rows"],
-           "vehicles": meta["counts"]["vehicles"], "dropped": meta.get("vehicles_dropped"),
-           "fidelity": meta.get("replay_fidelity"), "peak_rss_mb": peak_rss_mb()}
+    meta = ScenarioMeta.read(files)
+    out = {"total_s": total, "check_s": timing["check_s"], "rows": meta.counts["rows"],
+           "vehicles": meta.counts["vehicles"], "dropped": meta.vehicles_dropped,
+           "fidelity": meta.replay_fidelity, "peak_rss_mb": peak_rss_mb()}
     print(json.dumps(out))
     return out

@@ -43,6 +43,7 @@ def bench_extraction(scenario: str) -> dict:
     """Extract the pairs from scratch into a temporary folder (what ``train`` caches)."""
     from sil_sumo.cache import ensure_converted  # noqa: PLC0415
     from sil_sumo.core.scenario import load_scenario  # noqa: PLC0415
+    from sil_sumo.core.schema import ScenarioMeta  # noqa: PLC0415
     from sil_sumo.training.dataset import ExtractionParams, load_or_extract  # noqa: PLC0415
 
     sc = load_scenario(scenario)
@@ -51,8 +52,7 @@ def bench_extraction(scenario: str) -> dict:
         t = time.perf_counter()
         ds = load_or_extract(files, sc.perception, ExtractionParams(), out_dir=Path(tmp))
         dt = time.perf_counter() - t
-    meta = json.loads(files.meta.read_text())
-    duration = meta.get("source", {}).get("synthetic_generator", {}).get("duration_s")
+    duration = ScenarioMeta.read(files).synthetic_generator.get("duration_s")
     return {"scenario_folder": files.name, "pairs": len(ds.table), "extract_s": dt,
             "pairs_per_s": len(ds.table) / dt, "class_balance": ds.class_balance(),
             "recording_s": duration}

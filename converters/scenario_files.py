@@ -29,6 +29,7 @@ from converters import demand, netbuild
 from converters.errors import DatasetError, OutputRefused
 from converters.netbuild import NetworkSpec
 from converters.parquet import read_parquet
+from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES, TRACK_COLUMNS, ScenarioFiles, ScenarioMeta, SourceFile
 
 log = logging.getLogger(__name__)
@@ -212,8 +213,8 @@ def _written_by_converter(folder: Path) -> bool:
     if not names or not names <= own or not files.meta.is_file():
         return False
     try:
-        return "converter_version" in json.loads(files.meta.read_text())
-    except (OSError, ValueError):
+        return bool(ScenarioMeta.read(files).converter_version)
+    except (OSError, SilSumoError):
         return False
 
 
