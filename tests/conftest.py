@@ -5,8 +5,7 @@ import os
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
+from helpers import scenario_variant
 
 
 def private_dir(tmp_path_factory, variable: str, name: str):
@@ -30,13 +29,9 @@ def nets_dir(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def small_highd(nets_dir) -> Path:
     """A scenario file: highd_25's protocol on a 150 s synthetic recording, 40 s episodes."""
-    text = (ROOT / "scenarios" / "highd_25.toml").read_text()
-    text = text.replace('name = "highd_25"', 'name = "highd_test"')
-    text = text.replace("synthetic_duration_s = 1020.0", "synthetic_duration_s = 150.0")
-    text = text.replace("time_limit_s = 150.0", "time_limit_s = 40.0")
-    text = text.replace("track_length_m = 2100.0", "track_length_m = 900.0")
-    path = nets_dir / "highd_test.toml"
-    path.write_text(text)
+    path = scenario_variant(nets_dir / "highd_test.toml", scenario={"name": "highd_test"},
+                            data={"synthetic_duration_s": 150.0},
+                            episode={"time_limit_s": 40.0, "track_length_m": 900.0})
     from sil_sumo.cache import ensure_converted
     from sil_sumo.core.scenario import load_scenario
 

@@ -19,6 +19,7 @@ import tomllib
 from sil_sumo.core.errors import ScenarioError
 from sil_sumo.core.params import AVParams, LateralParams, LongitudinalParams, PerceptionParams, problems
 from sil_sumo.core.paths import scenarios_dir
+from sil_sumo.core.safe_io import write_text
 from sil_sumo.core.schema import DIRECTIONS
 
 #: Folder of the shipped scenario definitions (package data, see sil_sumo.core.paths).
@@ -272,6 +273,44 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     scenario = Scenario(**parts, source=path)
     _validate(scenario, path)
     return scenario
+
+
+def _toml_value(value: Any) -> str:
+    """One TOML value: a string, bool, int, float (repr round-trips it exactly) or a list of those."""
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return repr(value)
+
+
+def scenario_toml(s: Scenario) -> str:
+    """The scenario as the text of a ``.toml`` file that ``load_scenario`` reads back equal.
+
+    Every field of every section is written (C once, as ``[perception] safe_distance_m``), so a
+    scenario built with ``dataclasses.replace`` can be given to the CLI as a file.
+    """
+    lines: list[str] = []
+    for section, cls in _SECTIONS.items():
+        group = getattr(s, _FIELD_OF_SECTION.get(section, section))
+        lines.append(f"[{section}]")
+        for f in dataclasses.fields(cls):
+            if section == "longitudinal" and f.name == "critical_distance_m":
+                continue
+            lines.append(f"{f.name} = {_toml_value(getattr(group, f.name))}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def save_scenario(s: Scenario, path: str | Path) -> Path:
+    """Write ``s`` to ``path`` (a ``.toml``, written to a temporary file and renamed) and return it."""
+    path = Path(path)
+    if path.suffix != ".toml":
+        raise ScenarioError(f"{path}: a scenario file must end in .toml")
+    write_text(path, scenario_toml(s))
+    return path
 
 
 def available_scenarios() -> list[str]:

@@ -16,7 +16,7 @@ SPEED_MODE = 0b011000
 #: gaps to the new leader and follower are safe by SUMO's lane-change model (SIL's rules
 #: decide; SUMO's gap check is a second guard). Not 3 (768): under the sublane model
 #: (``--lateral-resolution``) mode 768 blocks TraCI requests; 512 completes them under LC2013,
-#: SL2015 and continuous lane changing (DESIGN §8; ``tests/test_plugin_studies.py``).
+#: SL2015 and continuous lane changing (DESIGN §8; ``tests/plugin/test_plugin_studies.py``).
 LANE_CHANGE_MODE = 0b10_0000_0000
 #: laneChangeMode of a route change SUMO did not carry out ``route_change_retries`` times:
 #: bits 8-9 = 1, SUMO only avoids immediate collisions (a vehicle must not stand at a lane end).

@@ -3,7 +3,7 @@
 Torch pays ~0.2-0.9 ms of dispatch per forward pass on one state (three small linear layers);
 the same float32 arithmetic in numpy costs a few µs. The weights are copied out of the torch
 modules once at load time (``sil_sumo.policies.networks.*.to_numpy``); deterministic inference
-(argmax) gives the same actions as torch, which ``tests/test_neural.py`` checks on a held-out
+(argmax) gives the same actions as torch, which ``tests/policies/test_neural.py`` checks on a held-out
 batch. Stochastic inference keeps torch's seeded generator (see ``NeuralPolicy``).
 """
 from __future__ import annotations
