@@ -96,14 +96,11 @@ def _follower_speed_drop(small_highd, mode):
     return best
 
 
-def test_reactive_vehicles_react_to_a_braking_av(small_highd):
-    _, drop = _follower_speed_drop(small_highd, "reactive")
-    assert drop > 2.0, "no follower slowed down behind the braking AV"
-
-
-def test_hybrid_hands_over_followers_of_a_braking_av(small_highd):
-    handovers, drop = _follower_speed_drop(small_highd, "hybrid")
-    assert handovers >= 1 and drop > 1.0
+@pytest.mark.parametrize("mode, min_handovers, min_drop_mps", [("reactive", 0, 2.0), ("hybrid", 1, 1.0)])
+def test_followers_of_a_braking_av_react(small_highd, mode: str, min_handovers: int, min_drop_mps: float):
+    """Reactive followers slow down behind a braking AV; hybrid ones are handed over to SUMO first."""
+    handovers, drop = _follower_speed_drop(small_highd, mode)
+    assert handovers >= min_handovers and drop > min_drop_mps, (mode, handovers, drop)
 
 
 def test_stopping_in_replay_gets_rear_ended_not_at_fault(small_highd):
