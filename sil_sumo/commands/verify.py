@@ -21,6 +21,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("store", type=Path, help="results folder (OUT of run or experiment), or a folder of them")
     p.add_argument("--sample", type=int, default=DEFAULT_SAMPLE, help=f"keys to rerun (default {DEFAULT_SAMPLE})")
     p.add_argument("--workers", type=int, default=1, help="worker processes (one simulation each)")
+    p.add_argument("--rules", type=Path, default=None,
+                   help="the SIL rule base the stored rows were made with, when it is not the installed one "
+                        "(used only for rows whose recorded rules_sha256 is this file's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--write", action="store_true",
                    help=f"also write the output to STORE/{VERIFY_FILE} (the report links it)")
@@ -35,11 +38,13 @@ def cmd_verify(args: argparse.Namespace) -> int:
     bar = None if args.quiet else tqdm(total=args.sample, unit="ep", desc=f"verify {args.store}", file=sys.stderr)
     try:
         v = verify_store(args.store, args.sample, args.workers,
-                         on_result=(lambda _res: bar.update(1)) if bar is not None else None)
+                         on_result=(lambda _res: bar.update(1)) if bar is not None else None,
+                         rules_file=args.rules)
     finally:
         if bar is not None:
             bar.close()
-    text = "\n".join([f"verify {args.store} --sample {args.sample}", *v.lines()])
+    rules = f" --rules {args.rules}" if args.rules is not None else ""
+    text = "\n".join([f"verify {args.store} --sample {args.sample}{rules}", *v.lines()])
     print(text)
     if args.write:
         print(f"wrote {write_verification(args.store, text)}", file=sys.stderr)

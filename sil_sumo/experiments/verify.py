@@ -8,6 +8,7 @@ shortened (``report --compact``), so traces are left out of the comparison of ``
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import tempfile
 from dataclasses import dataclass, field, replace
@@ -23,6 +24,7 @@ from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.experiments.batch import EPISODES_FILE, ResultStore, execute, row_inputs, run_inputs
 from sil_sumo.metrics import episode_key
 from sil_sumo.policies.neural import default_checkpoint
+from sil_sumo.policies.sil import read_rules_file
 
 #: Row fields that are not a function of the spec (wall time) or are compared separately.
 VOLATILE: tuple[str, ...] = ("wall_s", "inputs")
@@ -90,6 +92,8 @@ class Verification:
     stored_code: dict[str, int] = field(default_factory=dict)
     #: cell (``cell_of``) -> [identical rows, rerun rows]
     cells: dict[tuple[str, ...], list[int]] = field(default_factory=dict)
+    #: ``--rules FILE``: (the file, its sha256, rows rerun with it).
+    rules: tuple[str, str, int] | None = None
 
     @property
     def ok(self) -> bool:
@@ -101,6 +105,9 @@ class Verification:
         out = [f"installed code: {describe_code(mine)}",
                "stored rows' code: " + "; ".join(f"{k}: {n}" for k, n in sorted(self.stored_code.items())),
                f"sampled {self.sampled} stored keys; rerun {self.rerun}; skipped {len(self.skipped)}"]
+        if self.rules is not None:
+            out.insert(2, f"SIL rules: {self.rules[0]} (sha256 {self.rules[1][:12]}, the stored rows' rule base), "
+                          f"used for {self.rules[2]} rows instead of the installed rules")
         for key, why in sorted(self.skipped.items()):
             out.append(f"  skipped {'/'.join(map(str, key))}: {why}")
         if self.input_diffs:
@@ -139,8 +146,10 @@ def _diff_fields(a: Any, b: Any, prefix: str) -> dict[str, bool]:
     return {prefix + k: a.get(k) == b.get(k) for k in sorted(set(a) | set(b))}
 
 
-def spec_of(row: dict[str, Any], inputs_now: Callable[[dict[str, Any]], dict[str, Any]]) -> tuple[EpisodeSpec | None, str]:
-    """The spec that reruns ``row`` with the installed code, or (None, why not)."""
+def spec_of(row: dict[str, Any], inputs_now: Callable[[dict[str, Any]], dict[str, Any]],
+            rules_bytes: bytes = b"") -> tuple[EpisodeSpec | None, str]:
+    """The spec that reruns ``row`` with the installed code, or (None, why not). ``rules_bytes``:
+    a SIL rule base to use instead of the installed one when its hash is the row's."""
     have = row_inputs(row)
     opts: dict[str, Any] = json.loads(have["policy_options"]) if have.get("policy_options") else {}
     data = str(have.get("data", ""))
@@ -150,6 +159,9 @@ def spec_of(row: dict[str, Any], inputs_now: Callable[[dict[str, Any]], dict[str
                        protocol=row.get("protocol", "strict"),
                        paper_r2l_sign=str(have.get("paper_r2l_sign", PAPER_R2L_SIGNS[0])))
     now = inputs_now(row)
+    if rules_bytes and row["policy"] == "sil" and have.get("rules_sha256") == hashlib.sha256(rules_bytes).hexdigest():
+        now = {**now, "rules_sha256": have["rules_sha256"]}
+        spec = replace(spec, rules_bytes=rules_bytes)
     for k in ("rules_sha256", "checkpoint_sha256"):
         if k in have and have[k] != now.get(k):
             what = k.split("_")[0]
@@ -176,11 +188,14 @@ def stored_rows(store_dir: Path) -> list[dict[str, Any]]:
 
 
 def verify_store(store_dir: str | Path, sample: int = DEFAULT_SAMPLE, workers: int = 1,
-                 on_result: Callable[[Any], None] | None = None) -> Verification:
+                 on_result: Callable[[Any], None] | None = None,
+                 rules_file: str | Path | None = None) -> Verification:
     """Rerun ``sample`` stored keys of ``store_dir`` (a store, or a folder of stores) with the
-    installed code and compare."""
+    installed code and compare. ``rules_file``: the SIL rule base the rows were made with, when it
+    is not the installed one (used only for rows whose recorded rules hash is that file's)."""
     rows = stored_rows(Path(store_dir))
     v = Verification()
+    rules_bytes = read_rules_file(rules_file) if rules_file is not None else b""
     for r in rows:
         label = describe_code(row_inputs(r))
         v.stored_code[label] = v.stored_code.get(label, 0) + 1
@@ -210,7 +225,7 @@ def verify_store(store_dir: str | Path, sample: int = DEFAULT_SAMPLE, workers: i
     specs: list[EpisodeSpec] = []
     stored: dict[tuple, dict[str, Any]] = {}
     for r in picked:
-        spec, why = spec_of(r, inputs_now)
+        spec, why = spec_of(r, inputs_now, rules_bytes)
         key = episode_key(r)
         if spec is None:
             v.skipped[key] = why
@@ -220,6 +235,8 @@ def verify_store(store_dir: str | Path, sample: int = DEFAULT_SAMPLE, workers: i
                 v.input_diffs[k] = v.input_diffs.get(k, 0) + 1
         specs.append(spec)
         stored[spec.key()] = r
+    if rules_file is not None:
+        v.rules = (str(rules_file), hashlib.sha256(rules_bytes).hexdigest(), sum(1 for s in specs if s.rules_bytes))
     with tempfile.TemporaryDirectory(prefix="sil_sumo_verify_") as tmp:
         scratch = ResultStore(tmp)
         execute(specs, scratch, workers=workers, on_result=on_result)

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import run_cli
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.provenance import UNKNOWN, code_hash, code_provenance, compared, describe_code
@@ -106,6 +107,31 @@ def test_verify_finds_identical_and_tampered_rows(small_highd: Path, tmp_path: P
     bad = subprocess.run(verify, capture_output=True, text=True, env=env, timeout=600)
     assert bad.returncode == 1
     assert "distance_m" in bad.stdout and "DIFFERENT" in bad.stdout and "1 of 2 rerun rows identical" in bad.stdout
+
+
+def test_verify_reruns_rows_of_another_rule_base_only_with_that_file(small_highd: Path, tmp_path: Path) -> None:
+    """Rows made with rule file A: verify skips them while another rule base is installed, and
+    reruns them identically with ``--rules A`` (a file of another hash is not used)."""
+    from sil_sumo.policies.sil import DEFAULT_RULES
+
+    rules_a = tmp_path / "rules_a.pl"
+    rules_a.write_text(Path(DEFAULT_RULES).read_text() + "\n% the rule base these rows were made with\n")
+    out = tmp_path / "store"
+    run = run_cli("run", "--scenario", str(small_highd), "--policy", "sil", "--rules", str(rules_a),
+                  "--episodes", "2", "--direction", "l2r", "--out", str(out), "--quiet")
+    assert run.returncode == 0, run.stderr
+    rows = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
+    for r in rows:   # as if made by the default rules of that time: no rules option in the row
+        r["inputs"].pop("policy_options", None)
+    (out / "episodes.jsonl").write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+    skipped = run_cli("verify", str(out), "--sample", "2", "--quiet")
+    assert skipped.returncode == 1 and "rules file differs" in skipped.stdout, skipped.stdout
+    ok = run_cli("verify", str(out), "--sample", "2", "--quiet", "--rules", str(rules_a))
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    assert "2 of 2 rerun rows identical" in ok.stdout and "used for 2 rows" in ok.stdout
+    other = tmp_path / "other.pl"
+    other.write_text(rules_a.read_text() + "% another file\n")
+    assert "rules file differs" in run_cli("verify", str(out), "--sample", "2", "--quiet", "--rules", str(other)).stdout
 
 
 @pytest.mark.e2e
