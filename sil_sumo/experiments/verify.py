@@ -92,6 +92,8 @@ class Verification:
     stored_code: dict[str, int] = field(default_factory=dict)
     #: cell (``cell_of``) -> [identical rows, rerun rows]
     cells: dict[tuple[str, ...], list[int]] = field(default_factory=dict)
+    #: field -> rows whose stored version does not have it (a metric added after they were made).
+    not_stored: dict[str, int] = field(default_factory=dict)
     #: ``--rules FILE``: (the file, its sha256, rows rerun with it).
     rules: tuple[str, str, int] | None = None
 
@@ -119,6 +121,9 @@ class Verification:
             out.append(f"  {f:<{width}}  {'identical' if not diff else 'DIFFERENT'}  ({same} identical, {diff} different)")
             for key, a, b in self.examples.get(f, []):
                 out.append(f"      {'/'.join(map(str, key))}: stored {_short(a)} -> now {_short(b)}")
+        if self.not_stored:
+            out.append("fields the stored rows do not have (added to the rows later; not compared): "
+                       + ", ".join(f"{k} ({n} rows)" for k, n in sorted(self.not_stored.items())))
         if self.cells:
             out.append("rows identical per cell (mode, protocol, scenario, direction, policy):")
             for c, (same, n) in sorted(self.cells.items()):
@@ -133,15 +138,16 @@ def _short(v: Any) -> str:
     return s if len(s) <= 80 else s[:77] + "..."
 
 
-def _diff_fields(a: Any, b: Any, prefix: str) -> dict[str, bool]:
-    """field -> identical, one level into ``extra``."""
+def _diff_fields(a: Any, b: Any, prefix: str) -> dict[str, bool | None]:
+    """field -> identical, one level into ``extra``; None for a top-level field that the stored
+    row ``a`` does not have at all (a metric added to the rows after it was made)."""
     if prefix == "" and isinstance(a, dict):
-        out: dict[str, bool] = {}
+        out: dict[str, bool | None] = {}
         for k in sorted(set(a) | set(b)):
             if k == "extra":
                 out.update(_diff_fields(a.get(k) or {}, b.get(k) or {}, "extra."))
             else:
-                out[k] = a.get(k) == b.get(k)
+                out[k] = None if k not in a else a.get(k) == b.get(k)
         return out
     return {prefix + k: a.get(k) == b.get(k) for k in sorted(set(a) | set(b))}
 
@@ -248,6 +254,9 @@ def verify_store(store_dir: str | Path, sample: int = DEFAULT_SAMPLE, workers: i
             v.rerun += 1
             same_all = True
             for f, same in _diff_fields(comparable(stored[spec.key()]), comparable(new), "").items():
+                if same is None:
+                    v.not_stored[f] = v.not_stored.get(f, 0) + 1
+                    continue
                 counts = v.fields.setdefault(f, [0, 0])
                 counts[0 if same else 1] += 1
                 if not same:

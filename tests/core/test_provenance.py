@@ -109,6 +109,15 @@ def test_verify_finds_identical_and_tampered_rows(small_highd: Path, tmp_path: P
     assert "distance_m" in bad.stdout and "DIFFERENT" in bad.stdout and "1 of 2 rerun rows identical" in bad.stdout
 
 
+def test_a_field_the_stored_row_lacks_is_not_a_difference() -> None:
+    """A metric added to the rows after a store was made is listed, not compared; a stored null is compared."""
+    from sil_sumo.experiments.verify import _diff_fields
+
+    got = _diff_fields({"distance_m": 1.0, "tet_s": None, "extra": {}}, {"distance_m": 1.0, "tet_s": 0.0,
+                                                                       "tit_s2": 0.0, "extra": {}}, "")
+    assert got == {"distance_m": True, "tet_s": False, "tit_s2": None}
+
+
 def test_verify_reruns_rows_of_another_rule_base_only_with_that_file(small_highd: Path, tmp_path: Path) -> None:
     """Rows made with rule file A: verify skips them while another rule base is installed, and
     reruns them identically with ``--rules A`` (a file of another hash is not used)."""
