@@ -28,12 +28,18 @@ log = logging.getLogger("sil_sumo")
 DATA_ENV = "SIL_SUMO_DATA"
 
 
+def data_source(arg: str | Path | None) -> Path | None:
+    """The real data (a folder or file) named by ``arg`` (a ``--data-dir``/``--source`` option),
+    else by ``SIL_SUMO_DATA``, ``~`` expanded; None when neither is set. Not checked here."""
+    value = str(arg) if arg else os.environ.get(DATA_ENV, "")
+    return Path(value).expanduser() if value else None
+
+
 def data_dir_from(arg: str | Path | None) -> Path | None:
     """The real-data folder from ``--data-dir`` or ``SIL_SUMO_DATA``; None = synthetic."""
-    value = str(arg) if arg else os.environ.get(DATA_ENV, "")
-    if not value:
+    path = data_source(arg)
+    if path is None:
         return None
-    path = Path(value).expanduser()
     if not path.exists():
         raise SilSumoError(f"data folder {path} does not exist (from {'--data-dir' if arg else DATA_ENV})")
     return path
@@ -72,7 +78,8 @@ def scenario_dir(scenario: Scenario, data_dir: Path | None) -> Path:
     return paths.nets_root() / (scenario.name if data_dir else f"{scenario.name}-synthetic")
 
 
-def _validate(files: ScenarioFiles) -> dict:
+def replay_check(files: ScenarioFiles) -> dict:
+    """The replay check of a converted scenario folder (a converter's validate step): its figures."""
     from sil_sumo.sim.replay import check_replay  # lazy: pandas, libsumo (0.5 s)
 
     return check_replay(files.root)
@@ -250,7 +257,7 @@ def _convert(scenario: Scenario, data_dir: Path | None, out: Path, quiet: bool) 
         else:
             data = data_dir
         _say(quiet, f"converting HighD recording {scenario.info.recording:02d} from {data} into {out}")
-        return highd.convert(data, scenario.info.recording, out, validate=_validate)
+        return highd.convert(data, scenario.info.recording, out, validate=replay_check)
     if scenario.info.dataset == "ngsim":
         from converters import ngsim  # lazy: pandas, libsumo (0.5 s)
 
@@ -270,7 +277,7 @@ def _convert(scenario: Scenario, data_dir: Path | None, out: Path, quiet: bool) 
         else:
             src, period = data_dir, scenario.info.period
         _say(quiet, f"converting NGSIM US-101 from {src} into {out}")
-        return ngsim.convert(src, out, period=period, validate=_validate)
+        return ngsim.convert(src, out, period=period, validate=replay_check)
     raise SilSumoError(f"unknown dataset {scenario.info.dataset!r}")
 
 

@@ -23,13 +23,14 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from sil_sumo.core.params import KMH, LongitudinalParams, SafetyParams
+from sil_sumo.core.spec import EPISODE_KEY, EpisodeKeyed
 
 #: Student-t 97.5 % quantiles for small numbers of seeds (df = n - 1); normal beyond the table.
 _T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
          9: 2.262, 10: 2.228, 15: 2.131, 20: 2.086, 30: 2.042}
 
 #: Key of a batch cell: which scenario, direction, traffic mode, protocol, policy and seed.
-GROUP_KEYS: tuple[str, ...] = ("scenario", "direction", "mode", "protocol", "policy", "seed")
+GROUP_KEYS: tuple[str, ...] = EPISODE_KEY[:-1]
 #: Values of key fields that rows written before the field existed lack.
 KEY_DEFAULTS: dict[str, Any] = {"protocol": "strict"}
 #: end_reason of an episode cut short by the end of the recording (not a failed mission).
@@ -38,7 +39,7 @@ REGIMES: tuple[str, ...] = ("free", "congested")
 
 
 @dataclass
-class EpisodeResult:
+class EpisodeResult(EpisodeKeyed):
     """One finished (or failed) episode, as stored in ``episodes.jsonl``."""
 
     scenario: str
@@ -96,9 +97,6 @@ class EpisodeResult:
     rss_violations_per_km: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
-    def key(self) -> tuple:
-        return (self.scenario, self.direction, self.mode, self.protocol, self.policy, self.seed, self.episode)
-
     def row(self) -> dict[str, Any]:
         """A JSON-ready dict: non-finite numbers become None, numpy scalars plain numbers."""
         return _clean(asdict(self))
@@ -142,7 +140,8 @@ def key_value(row: dict[str, Any], k: str) -> Any:
 
 
 def episode_key(row: dict[str, Any]) -> tuple:
-    return tuple(key_value(row, k) for k in (*GROUP_KEYS, "episode"))
+    """A stored row's episode key (``EpisodeKeyed.key`` of the result it was made from)."""
+    return tuple(key_value(row, k) for k in EPISODE_KEY)
 
 
 def _finite(values: Iterable[Any]) -> np.ndarray:

@@ -21,6 +21,7 @@ from sil_sumo.logic.prolog import (
     Var,
     format_clause,
     format_rule,
+    has_cut,
     parse_file,
     parse_program,
     parse_term,
@@ -186,3 +187,12 @@ def test_fuzz_clause_line_numbers(kinds, newline):
             expected += [(i, 1), (i, 8)]
     got = [(c.line, c.column) for c in parse_program(text, "x.pl").clauses]
     assert got == expected
+
+
+@pytest.mark.parametrize("body, cut", [
+    ("a(X), !, b(X)", True), ("(a(X) ; !)", True), ("not((a(X), !))", True),
+    ("(a(X) -> ! ; b(X))", True), ("(a(X) -> b(X) ; c(X))", False), ("not(a(X))", False)])
+def test_has_cut_looks_inside_every_connective(body, cut):
+    """One cut test for the rule base and the BK engine: a cut under not/->/; counts too."""
+    clause = parse_program(f"h(X) :- {body}.").clauses[0]
+    assert has_cut(clause.body) is cut

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from converters import highd, ngsim, synth_highd, synth_ngsim
-from sil_sumo.cache import lock_for_conversion
+from sil_sumo.cache import DATA_ENV, data_source, lock_for_conversion, replay_check
 from sil_sumo.commands import help_of
 from sil_sumo.core import paths
 from sil_sumo.core.errors import SilSumoError
@@ -80,24 +80,20 @@ def _register_highd(conv_sub: argparse._SubParsersAction, synth_sub: argparse._S
 
 
 def _data_dir(arg: str | None) -> Path:
-    value = arg or os.environ.get("SIL_SUMO_DATA", "")
-    if not value:
-        raise SilSumoError("no data folder: pass --data-dir DIR or set SIL_SUMO_DATA (e.g. SIL_SUMO_DATA=~/highD/data)")
-    return Path(value).expanduser()
+    path = data_source(arg)
+    if path is None:
+        raise SilSumoError(f"no data folder: pass --data-dir DIR or set {DATA_ENV} (e.g. {DATA_ENV}=~/highD/data)")
+    return path
 
 
 def _default_out(name: str) -> Path:
     return paths.nets_root() / name
 
 
-def _validate(files: Any) -> dict[str, Any]:
-    return check_replay(files.root)
-
-
 def _run_convert(convert: Any, out: Path, check: bool, **kwargs: Any) -> int:
     """Run a converter with the replay check as its validate step; print the outcome."""
     lock_for_conversion(out)   # refused while a run uses the folder or another command converts it
-    files = convert(out=out, validate=_validate if check else None, **kwargs)
+    files = convert(out=out, validate=replay_check if check else None, **kwargs)
     meta = json.loads(files.meta.read_text())
     tag = "SYNTHETIC data (not real): " if meta.get("synthetic") else ""
     c = meta["counts"]
@@ -167,13 +163,13 @@ def _register_ngsim(conv_sub: argparse._SubParsersAction, synth_sub: argparse._S
 
 
 def cmd_convert_ngsim(args: argparse.Namespace) -> int:
-    value = args.source or os.environ.get("SIL_SUMO_DATA", "")
-    if not value:
-        raise SilSumoError("no NGSIM source: pass --source FILE (or a folder) or set SIL_SUMO_DATA")
+    source = data_source(args.source)
+    if source is None:
+        raise SilSumoError(f"no NGSIM source: pass --source FILE (or a folder) or set {DATA_ENV}")
     out = args.out or _default_out("ngsim_us101")
     if args.lane_tolerance_m is not None and not args.lane_tolerance_m > 0:
         raise SilSumoError(f"--lane-tolerance-m must be > 0, got {args.lane_tolerance_m}")
-    return _run_convert(ngsim.convert, out, not args.no_check, source=Path(value).expanduser(),
+    return _run_convert(ngsim.convert, out, not args.no_check, source=source,
                         period=args.period, lane_tolerance_m=args.lane_tolerance_m)
 
 

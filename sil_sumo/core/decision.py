@@ -15,6 +15,8 @@ from sil_sumo.core.perception import Perception
 #: Lane actions: lane keeping, left lane change, right lane change (paper §3).
 LK, LLC, RLC = "LK", "LLC", "RLC"
 LANE_ACTIONS: tuple[str, ...] = (LK, LLC, RLC)
+#: Lane offset of each lane action: the target lane is the current one + this (LLC = +1 = left).
+LANE_OFFSET: dict[str, int] = {LK: 0, LLC: 1, RLC: -1}
 
 #: Longitudinal phases (paper Eq. 'accelerations'). 'match' is ours: the default when no phase
 #: rule fires (e.g. a leader closer than C but not slower by more than eta_v, which none of

@@ -52,7 +52,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sil_sumo.core.params import KMH, PerceptionParams
-from sil_sumo.core.predicates import DISTANCE, GAP, INDEX, LANE_END, PREDICATES, SECTORS, SIGNAL
+from sil_sumo.core.predicates import (
+    BACK,
+    DISTANCE,
+    FRONT,
+    GAP,
+    INDEX,
+    LANE_END,
+    PREDICATES,
+    SECTOR_INDEX,
+    SECTORS,
+    SIGNAL,
+)
 
 __all__ = [
     "Ego", "Neighbours", "Perception", "FeatureScale", "FEATURE_NAMES", "FEATURE_NAMES_WITH_SPEEDS",
@@ -60,8 +71,8 @@ __all__ = [
 ]
 
 _N_SECT = len(SECTORS)
-_SECT = {name: i for i, name in enumerate(SECTORS)}
-_FRONT, _BACK = _SECT["front"], _SECT["back"]
+_SECT = SECTOR_INDEX
+_FRONT, _BACK = FRONT, BACK
 _N_PRED = len(PREDICATES)
 _BUSY0 = INDEX[f"{SECTORS[0]}_isBusy"]
 _VEL0 = INDEX[f"{SECTORS[0]}Vel_isBigger"]

@@ -10,6 +10,11 @@ from __future__ import annotations
 SECTORS: tuple[str, ...] = (
     "front", "frontRight", "right", "backRight", "back", "backLeft", "left", "frontLeft",
 )
+#: Index of each sector in ``SECTORS`` (the order of ``Perception``'s per-sector arrays).
+SECTOR_INDEX: dict[str, int] = {name: i for i, name in enumerate(SECTORS)}
+#: Index of the front / back sector: the leader / the follower in the AV's own lane.
+FRONT: int = SECTOR_INDEX["front"]
+BACK: int = SECTOR_INDEX["back"]
 
 #: Relative-speed classes of the vehicle in a sector (threshold eta_v on v_TV - v_AV).
 VELOCITY_CLASSES: tuple[str, ...] = ("isBigger", "isEqual", "isLower")

@@ -8,9 +8,28 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+#: The fields that name one episode, in key order: a result store holds one row per key.
+EPISODE_KEY: tuple[str, ...] = ("scenario", "direction", "mode", "protocol", "policy", "seed", "episode")
+
+
+class EpisodeKeyed:
+    """An object with the ``EPISODE_KEY`` fields (``EpisodeSpec``, ``EpisodeResult``)."""
+
+    scenario: str
+    direction: str
+    mode: str
+    protocol: str
+    policy: str
+    seed: int
+    episode: int
+
+    def key(self) -> tuple:
+        """The episode's key: its ``EPISODE_KEY`` fields' values, in that order."""
+        return (self.scenario, self.direction, self.mode, self.protocol, self.policy, self.seed, self.episode)
+
 
 @dataclass(frozen=True)
-class EpisodeSpec:
+class EpisodeSpec(EpisodeKeyed):
     """Everything that determines one episode (same spec -> identical result row)."""
 
     scenario: str
@@ -38,9 +57,6 @@ class EpisodeSpec:
     #: The SIL rule file's bytes as the command read them once at the start (b'': read the file):
     #: every episode of a run uses the same rules, whose sha256 the rows record.
     rules_bytes: bytes = b""
-
-    def key(self) -> tuple:
-        return (self.scenario, self.direction, self.mode, self.protocol, self.policy, self.seed, self.episode)
 
 
 def spec_inputs(spec: EpisodeSpec) -> dict[str, Any]:

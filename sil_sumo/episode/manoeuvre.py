@@ -13,14 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sil_sumo.core.decision import LK, LLC, RLC, Decision
+from sil_sumo.core.decision import LANE_OFFSET, Decision
 from sil_sumo.metrics import EpisodeResult
 from sil_sumo.sim.road import Carriageway, Segment
 
 #: An adjacent lane that ends within this distance ahead is not a valid lane to change into, m.
 LANE_END_LOOKAHEAD_M = 150.0
-#: Lane offset of each lane action (LLC = +1 = left).
-_DELTA = {LK: 0, LLC: 1, RLC: -1}
 
 
 @dataclass
@@ -53,7 +51,7 @@ def execute_manoeuvre(decision: Decision, av: AVState, lane_now: int, n_lanes: i
             av.aborted = True
             res.extra["aborts"] = res.extra.get("aborts", 0) + 1
         return
-    delta = _DELTA[decision.lane_action]
+    delta = LANE_OFFSET[decision.lane_action]
     target = lane_now + delta
     if delta and 0 <= target < n_lanes and (decision.mandatory or t - av.manoeuvre_end_time >= cooldown_s):
         av.origin_lane, av.target_lane, av.changing, av.aborted = lane_now, target, True, False

@@ -18,6 +18,7 @@ import numpy as np
 
 from sil_sumo.core.params import AVParams, LongitudinalParams, PaperProtocolParams
 from sil_sumo.core.perception import Perception
+from sil_sumo.core.predicates import FRONT, SECTOR_INDEX
 from sil_sumo.episode.manoeuvre import AVState
 from sil_sumo.metrics import EpisodeResult
 from sil_sumo.sim import collision
@@ -32,8 +33,8 @@ CUT_IN_WINDOW_S = 3.0
 COLLISION_DY_M = 4.0
 #: Below this AV speed no time headway is taken (gap / speed diverges at standstill), m/s.
 MIN_HEADWAY_SPEED_MPS = 1.0
-#: Sectors a vehicle cuts in from: frontRight, right, left, frontLeft (SECTORS order 1, 2, 6, 7).
-_SIDE_SECTORS = (1, 2, 6, 7)
+#: Sectors a vehicle cuts in from.
+_SIDE_SECTORS = tuple(SECTOR_INDEX[s] for s in ("frontRight", "right", "left", "frontLeft"))
 
 
 class CollisionMonitor:
@@ -105,7 +106,7 @@ class CollisionMonitor:
 
     def track_front(self, perc: Perception, ids: tuple[str, ...] | list[str], t: float) -> None:
         """Remember when the current leader became the leader, and whether it came from the side."""
-        i = int(perc.index[0])
+        i = int(perc.index[FRONT])
         fid = ids[i] if i >= 0 else None
         if fid != self._front_id:
             self._front_id = fid

@@ -21,7 +21,7 @@ __all__ = [
     "PrologSyntaxError", "Var", "Struct", "Atom", "Not", "And", "Or", "IfThenElse", "Cut", "CUT",
     "TRUE", "FALSE", "Clause", "Directive", "Program", "Term", "Formula", "parse_program",
     "parse_file", "parse_term", "format_term", "format_formula", "format_clause", "format_rule",
-    "Literal",
+    "Literal", "has_cut",
 ]
 
 
@@ -89,6 +89,27 @@ CUT = Cut()
 TRUE = And(())
 FALSE = Or(())
 Formula = Union[Atom, Not, And, Or, IfThenElse, Cut]
+
+
+def has_cut(f: Formula, memo: dict[int, tuple[Formula, bool]] | None = None) -> bool:
+    """Whether ``f`` holds a cut anywhere, also inside ``not``, ``;`` and ``->`` (each shared
+    sub-formula looked at once)."""
+    memo = {} if memo is None else memo
+    k = id(f)
+    if k in memo:
+        return memo[k][1]
+    if isinstance(f, Cut):
+        out = True
+    elif isinstance(f, Not):
+        out = has_cut(f.formula, memo)
+    elif isinstance(f, (And, Or)):
+        out = any(has_cut(x, memo) for x in f.items)
+    elif isinstance(f, IfThenElse):
+        out = has_cut(f.cond, memo) or has_cut(f.then, memo) or has_cut(f.orelse, memo)
+    else:
+        out = False
+    memo[k] = (f, out)
+    return out
 
 
 class Clause(NamedTuple):

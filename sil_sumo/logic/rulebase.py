@@ -25,6 +25,7 @@ from sil_sumo.logic.prolog import (
     Or,
     Program,
     Var,
+    has_cut,
     parse_file,
     parse_program,
 )
@@ -142,33 +143,13 @@ def dnf(f: Formula, var: str | None, loc: str = "<rule>", budget: _Budget | None
     return out
 
 
-def _has_cut(f: Formula, memo: dict[int, tuple[Formula, bool]] | None = None) -> bool:
-    """Whether ``f`` holds a cut (each shared sub-formula looked at once)."""
-    memo = {} if memo is None else memo
-    k = id(f)
-    if k in memo:
-        return memo[k][1]
-    if isinstance(f, Cut):
-        out = True
-    elif isinstance(f, Not):
-        out = _has_cut(f.formula, memo)
-    elif isinstance(f, (And, Or)):
-        out = any(_has_cut(x, memo) for x in f.items)
-    elif isinstance(f, IfThenElse):
-        out = _has_cut(f.cond, memo) or _has_cut(f.then, memo) or _has_cut(f.orelse, memo)
-    else:
-        out = False
-    memo[k] = (f, out)
-    return out
-
-
 def _split_cut(body: Formula, loc: str) -> tuple[Formula, Formula] | None:
     """``(Pre, Post)`` of a clause body ``Pre, !, Post`` (first cut between its goals; later
     ones change nothing once committed); None without a cut. A cut nested in ';', '->' or
     not(...) is a ``RuleError``."""
     items = body.items if isinstance(body, And) else (body,)
     for x in items:
-        if not isinstance(x, Cut) and _has_cut(x):
+        if not isinstance(x, Cut) and has_cut(x):
             raise RuleError(f"{loc}: a cut '!' inside ';', '->' or not(...) is not supported "
                             f"(a cut is allowed only between the goals of a clause body)")
     cuts = [i for i, x in enumerate(items) if isinstance(x, Cut)]
@@ -288,7 +269,7 @@ def rules_from_program(prog: Program, known: Iterable[str] | None = PREDICATES,
                             f"a rule base cannot redefine it")
         defs.setdefault(c.head.predicate, []).append(c)
     clauses: dict[str, list[tuple[Literal, ...]]] = {}
-    with_cut = {h for h, cs in defs.items() if any(_has_cut(c.body) for c in cs)}
+    with_cut = {h for h, cs in defs.items() if any(has_cut(c.body) for c in cs)}
     budget = _Budget()
     memo: dict[str, Formula] = {}
     for c in prog.clauses:

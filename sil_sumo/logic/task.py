@@ -33,6 +33,7 @@ from sil_sumo.logic.prolog import (
     Struct,
     Term,
     Var,
+    has_cut,
     parse_program,
 )
 
@@ -487,7 +488,7 @@ class _PyEngine:
         if isinstance(f, Or):
             m = 0
             for x in f.items:
-                if _has_cut(x):
+                if has_cut(x):
                     self._warn_cut(c)
                 m |= self.formula(x, var, c)
             return m
@@ -503,8 +504,10 @@ class _PyEngine:
         raise _NeedsClingo(f"unsupported goal {f!r}")
 
     def _warn_cut(self, c: Clause) -> None:
-        self.warn.append(f"{self.fname}:{c.line}:{c.column}: cut inside a disjunction or "
-                         f"negation treated as true")
+        """Warn once per clause that a cut inside ';' or not(...) is taken as true."""
+        msg = f"{self.fname}:{c.line}:{c.column}: cut inside a disjunction or negation treated as true"
+        if msg not in self.warn:
+            self.warn.append(msg)
 
     def _check_defined(self, name: str, arity: int, c: Clause) -> None:
         key = (name, arity)
@@ -517,14 +520,6 @@ class _PyEngine:
 _BUILTIN_GOALS = {"=", "\\=", "==", "\\==", "<", ">", "=<", ">=", "is", "=:=", "=\\=", "@<",
                   "@>", "@=<", "@>=", "member", "call", "findall", "length", "succ", "plus",
                   "between", "atom", "number", "integer", "var", "nonvar"}
-
-
-def _has_cut(f: Formula) -> bool:
-    if isinstance(f, Cut):
-        return True
-    if isinstance(f, (And, Or)):
-        return any(_has_cut(x) for x in f.items)
-    return False
 
 
 # ----------------------------------------------------------------------- clingo engine

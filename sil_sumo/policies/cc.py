@@ -27,10 +27,9 @@ from dataclasses import dataclass
 from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, LK, Decision, EgoState, Policy
 from sil_sumo.core.params import CCParams, LongitudinalParams
 from sil_sumo.core.perception import Perception
-from sil_sumo.core.predicates import SECTORS
+from sil_sumo.core.predicates import FRONT, SECTORS
+from sil_sumo.core.predicates import SECTOR_INDEX as _S
 
-_S = {name: i for i, name in enumerate(SECTORS)}
-FRONT = _S["front"]
 #: Sectors a cut-in comes from, with the side (+1 = left of the AV).
 CUT_IN_SECTORS: tuple[tuple[int, float], ...] = ((_S["frontLeft"], 1.0), (_S["left"], 1.0),
                                                   (_S["frontRight"], -1.0), (_S["right"], -1.0))

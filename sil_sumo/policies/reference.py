@@ -13,9 +13,8 @@ from typing import Any
 from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, LK, MATCH, Decision, EgoState, Policy
 from sil_sumo.core.params import LongitudinalParams, PerceptionParams
 from sil_sumo.core.perception import Perception
+from sil_sumo.core.predicates import FRONT
 from sil_sumo.policies.longitudinal import phase_acceleration
-
-FRONT = 0  #: index of the front sector in sil_sumo.core.predicates.SECTORS
 
 
 def paper_phase(perception: Perception, perception_params: PerceptionParams) -> str:

@@ -63,7 +63,17 @@ from sil_sumo.core.features import Threshold, feature_vector, parse_threshold, t
 from sil_sumo.core.params import AbortParams, LaneEndParams, LongitudinalParams, PerceptionParams
 from sil_sumo.core.paths import default_rules
 from sil_sumo.core.perception import Perception
-from sil_sumo.core.predicates import ALL_HEADS, HEADS, INDEX, OPTIONAL_HEADS, PREDICATES, SECTORS
+from sil_sumo.core.predicates import (
+    ALL_HEADS,
+    BACK,
+    FRONT,
+    HEADS,
+    INDEX,
+    OPTIONAL_HEADS,
+    PREDICATES,
+    SECTOR_INDEX,
+    SECTORS,
+)
 from sil_sumo.logic.prolog import And, Atom, IfThenElse, Literal, Not, Or, Program, parse_program
 from sil_sumo.logic.rulebase import rules_from_program
 from sil_sumo.policies.longitudinal import phase_acceleration
@@ -78,9 +88,7 @@ FATAL = {RLC: "rlc_isFatal", LLC: "llc_isFatal"}
 RISKY = {RLC: "rlc_isRisky", LLC: "llc_isRisky", LK: "lk_isRisky"}
 BETTER = ((LLC, "llc_isBetter"), (RLC, "rlc_isBetter"))
 PHASE_RULES = ((BRAKE, "brake"), (FOLLOW_UP, "reachFrontSpeed"), (CATCH_UP, "reachDesiredSpeed"))
-FRONT = 0
-BACK = SECTORS.index("back")
-_SECT = {name: i for i, name in enumerate(SECTORS)}
+_SECT = SECTOR_INDEX
 #: Target-lane sectors a blocked mandatory change merges behind: (alongside, ahead) per action.
 _MERGE_BEHIND = {LLC: (_SECT["left"], _SECT["frontLeft"]), RLC: (_SECT["right"], _SECT["frontRight"])}
 
