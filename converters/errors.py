@@ -3,8 +3,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from sil_sumo.core.errors import SilSumoError
 
-class DatasetError(ValueError):
+
+class DatasetError(SilSumoError, ValueError):
     """Bad dataset input, naming the file, the line (1-based, header = line 1) and the column."""
 
     def __init__(self, message: str, file: str | Path | None = None,

@@ -17,6 +17,8 @@ import sumolib
 from lxml import etree
 from sumolib import checkBinary
 
+from sil_sumo.core.errors import SilSumoError
+
 #: netconvert options every network is built with (docs/architecture.md).
 NETCONVERT_OPTIONS: tuple[str, ...] = (
     "--no-turnarounds", "true",
@@ -26,7 +28,7 @@ NETCONVERT_OPTIONS: tuple[str, ...] = (
 )
 
 
-class NetconvertError(RuntimeError):
+class NetconvertError(SilSumoError, RuntimeError):
     """netconvert rejected the generated plain XML (a converter bug, not bad user input)."""
 
 

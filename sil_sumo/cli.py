@@ -12,12 +12,12 @@ import logging
 import sys
 from typing import Sequence
 
-from converters.errors import DatasetError
 from sil_sumo.commands import COMMANDS
 from sil_sumo.core.errors import SilSumoError
 
-#: Errors reported as one line on stderr with exit code 2.
-USER_ERRORS: tuple[type[BaseException], ...] = (SilSumoError, DatasetError)
+#: Errors reported as one line on stderr with exit code 2 (every project error: the converters'
+#: ``DatasetError`` too).
+USER_ERRORS: tuple[type[BaseException], ...] = (SilSumoError,)
 #: The library's loggers and their level by verbosity (-1 ``--quiet``, 0 default, 1 ``-v``):
 #: by default the commands' own steps (``sil_sumo``: "converting ...") show and the converters'
 #: reading details (``converters``: files read, vehicles kept) only with ``-v``; warnings always.

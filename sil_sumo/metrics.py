@@ -22,6 +22,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from sil_sumo.core.names import EndReason
 from sil_sumo.core.params import KMH, LongitudinalParams, SafetyParams
 from sil_sumo.core.spec import EPISODE_KEY, EpisodeKeyed
 
@@ -34,7 +35,7 @@ GROUP_KEYS: tuple[str, ...] = EPISODE_KEY[:-1]
 #: Values of key fields that rows written before the field existed lack.
 KEY_DEFAULTS: dict[str, Any] = {"protocol": "strict"}
 #: end_reason of an episode cut short by the end of the recording (not a failed mission).
-DATA_END = "data_end"
+DATA_END = EndReason.DATA_END.value
 REGIMES: tuple[str, ...] = ("free", "congested")
 
 
@@ -52,7 +53,7 @@ class EpisodeResult(EpisodeKeyed):
     status: str = "ok"               #: 'ok' or 'failed'
     error: str = ""                  #: the failure message when status == 'failed'
     synthetic: bool = False          #: the scenario's traffic is a synthetic recording
-    end_reason: str = ""             #: 'track_length', 'collision', 'off_road', 'time_limit', 'data_end'
+    end_reason: str = ""             #: why it ended: an ``EndReason`` value ('track_length', 'collision', ...)
     collided: bool = False
     at_fault: bool = False
     collision_class: str = ""

@@ -5,8 +5,34 @@ environment, the registry) takes them from here.
 """
 from __future__ import annotations
 
+from enum import Enum
+
 #: SUMO id of the autonomous vehicle (every other id is a recorded vehicle's).
 AV_ID = "av"
+
+
+class EndReason(str, Enum):
+    """Why an episode ended: a row's ``end_reason``. A ``str`` (its value), so stored rows and
+    comparisons with their text are unchanged; rows store the plain value."""
+
+    COLLISION = "collision"          #: the AV's box overlapped another's (the collision of record)
+    OFF_ROAD = "off_road"            #: the AV's centre left every lane
+    TRACK_LENGTH = "track_length"    #: it drove the track length L: the mission is done
+    TIME_LIMIT = "time_limit"        #: the episode's time limit passed
+    DATA_END = "data_end"            #: the recording ended first (not a failed mission)
+    NO_REENTRY = "no_reentry"        #: the treadmill found no place to re-enter the AV
+    STOPPED = "stopped"              #: the caller finished the episode before any of the above
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+
+#: Ends in which the AV failed its mission (it collided or left the road).
+FAILURE_ENDS: frozenset[EndReason] = frozenset({EndReason.COLLISION, EndReason.OFF_ROAD})
+
 
 #: Traffic modes (docs/traffic_data.md): exact replay, SUMO-driven reactive traffic, and replay
 #: handed over to SUMO near the AV.

@@ -31,15 +31,16 @@ import numpy as np
 from gymnasium import spaces
 
 from sil_sumo.core.decision import LANE_ACTIONS, Decision, EgoState, Policy
-from sil_sumo.core.names import TRAFFIC_MODES
+from sil_sumo.core.errors import NoEntryGapError
+from sil_sumo.core.names import FAILURE_ENDS, TRAFFIC_MODES, EndReason
 from sil_sumo.core.perception import FEATURE_NAMES, FeatureScale, Perception
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.episode import Episode, Observation, World
 from sil_sumo.metrics import EpisodeResult
 from sil_sumo.policies.reference import paper_phase, phase_decision
 
-TERMINAL_ENDS = frozenset({"collision", "off_road", "track_length"})
-FAILURE_ENDS = frozenset({"collision", "off_road"})
+#: Ends that terminate a gym episode (else it is truncated); the failures are penalised.
+TERMINAL_ENDS = FAILURE_ENDS | {EndReason.TRACK_LENGTH}
 
 
 @dataclass(frozen=True)
@@ -154,9 +155,7 @@ class HighwayReplayEnv(gym.Env):
             self._episode = Episode(self.world, spec, _External())
             try:
                 self._obs = self._episode.start()
-            except RuntimeError as exc:   # no free entry gap at the drawn start: next episode
-                if "no free entry gap" not in str(exc):
-                    raise
+            except NoEntryGapError:   # no free entry gap at the drawn start: next episode
                 self._obs = None
             else:
                 if self._obs is None:

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from sil_sumo.core.errors import NoEntryGapError
 from sil_sumo.core.names import AV_ID
 from sil_sumo.core.params import AVParams, PaperProtocolParams, RegimeParams
 from sil_sumo.core.scenario import EpisodeParams, Scenario
@@ -141,7 +142,7 @@ class Entry:
             placed = self.place(conn, traffic, rng, lane0, v0 * factor)
             if placed is not None:
                 return placed[0], placed[1], v0 * factor
-        raise RuntimeError(f"no free entry gap at t={t0_s:.2f} s in any lane")
+        raise NoEntryGapError(f"no free entry gap at t={t0_s:.2f} s in any lane")
 
     def wrap(self, av: AVState, conn: Any, traffic: ReplayTraffic) -> str:
         """Re-enter at the start when the front nears the recorded window's end (see module doc).

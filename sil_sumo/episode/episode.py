@@ -44,7 +44,7 @@ from lxml import etree
 
 from sil_sumo.cache import data_dir_from, find_converted
 from sil_sumo.core.decision import LK, Decision, EgoState
-from sil_sumo.core.names import AV_ID
+from sil_sumo.core.names import AV_ID, EndReason
 from sil_sumo.core.params import LongitudinalParams, PaperProtocolParams
 from sil_sumo.core.perception import Ego, Neighbours, Perception, perceive
 from sil_sumo.core.scenario import Scenario, load_scenario
@@ -357,14 +357,21 @@ class Episode:
         self.distance = 0.0
         self.t_start = conn.simulation.getTime()
         self.prev_accel = 0.0
-        self.end = ""
+        #: Why the episode ended (None while it runs).
+        self.end_reason: EndReason | None = None
         paper = self.paper
         self._reach = (paper.neighbour_range_m if paper is not None
                        else max(sc.perception.radar_range_m, sc.perception.gap_range_m)) + NEARBY_MARGIN_M
 
     @property
+    def end(self) -> str:
+        """Why the episode ended, as a row stores it ('' while it runs)."""
+        return "" if self.end_reason is None else self.end_reason.value
+
+    @property
     def done(self) -> bool:
-        return bool(self.end)
+        """The episode has ended."""
+        return self.end_reason is not None
 
     def observe(self) -> Observation | None:
         """Read the scene, check the collision of record and the end conditions; None = ended."""
@@ -389,7 +396,7 @@ class Episode:
             i, heading = self.monitor.hit(av, nearby, ds, dy)
             if i >= 0:
                 self.monitor.record(res, av, nearby, i, heading, t, self.recorder.formatted_trace())
-                self.end = "collision"
+                self.end_reason = EndReason.COLLISION
                 return None
         if seg is not self._seg:
             if self._seg is not None:
@@ -397,7 +404,7 @@ class Episode:
             self._seg = seg
         lane_now = seg.lane_at(av.y)
         if lane_now < 0:
-            self.end = "off_road"
+            self.end_reason = EndReason.OFF_ROAD
             return None
         if self.policy.sumo_driven and lane_now != av.lane and not av.changing:
             res.lane_changes += 1      # SUMO's own lane changes of a SUMO-driven AV
@@ -427,12 +434,12 @@ class Episode:
         measure(res, perc, av.speed)
         traffic.observe(conn, av, self.road, around, av_len)
         if self.distance >= sc.episode.track_length_m:
-            self.end = "track_length"
+            self.end_reason = EndReason.TRACK_LENGTH
         elif t - self.t_start >= sc.episode.time_limit_s:
-            self.end = "time_limit"
+            self.end_reason = EndReason.TIME_LIMIT
         elif not traffic.has_frame(self.k + 1):
-            self.end = "data_end"
-        if self.end:
+            self.end_reason = EndReason.DATA_END
+        if self.end_reason is not None:
             return None
         centre_lat = self.road.lateral(float(seg.lane_centre_y_m[lane_now]))
         state = EgoState(speed_mps=av.speed, lane_index=lane_now, n_lanes=n_lanes,
@@ -490,8 +497,8 @@ class Episode:
     def finish(self) -> EpisodeResult:
         """The episode's result row (and its explanation records, when asked)."""
         res, L = self.res, self.sc.episode.track_length_m
-        res.end_reason = self.end or "stopped"
-        res.distance_m = min(self.distance, L) if self.end == "track_length" else self.distance
+        res.end_reason = (self.end_reason or EndReason.STOPPED).value
+        res.distance_m = min(self.distance, L) if self.end_reason is EndReason.TRACK_LENGTH else self.distance
         res.time_s = self.conn.simulation.getTime() - self.t_start
         res.mean_speed_mps = res.distance_m / res.time_s if res.time_s > 0 else 0.0
         res.handovers = self.traffic.handovers
@@ -538,7 +545,7 @@ class Episode:
         if what == entry_mod.NO_WRAP:
             return
         if what == entry_mod.NO_REENTRY:
-            self.end = "no_reentry"
+            self.end_reason = EndReason.NO_REENTRY
             return
         if what == entry_mod.PLACED_WRAP:
             self._seg = self.road.segments[0]

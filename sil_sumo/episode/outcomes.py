@@ -49,7 +49,7 @@ import numpy as np
 
 from sil_sumo.core.decision import LK, LLC, RLC, Decision
 from sil_sumo.core.features import feature_vector
-from sil_sumo.core.names import AV_ID
+from sil_sumo.core.names import AV_ID, EndReason
 from sil_sumo.core.predicates import ALL_HEADS
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.episode import Episode, World
@@ -218,7 +218,7 @@ def run_rollout(ep: Episode, action: str, p: OutcomeParams,
         obs = ep.observe()
         out.steps = i + 1
         if obs is None:
-            if ep.end == "collision":
+            if ep.end_reason is EndReason.COLLISION:
                 out.collided, out.at_fault = True, bool(ep.res.at_fault)
                 out.collision_class = ep.res.collision_class
             else:

@@ -37,10 +37,9 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 import pandas as pd
 import pyarrow
 
-from converters.errors import DatasetError
 from converters.scenario_files import sha256_of
 from sil_sumo.core import safe_io
-from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.errors import EpisodeError, SilSumoError
 from sil_sumo.core.names import PROTOCOLS, ROW_MODES
 from sil_sumo.core.provenance import code_provenance, compared
 from sil_sumo.core.scenario import SCENARIOS_DIR, Scenario
@@ -456,7 +455,9 @@ RUNNER: Callable[[EpisodeSpec], EpisodeResult] = _run_episode
 def failure_cause(exc: BaseException) -> str:
     """``CAUSE_INPUT`` for failures outside the policy (files, cache, I/O, bad input, memory),
     else ``CAUSE_EPISODE``."""
-    outside: tuple[type[BaseException], ...] = (OSError, MemoryError, ImportError, SilSumoError, DatasetError,
+    if isinstance(exc, EpisodeError):
+        return CAUSE_EPISODE
+    outside: tuple[type[BaseException], ...] = (OSError, MemoryError, ImportError, SilSumoError,
                                                 pyarrow.ArrowException)
     return CAUSE_INPUT if isinstance(exc, outside) else CAUSE_EPISODE
 

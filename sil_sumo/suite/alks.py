@@ -37,6 +37,7 @@ from scenariogeneration import xosc
 
 from converters import openscenario as osc
 from converters.errors import DatasetError
+from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.paths import nets_root, scenarios_dir
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.sim.road import read_carriageways
@@ -84,7 +85,7 @@ class AlksParams:
     max_tries_per_scenario: int = 200
 
 
-class Unsupported(Exception):
+class Unsupported(SilSumoError):
     """A construct of a scenario that the runtime cannot run; the message is the reason."""
 
 

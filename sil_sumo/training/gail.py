@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from sil_sumo.core.names import FAILURE_ENDS
 from sil_sumo.policies.networks import ActorCritic
 from sil_sumo.training.bc import BCConfig, class_weights, fit, seed_everything
 from sil_sumo.training.discriminator import Discriminator
@@ -200,7 +201,7 @@ def train_gail(env: Any, expert_states: np.ndarray, expert_actions: np.ndarray,
         row = {"iteration": it + 1, "disc_loss": float(d_loss.detach()), "d_expert": d_expert,
                "d_policy": d_policy, "mean_reward": float(rewards.mean()),
                "episodes": len(ro.episodes),
-               "collisions": sum(e["end"] in ("collision", "off_road") for e in ro.episodes),
+               "collisions": sum(e["end"] in FAILURE_ENDS for e in ro.episodes),
                "lc_rate": float((acts_dec != 0).mean()) if len(acts_dec) else 0.0}
         history.append(row)
         if on_iteration is not None:
