@@ -1,7 +1,6 @@
 """The manoeuvre executor: a begun lane change is held until it completes; an abort goes back."""
 from sil_sumo.core.decision import CATCH_UP, LK, LLC, RLC, Decision
-from sil_sumo.episode.manoeuvre import AVState, execute_manoeuvre
-from sil_sumo.metrics import EpisodeResult
+from sil_sumo.episode.manoeuvre import AVState, arrive, execute_manoeuvre
 
 
 def _av(lane=1):
@@ -10,9 +9,8 @@ def _av(lane=1):
 
 
 def _do(av, action, lane_now, abort=False, n_lanes=3, t=10.0):
-    res = EpisodeResult("s", "l2r", "replay", "sil", 0, 0)
-    execute_manoeuvre(Decision(action, CATCH_UP, 0.0, abort=abort), av, lane_now, n_lanes, t, res, 2.0)
-    return res
+    """One step of the executor; True when it aborted the change in progress."""
+    return execute_manoeuvre(Decision(action, CATCH_UP, 0.0, abort=abort), av, lane_now, n_lanes, t, 2.0)
 
 
 def test_a_begun_change_is_held_against_new_requests():
@@ -27,8 +25,17 @@ def test_a_begun_change_is_held_against_new_requests():
 def test_abort_returns_to_the_origin_lane():
     av = _av(1)
     _do(av, LLC, 1)
-    res = _do(av, LK, 1, abort=True)
-    assert av.target_lane == 1 and res.extra["aborts"] == 1
+    assert _do(av, LK, 1, abort=True)
+    assert av.target_lane == 1
+    assert not _do(av, LK, 1, abort=True)       # the same abort is counted once
+    assert not arrive(av, 11.0)                 # back in the origin lane: no lane change counted
+    assert not av.changing and av.manoeuvre_end_time == 11.0
+
+
+def test_a_completed_change_is_counted_on_arrival():
+    av = _av(1)
+    assert not _do(av, LLC, 1)
+    assert arrive(av, 12.0) and av.lc_end_time == 12.0 and av.origin_lane == 2
 
 
 def test_no_change_off_the_road():
@@ -54,6 +61,5 @@ def test_a_mandatory_change_is_not_held_off_by_the_cooldown():
     abort while the lane-end profile slowed the AV from 15 to 8 m/s, then merged too slowly)."""
     av = _av(1)
     av.manoeuvre_end_time = 9.0
-    res = EpisodeResult("s", "l2r", "replay", "sil", 0, 0)
-    execute_manoeuvre(Decision(LLC, CATCH_UP, 0.0, mandatory=True), av, 1, 3, 10.0, res, 2.0)
+    execute_manoeuvre(Decision(LLC, CATCH_UP, 0.0, mandatory=True), av, 1, 3, 10.0, 2.0)
     assert av.changing and av.target_lane == 2

@@ -9,7 +9,6 @@ from sil_sumo.core.params import AVParams, LongitudinalParams, PerceptionParams
 from sil_sumo.core.perception import Ego, Neighbours, perceive
 from sil_sumo.episode.manoeuvre import AVState
 from sil_sumo.episode.monitor import CollisionMonitor, unavoidable_gap_m
-from sil_sumo.metrics import EpisodeResult
 from sil_sumo.sim.traffic import Nearby
 
 AV = AVParams()
@@ -32,9 +31,9 @@ def _hit_after_a_cut_in(gap_m: float, closing_mps: float) -> str:
     av = AVState(x=0.0, y=0.0, speed=v, v_lat=0.0, accel=-8.0, lane=1, origin_lane=1, target_lane=1, changing=False)
     cols = (4.4, 0.1, 90.0, v - closing_mps, 0.0, AV.length_m, AV.width_m)   # x, y, heading, speed, ...
     hit = Nearby(("car",), *(np.array([c], float) for c in cols), np.ones(1, bool))
-    res = EpisodeResult(scenario="s", direction="l2r", mode="replay", policy="sil", seed=0, episode=0)
-    mon.record(res, av, hit, 0, 90.0, 1.0, [])
-    return res.collision_class
+    rec = mon.record(av, hit, 0, 90.0, 1.0, [])
+    assert rec.other_id == "car" and rec.detail["class"] == rec.kind and rec.at_fault == (rec.kind != "other_cut_in")
+    return rec.kind
 
 
 @pytest.mark.parametrize("closing", [2.0, 8.0, 16.4])

@@ -97,11 +97,11 @@ def test_paper_start_is_frame_1_at_15_px_at_the_lane_speed(small_highd):
     for e in range(8):
         ep = Episode(world, _spec(small_highd, e), Cruise())
         obs = ep.start()
-        res = ep.res
+        res = ep.started
         # Point 5: the first episode starts at frame 1, every later one at frame 2.
         frame = 1 if e == 0 else 2
         assert frame == P.start_frame_of(e)
-        assert res.protocol == "paper" and res.start_time_s == pytest.approx((frame - 1) * world.step_length_s)
+        assert ep.protocol == "paper" and res.start_time_s == pytest.approx((frame - 1) * world.step_length_s)
         assert ep.conn.simulation.getTime() == pytest.approx(frame * world.step_length_s)
         assert ep.av.x == pytest.approx(0.0 + 15.0 / 3.25)                          # x = 15 px
         want = P.start_speed_px_s[P.lane_speed_index(res.start_lane, n_lanes)] / 3.25
@@ -236,7 +236,7 @@ def test_point1_paper_lateral_pi_is_unbounded(small_highd):
     for protocol in ("paper", "strict"):
         ep = Episode(world, _spec(small_highd, 0, protocol=protocol), Changer(lambda k: k == 1))
         trace = _drive(ep, 120)
-        lane0 = ep.res.start_lane
+        lane0 = ep.started.start_lane
         got[protocol] = (max(abs(s["v_lat"]) for s in trace), _first_lane_line_crossing_s(trace, lane0, dt))
     peak, cross = got["paper"]
     assert peak == pytest.approx(abs(lane_w) * (P.lateral_kp + P.lateral_ki * dt), rel=0.02)
@@ -371,6 +371,6 @@ def test_point7_r2l_sign_as_coded_leaves_the_road(small_highd):
     for sign in ("fixed", "as-coded"):
         ep = Episode(world, _spec(small_highd, 0, direction="r2l", paper_r2l_sign=sign), Changer(lambda k: k == 1))
         trace = _drive(ep, 60)
-        ends[sign] = (ep.end, len(trace), ep.res.lane_changes)
+        ends[sign] = (ep.end, len(trace), ep.lane_changes)
     assert ends["fixed"][0] == "" and ends["fixed"][2] == 1
     assert ends["as-coded"][0] == "off_road" and ends["as-coded"][1] <= 10

@@ -10,6 +10,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any
 
+from sil_sumo.core.params import LongitudinalParams
 from sil_sumo.core.perception import Perception
 
 #: Lane actions: lane keeping, left lane change, right lane change (paper §3).
@@ -67,9 +68,18 @@ class Policy(ABC):
     name: str = "policy"
     #: True when SUMO's own models drive the AV (the 'idm' reference): no decisions are asked.
     sumo_driven: bool = False
+    #: The longitudinal parameters the policy plans with (V_d, bounds, step), or None for a policy
+    #: without them (``set_longitudinal``).
+    lon: LongitudinalParams | None = None
 
     def reset(self, seed: int) -> None:
         """Start a new episode; every random source of the policy is seeded from ``seed``."""
+
+    def set_longitudinal(self, params: LongitudinalParams) -> None:
+        """Plan with ``params`` from this step on: the paper protocol's V_d, the lane's maximum,
+        changes with the lane (``Episode.observe``). A policy without ``lon`` ignores it."""
+        if self.lon is not None:
+            self.lon = params
 
     @abstractmethod
     def decide(self, perception: Perception, ego: EgoState) -> Decision:

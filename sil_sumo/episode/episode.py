@@ -35,7 +35,7 @@ import math
 import tempfile
 import time as _time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -61,7 +61,7 @@ from sil_sumo.episode.manoeuvre import (
     lane_continues,
     renumber,
 )
-from sil_sumo.episode.monitor import CollisionMonitor, measure
+from sil_sumo.episode.monitor import CollisionMonitor, CollisionRecord, FrontMargins, measure
 from sil_sumo.episode.protocol import seen, spec_scenario, subset
 from sil_sumo.episode.recorder import Recorder, fcd_args
 from sil_sumo.episode.safety import SafetyFeed
@@ -90,6 +90,19 @@ class Observation:
     ego: EgoState
     segment: Segment
     time_s: float
+
+
+@dataclass(frozen=True)
+class EpisodeStart:
+    """Where and how an episode started (the row's start fields): recorded time s, lane, speed
+    m/s, and the traffic regime with what it was judged from (``entry.start_regime``)."""
+
+    start_time_s: float
+    start_lane: int
+    start_speed_mps: float
+    regime: str
+    start_space_mean_speed_mps: float = math.nan
+    start_density_veh_km_lane: float = math.nan
 
 
 #: speedFactor written into the recorded vTypes: SUMO refuses a vehicle.add whose departSpeed
@@ -238,9 +251,11 @@ class Episode:
     sumo_extra: tuple[str, ...] = ()
 
     def __init__(self, world: World, spec: EpisodeSpec, policy: Policy, gui: bool = False,
-                 on_step: Callable[..., None] | None = None) -> None:
+                 on_step: Callable[..., None] | None = None, scenario: Scenario | None = None) -> None:
+        """``scenario``: the parameters of ``spec`` (``protocol.spec_scenario``) when the caller
+        has them already; else they are made here."""
         paper = PaperProtocolParams() if spec.protocol == "paper" else None
-        sc = spec_scenario(world.scenario, spec)
+        sc = scenario if scenario is not None else spec_scenario(world.scenario, spec)
         road = world.carriageways[spec.direction]
         self.entry = Entry(road, world.traffic_data, spec.direction, sc, paper)
         self.window = self.entry.window
@@ -306,10 +321,7 @@ class Episode:
         spec, sc, entry = self.spec, self.sc, self.entry
         self._wall0 = _time.perf_counter()
         rng = _rng(spec)
-        self.res = res = EpisodeResult(scenario=spec.scenario, direction=spec.direction, mode=spec.mode,
-                                       policy=spec.policy, seed=spec.seed, episode=spec.episode,
-                                       protocol=self.protocol, synthetic=self.world.synthetic,
-                                       track_length_m=sc.episode.track_length_m)
+        self.synthetic = self.world.synthetic
         n0 = len(entry.entry_seg.lane_ids)
         paper = self.paper
         if paper is None:
@@ -341,9 +353,8 @@ class Episode:
         y = float(entry.entry_seg.lane_centre_y_m[lane])
         self.av = av = AVState(x=x, y=y, speed=v0, v_lat=0.0, accel=0.0, lane=lane, origin_lane=lane,
                                target_lane=lane, changing=False)
-        res.start_time_s, res.start_lane, res.start_speed_mps = t0, lane, v0
-        res.regime, res.start_space_mean_speed_mps, res.start_density_veh_km_lane = start_regime(
-            self.world.traffic_data, self.road, self.k, self.window, self.world.dropped)
+        self.started = EpisodeStart(t0, lane, v0, *start_regime(
+            self.world.traffic_data, self.road, self.k, self.window, self.world.dropped))
         self.place_av(conn, av)
         return self.observe()
 
@@ -359,6 +370,13 @@ class Episode:
         self.prev_accel = 0.0
         #: Why the episode ended (None while it runs).
         self.end_reason: EndReason | None = None
+        #: What the episode counts for its row (``finish``): steps, completed lane changes,
+        #: aborted ones, treadmill laps, the largest |jerk| m/s^3, the margins to the leader and
+        #: the collision of record (None: none).
+        self.steps = self.lane_changes = self.aborts = self.wraps = 0
+        self.max_abs_jerk_mps3 = 0.0
+        self.margins = FrontMargins()
+        self.collision: CollisionRecord | None = None
         paper = self.paper
         self._reach = (paper.neighbour_range_m if paper is not None
                        else max(sc.perception.radar_range_m, sc.perception.gap_range_m)) + NEARBY_MARGIN_M
@@ -375,7 +393,7 @@ class Episode:
 
     def observe(self) -> Observation | None:
         """Read the scene, check the collision of record and the end conditions; None = ended."""
-        conn, traffic, av, res, sc = self.conn, self.traffic, self.av, self.res, self.sc
+        conn, traffic, av, sc = self.conn, self.traffic, self.av, self.sc
         t = conn.simulation.getTime()
         if self.policy.sumo_driven:
             self._read_back(conn, av)
@@ -395,7 +413,7 @@ class Episode:
             # The collision of record: the AV's box against the boxes close enough to touch it.
             i, heading = self.monitor.hit(av, nearby, ds, dy)
             if i >= 0:
-                self.monitor.record(res, av, nearby, i, heading, t, self.recorder.formatted_trace())
+                self.collision = self.monitor.record(av, nearby, i, heading, t, self.recorder.formatted_trace())
                 self.end_reason = EndReason.COLLISION
                 return None
         if seg is not self._seg:
@@ -407,14 +425,14 @@ class Episode:
             self.end_reason = EndReason.OFF_ROAD
             return None
         if self.policy.sumo_driven and lane_now != av.lane and not av.changing:
-            res.lane_changes += 1      # SUMO's own lane changes of a SUMO-driven AV
+            self.lane_changes += 1      # SUMO's own lane changes of a SUMO-driven AV
         av.lane = lane_now
-        if self.paper is not None and hasattr(self.policy, "lon"):
+        if self.paper is not None:
             key = (lane_now, seg.n_lanes)
             lon = self._lane_lon.get(key)
             if lon is None:   # V_d = the lane's maximum
                 lon = self._lane_lon[key] = replace(self.lon_params, desired_speed_mps=self.paper.desired_speed_mps(*key))
-            self.policy.lon = lon
+            self.policy.set_longitudinal(lon)
         n_lanes = seg.n_lanes
         if n_near:
             # A vehicle on a lane line is in each lane its body reaches into (one row per lane).
@@ -431,7 +449,7 @@ class Episode:
         ego = Ego(av.speed, av_len, av_wid, *self._lanes_around(seg, lane_now, av.x))
         perc = perceive(ego, nb, sc.perception)
         self.monitor.track_front(perc, nb.ids, t)
-        measure(res, perc, av.speed)
+        measure(self.margins, perc, av.speed)
         traffic.observe(conn, av, self.road, around, av_len)
         if self.distance >= sc.episode.track_length_m:
             self.end_reason = EndReason.TRACK_LENGTH
@@ -450,7 +468,7 @@ class Episode:
 
     def act(self, decision: Decision | None) -> None:
         """Execute ``decision`` (None for a SUMO-driven AV) over one step and advance SUMO."""
-        conn, av, res, dt, sc = self.conn, self.av, self.res, self.dt, self.sc
+        conn, av, dt, sc = self.conn, self.av, self.dt, self.sc
         sign = self.road.sign
         if decision is not None:
             obs = self._obs
@@ -458,7 +476,8 @@ class Episode:
             lockout = self.lockout
             if lockout is not None and lockout.locked and decision.lane_action != LK:
                 decision = replace(decision, lane_action=LK, mandatory=False)   # point 2
-            execute_manoeuvre(decision, av, lane_now, n_lanes, t, res, sc.lateral.lane_change_cooldown_s)
+            if execute_manoeuvre(decision, av, lane_now, n_lanes, t, sc.lateral.lane_change_cooldown_s):
+                self.aborts += 1
             if lockout is not None:
                 lockout.record(av.changing)
             self.recorder.keep(t, decision, obs.perception, av)
@@ -472,9 +491,10 @@ class Episode:
             av.v_lat = v_lat
             av.x += sign * av.speed * dt
             av.y += sign * v_lat * dt
-            if av.changing and abs(self.road.lateral(av.y) - self.road.lateral(target_y)) < sc.lateral.arrive_tolerance_m:
-                arrive(av, t, res)
-            res.max_abs_jerk_mps3 = max(res.max_abs_jerk_mps3, abs(a - self.prev_accel) / dt)
+            if (av.changing and abs(self.road.lateral(av.y) - self.road.lateral(target_y)) < sc.lateral.arrive_tolerance_m
+                    and arrive(av, t)):
+                self.lane_changes += 1
+            self.max_abs_jerk_mps3 = max(self.max_abs_jerk_mps3, abs(a - self.prev_accel) / dt)
             self.prev_accel = a
             self._treadmill(av)
             self.distance += av.speed * dt
@@ -488,24 +508,40 @@ class Episode:
         self.traffic.advance(conn, self.k)
         conn.simulationStep()
         self.k += 1
-        res.steps += 1
+        self.steps += 1
         if self.on_step is not None:
             self.on_step(self, conn, self.traffic, av)
         if self.spec.mode != "replay" and not self.traffic.subscribed:
             self.traffic.subscribe(conn, self._reach)
 
     def finish(self) -> EpisodeResult:
-        """The episode's result row (and its explanation records, when asked)."""
-        res, L = self.res, self.sc.episode.track_length_m
-        res.end_reason = (self.end_reason or EndReason.STOPPED).value
-        res.distance_m = min(self.distance, L) if self.end_reason is EndReason.TRACK_LENGTH else self.distance
-        res.time_s = self.conn.simulation.getTime() - self.t_start
-        res.mean_speed_mps = res.distance_m / res.time_s if res.time_s > 0 else 0.0
-        res.handovers = self.traffic.handovers
+        """The episode's result row, assembled from what the loop, the monitor and the manoeuvre
+        executor counted (and its explanation records, when asked)."""
+        spec, L, end = self.spec, self.sc.episode.track_length_m, self.end_reason or EndReason.STOPPED
+        distance = min(self.distance, L) if end is EndReason.TRACK_LENGTH else self.distance
+        time_s = self.conn.simulation.getTime() - self.t_start
+        extra: dict[str, Any] = {}
+        if self.aborts:
+            extra["aborts"] = self.aborts
+        if self.wraps:
+            extra["wraps"] = self.wraps
+        col = self.collision
+        if col is not None:
+            extra["collision"] = col.detail
         if self.paper is not None:
             # Point 4: the distance the authors log, laps x frame width + x (beside the driven one).
             x = (self.av.x - self.window[0]) * self.road.sign
-            res.extra["logged_distance_m"] = res.extra.get("wraps", 0) * self.paper.frame_width_m + x
+            extra["logged_distance_m"] = self.wraps * self.paper.frame_width_m + x
+        m = self.margins
+        res = EpisodeResult(
+            scenario=spec.scenario, direction=spec.direction, mode=spec.mode, policy=spec.policy,
+            seed=spec.seed, episode=spec.episode, protocol=self.protocol, synthetic=self.synthetic,
+            end_reason=end.value, collided=col is not None, at_fault=col is not None and col.at_fault,
+            collision_class=col.kind if col is not None else "", collision_with=col.other_id if col is not None else "",
+            distance_m=distance, time_s=time_s, mean_speed_mps=distance / time_s if time_s > 0 else 0.0,
+            lane_changes=self.lane_changes, min_ttc_s=m.min_ttc_s, min_thw_s=m.min_thw_s, min_gap_m=m.min_gap_m,
+            max_abs_jerk_mps3=self.max_abs_jerk_mps3, handovers=self.traffic.handovers, steps=self.steps,
+            track_length_m=L, extra=extra, **asdict(self.started))
         if self.safety is not None:
             self.safety.finish(res, res.distance_m)
         res.wall_s = _time.perf_counter() - self._wall0
@@ -556,7 +592,7 @@ class Episode:
         self._jumped = True
         if self.safety is not None:
             self.safety.jumped()
-        self.res.extra["wraps"] = self.res.extra.get("wraps", 0) + 1
+        self.wraps += 1
 
     def _push(self, conn: Any, av: AVState) -> None:
         """Put the AV at its new state in SUMO (front bumper, heading, speed); after a jump it is
@@ -593,4 +629,4 @@ def run_episode(spec: EpisodeSpec, gui: bool = False) -> EpisodeResult:
     if spec.rules_bytes:
         options["rules_bytes"] = spec.rules_bytes
     policy = make_policy(spec.policy, scenario, **options)
-    return Episode(world, spec, policy, gui=gui).run()
+    return Episode(world, spec, policy, gui=gui, scenario=scenario).run()

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from sil_sumo.core.decision import LANE_OFFSET, Decision
-from sil_sumo.metrics import EpisodeResult
 from sil_sumo.sim.road import Carriageway, Segment
 
 #: An adjacent lane that ends within this distance ahead is not a valid lane to change into, m.
@@ -40,23 +39,25 @@ class AVState:
 
 
 def execute_manoeuvre(decision: Decision, av: AVState, lane_now: int, n_lanes: int, t: float,
-                      res: EpisodeResult, cooldown_s: float) -> None:
+                      cooldown_s: float) -> bool:
     """The manoeuvre executor: hold a begun lane change until it completes; an abort steers back
     to the origin lane; LLC/RLC start a change, but not within ``cooldown_s`` of the end of the
     last one (completed or aborted), so the AV does not flip-flop between lanes; a mandatory
-    change (``Decision.mandatory``: the lane ends) is not delayed."""
+    change (``Decision.mandatory``: the lane ends) is not delayed. True when the change in
+    progress was aborted now (the episode counts the aborts)."""
     if av.changing:
         if decision.abort and not av.aborted:
             av.target_lane = av.origin_lane
             av.aborted = True
-            res.extra["aborts"] = res.extra.get("aborts", 0) + 1
-        return
+            return True
+        return False
     delta = LANE_OFFSET[decision.lane_action]
     target = lane_now + delta
     if delta and 0 <= target < n_lanes and (decision.mandatory or t - av.manoeuvre_end_time >= cooldown_s):
         av.origin_lane, av.target_lane, av.changing, av.aborted = lane_now, target, True, False
     else:
         av.target_lane = lane_now
+    return False
 
 
 class LaneKeepLockout:
@@ -81,17 +82,17 @@ class LaneKeepLockout:
         self._count += changing
 
 
-def arrive(av: AVState, t: float, res: EpisodeResult) -> None:
-    """The change in progress has arrived in its target lane: it ends (a completed change is
-    counted; an abort, back where it started, is not)."""
+def arrive(av: AVState, t: float) -> bool:
+    """The change in progress has arrived in its target lane at ``t`` s: it ends. True for a
+    completed change (the episode counts it); False for an abort, back where it started."""
     av.changing = False
     av.origin_lane = av.target_lane
     av.manoeuvre_end_time = t
     if av.aborted:
         av.aborted = False
-    else:
-        av.lc_end_time = t
-        res.lane_changes += 1
+        return False
+    av.lc_end_time = t
+    return True
 
 
 def renumber(av: AVState, old: Segment, new: Segment) -> None:

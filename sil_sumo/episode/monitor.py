@@ -8,11 +8,14 @@ limits (``unavoidable_gap_m``), is the other's fault. Under the paper protocol a
 counts only beyond ``collision_check_from_px`` of the lap, and it is the authors' test (point
 6): any overlap of the axis-aligned rectangles (positive width and height), among the vehicles
 the AV sees (the episode passes only those). The minimum gap, time headway and time to
-collision to the front vehicle are kept for the row.
+collision to the front vehicle are kept (``FrontMargins``). The monitor returns what it found;
+``Episode.finish`` writes the row.
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -20,7 +23,6 @@ from sil_sumo.core.params import AVParams, LongitudinalParams, PaperProtocolPara
 from sil_sumo.core.perception import Perception
 from sil_sumo.core.predicates import FRONT, SECTOR_INDEX
 from sil_sumo.episode.manoeuvre import AVState
-from sil_sumo.metrics import EpisodeResult
 from sil_sumo.sim import collision
 from sil_sumo.sim.controllers import heading_deg
 from sil_sumo.sim.traffic import Nearby
@@ -35,6 +37,27 @@ COLLISION_DY_M = 4.0
 MIN_HEADWAY_SPEED_MPS = 1.0
 #: Sectors a vehicle cuts in from.
 _SIDE_SECTORS = tuple(SECTOR_INDEX[s] for s in ("frontRight", "right", "left", "frontLeft"))
+
+
+@dataclass(frozen=True)
+class CollisionRecord:
+    """The collision of record: its class (``collision.classify``, or 'other_cut_in'), whether the
+    AV is at fault, the other vehicle's id, and the record the row keeps in ``extra['collision']``."""
+
+    kind: str
+    at_fault: bool
+    other_id: str
+    detail: dict[str, Any]
+
+
+@dataclass
+class FrontMargins:
+    """The smallest gap (m), time headway (s) and time to collision (s) to the front vehicle so
+    far in an episode (inf: never measured)."""
+
+    min_gap_m: float = math.inf
+    min_thw_s: float = math.inf
+    min_ttc_s: float = math.inf
 
 
 class CollisionMonitor:
@@ -81,9 +104,8 @@ class CollisionMonitor:
                                  nearby.heading[idx], nearby.length[idx], nearby.width[idx])
         return (int(idx[np.flatnonzero(hit)[0]]) if hit.any() else -1), heading
 
-    def record(self, res: EpisodeResult, av: AVState, nearby: Nearby, i: int, heading: float,
-               t: float, trace: list) -> None:
-        """Classify the collision with ``nearby`` vehicle ``i`` into ``res`` (with ``trace``)."""
+    def record(self, av: AVState, nearby: Nearby, i: int, heading: float, t: float, trace: list) -> CollisionRecord:
+        """The collision with ``nearby`` vehicle ``i`` at time ``t`` s, classified (with ``trace``)."""
         rec = collision.classify(
             ego=(av.x, av.y, heading, self.av_params.length_m, self.av_params.width_m),
             ego_speed_mps=av.speed, ego_lateral_speed_mps=av.v_lat, ego_changing_lanes=av.changing,
@@ -92,17 +114,15 @@ class CollisionMonitor:
                    float(nearby.length[i]), float(nearby.width[i])),
             other_speed_mps=float(nearby.speed[i]), other_lateral_speed_mps=float(self.sign * nearby.lateral_speed[i]),
             other_replayed=bool(nearby.replayed[i]), step_s=self.step_s)
-        res.collided = True
-        res.at_fault = bool(rec.at_fault)
-        res.collision_class = rec.kind
-        res.collision_with = nearby.ids[i] if nearby.ids else ""
-        if (rec.kind == "into_leader" and res.collision_with == self._front_id and self._front_cut_in
+        at_fault, kind = bool(rec.at_fault), rec.kind
+        other = nearby.ids[i] if nearby.ids else ""
+        if (kind == "into_leader" and other == self._front_id and self._front_cut_in
                 and t - self._front_since <= CUT_IN_WINDOW_S):
             # It changed lanes in front of the AV closer than C moments ago: its fault.
-            res.collision_class, res.at_fault = "other_cut_in", False
-        res.extra["collision"] = {"time_s": t, "with": res.collision_with, "class": res.collision_class,
-                                  "at_fault": res.at_fault, "geometry": rec.as_dict() if hasattr(rec, "as_dict") else {},
-                                  "trace": trace}
+            kind, at_fault = "other_cut_in", False
+        return CollisionRecord(kind, at_fault, other, {
+            "time_s": t, "with": other, "class": kind, "at_fault": at_fault,
+            "geometry": rec.as_dict() if hasattr(rec, "as_dict") else {}, "trace": trace})
 
     def track_front(self, perc: Perception, ids: tuple[str, ...] | list[str], t: float) -> None:
         """Remember when the current leader became the leader, and whether it came from the side."""
@@ -136,13 +156,14 @@ def unavoidable_gap_m(closing_mps: float, lon: LongitudinalParams, step_s: float
     return c * step_s + c * t - j * t ** 3 / 6.0 + rest * rest / (2.0 * b)
 
 
-def measure(res: EpisodeResult, perc: Perception, speed_mps: float) -> None:
-    """Keep the minimum gap, time headway and time to collision to the front vehicle in ``res``."""
-    if perc.present[0]:
-        gap = float(perc.gap_m[0])
-        res.min_gap_m = min(res.min_gap_m, gap)
+def measure(margins: FrontMargins, perc: Perception, speed_mps: float) -> None:
+    """Keep the minimum gap, time headway and time to collision to the front vehicle in ``margins``
+    (``speed_mps``: the AV's speed, m/s)."""
+    if perc.present[FRONT]:
+        gap = float(perc.gap_m[FRONT])
+        margins.min_gap_m = min(margins.min_gap_m, gap)
         if speed_mps > MIN_HEADWAY_SPEED_MPS and gap > 0:
-            res.min_thw_s = min(res.min_thw_s, gap / speed_mps)
-        closing = -float(perc.rel_speed_mps[0])
+            margins.min_thw_s = min(margins.min_thw_s, gap / speed_mps)
+        closing = -float(perc.rel_speed_mps[FRONT])
         if closing > 1e-6 and gap > 0:
-            res.min_ttc_s = min(res.min_ttc_s, gap / closing)
+            margins.min_ttc_s = min(margins.min_ttc_s, gap / closing)

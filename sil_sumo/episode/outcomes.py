@@ -203,7 +203,7 @@ def run_rollout(ep: Episode, action: str, p: OutcomeParams,
     out = Rollout(action)
     n = max(1, round(p.horizon_s / ep.dt))
     obs = ep._obs
-    wraps0 = ep.res.extra.get("wraps", 0)
+    wraps0 = ep.wraps
     d0 = ep.distance
     policy = ep.policy
     conn = ep.conn
@@ -212,15 +212,16 @@ def run_rollout(ep: Episode, action: str, p: OutcomeParams,
     for i in range(n):
         dec = _forced(policy.decide(obs.perception, obs.ego), action, i == 0, p)
         ep.act(dec)
-        if ep.res.extra.get("wraps", 0) != wraps0 or ep.end:
+        if ep.wraps != wraps0 or ep.end:
             out.censored = ep.end or "wrap"
             break
         obs = ep.observe()
         out.steps = i + 1
         if obs is None:
             if ep.end_reason is EndReason.COLLISION:
-                out.collided, out.at_fault = True, bool(ep.res.at_fault)
-                out.collision_class = ep.res.collision_class
+                col = ep.collision
+                out.collided, out.at_fault = True, bool(col is not None and col.at_fault)
+                out.collision_class = col.kind if col is not None else ""
             else:
                 out.censored = ep.end
             break

@@ -24,7 +24,7 @@ from sil_sumo.core.names import AV_ID, SCRIPTED_MODE
 from sil_sumo.core.params import KMH
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.episode.episode import ENTRY_TYPE_SPEED_FACTOR, Episode
+from sil_sumo.episode.episode import ENTRY_TYPE_SPEED_FACTOR, Episode, EpisodeStart
 from sil_sumo.episode.manoeuvre import AVState
 from sil_sumo.episode.recorder import fcd_args
 from sil_sumo.metrics import EpisodeResult, free_distance_m
@@ -448,12 +448,9 @@ class CaseEpisode(Episode):
         self.init_av_side(None, spec, policy, scenario, road, case.step_s, None, road.x_start_m, gui)
 
     def start(self) -> Any:
-        case, spec, sc = self.case, self.spec, self.sc
+        case, spec = self.case, self.spec
         self._wall0 = _time.perf_counter()
-        self.res = res = EpisodeResult(scenario=spec.scenario, direction=spec.direction, mode=spec.mode,
-                                       policy=spec.policy, seed=spec.seed, episode=spec.episode,
-                                       protocol=self.protocol, synthetic=True,
-                                       track_length_m=sc.episode.track_length_m)
+        self.synthetic = True
         self.conn = conn = CaseWorld.start(case, self.gui, fcd_args(spec, self.protocol))
         self._move_av, self._set_av_speed = vehicle_calls(conn, "moveToXY", "setSpeed")
         self.traffic = traffic = ScriptedTraffic(case, self.road, conn, self.dt, self.av_params.length_m)
@@ -467,8 +464,7 @@ class CaseEpisode(Episode):
         y = self.road.sign * (traffic.lane_lat(s0, lane) + st.offset_m)
         self.av = av = AVState(x=traffic.x_of(s0), y=y, speed=st.speed_mps, v_lat=0.0, accel=0.0, lane=lane,
                                origin_lane=lane, target_lane=lane, changing=False)
-        res.start_time_s, res.start_lane, res.start_speed_mps = 0.0, lane, st.speed_mps
-        res.regime = "critical"
+        self.started = EpisodeStart(0.0, lane, st.speed_mps, "critical")
         self.place_av(conn, av)
         if self.policy.sumo_driven:
             # SUMO drives the AV ('idm'): its desired speed is the case's V_d, not the lane's limit
