@@ -20,6 +20,7 @@ from sil_sumo.core.paths import results_root
 from sil_sumo.core.provenance import compared
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.schema import DIRECTIONS, ScenarioFiles
+from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.episode import run_episode
 from sil_sumo.episode.protocol import DESIRED_SPEED_INPUT, start_window_note
 from sil_sumo.experiments.batch import (
@@ -34,8 +35,9 @@ from sil_sumo.experiments.batch import (
 )
 from sil_sumo.experiments.bench import format_breakdown, run_bench
 from sil_sumo.metrics import EpisodeResult, aggregate, format_table
-from sil_sumo.policies import make_policy, policy_names
+from sil_sumo.policies import policy_names
 from sil_sumo.policies.neural import default_checkpoint
+from sil_sumo.policies.registry import check_policy
 from sil_sumo.policies.sil import DEFAULT_RULES, read_rules_file
 
 DIRECTION_CHOICES = (*DIRECTIONS, "both")
@@ -160,6 +162,11 @@ def desired_speed_inputs(scenario: Scenario, kmh: float | None) -> dict[str, flo
     return {DESIRED_SPEED_INPUT: float(kmh)}
 
 
+def _run_in_gui(spec: EpisodeSpec) -> EpisodeResult:
+    """One episode in this process, watched in sumo-gui (``--gui``)."""
+    return run_episode(spec, gui=True)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise SilSumoError("--episodes must be >= 1")
@@ -200,13 +207,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         from sil_sumo.training.trainer import ensure_checkpoint  # lazy: torch, only for a neural policy
 
         ensure_checkpoint(args.policy, scenario, options.get("data_dir"), quiet=args.quiet)
-    # Fail early (in this process) on a policy that cannot be built, e.g. a bad rule file.
-    policy = make_policy(args.policy, scenario, **options, **options_build)
-    missing = getattr(getattr(policy, "rules", None), "missing", ())
-    if missing:
-        print(f"warning: {options.get('rules') or DEFAULT_RULES} has no rule for {', '.join(missing)} "
+    # Fail early (in this process) on bad policy inputs, e.g. a bad rule file; workers build it.
+    checked = check_policy(args.policy, scenario, **options, **options_build)
+    if checked.missing_heads:
+        print(f"warning: {options.get('rules') or DEFAULT_RULES} has no rule for {', '.join(checked.missing_heads)} "
               f"(our safety heads h11-h18): they are never true, as in the paper's SIL", file=sys.stderr)
-    inputs = run_inputs(scenario, meta, args.policy, options, getattr(policy, "checkpoint", None))
+    inputs = run_inputs(scenario, meta, args.policy, options, checked.checkpoint)
     inputs.update(desired_speed_inputs(scenario, args.desired_speed_kmh))
     if rules_bytes:
         inputs["rules_sha256"] = hashlib.sha256(rules_bytes).hexdigest()   # of the bytes the run uses
@@ -222,37 +228,33 @@ def cmd_run(args: argparse.Namespace) -> int:
     if note:
         print(f"note: {note}", file=sys.stderr)
     store = ResultStore(out)
-    store.lock()
-    store.check_inputs(specs)
-    if args.retry_failed:
-        n = store.drop_failed(specs)
-        print(f"--retry-failed: {n} failed episode(s) will run again", file=sys.stderr)
-    todo = [s for s in specs if not store.done(s)]
     synthetic = bool(meta.get("synthetic"))
     label = "SYNTHETIC traffic (no real data configured)" if synthetic else f"real data: {files.root}"
-    print(f"{scenario.name}: {label}; {len(specs)} episodes ({len(specs) - len(todo)} already done) "
-          f"-> {store.path}", file=sys.stderr)
-    if args.gui:
-        for spec in todo:
-            store.append(run_episode(spec, gui=True), spec_inputs(spec))
-    else:
-        bar = None
-        if not args.quiet and todo:
-            bar = tqdm(total=len(todo), unit="ep", desc=f"{scenario.name} {args.policy} {args.mode}", file=sys.stderr)
+    bars: list[Any] = []
 
-        def progress(res: EpisodeResult) -> None:
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix_str(f"last: {res.end_reason or res.status}")
-            if res.status == "failed":
-                print(f"episode {res.key()} failed: {res.error}", file=sys.stderr)
+    def planned(todo: list[EpisodeSpec], dropped: int) -> None:
+        if args.retry_failed:
+            print(f"--retry-failed: {dropped} failed episode(s) will run again", file=sys.stderr)
+        print(f"{scenario.name}: {label}; {len(specs)} episodes ({len(specs) - len(todo)} already done) "
+              f"-> {store.path}", file=sys.stderr)
+        if not args.quiet and not args.gui and todo:
+            bars.append(tqdm(total=len(todo), unit="ep", desc=f"{scenario.name} {args.policy} {args.mode}",
+                             file=sys.stderr))
 
-        try:
-            execute(todo, store, workers=args.workers, backend=args.backend, on_result=progress,
-                    ray_address=args.ray_address)
-        finally:
-            if bar is not None:
-                bar.close()
+    def progress(res: EpisodeResult) -> None:
+        for bar in bars:
+            bar.update(1)
+            bar.set_postfix_str(f"last: {res.end_reason or res.status}")
+        if res.status == "failed":
+            print(f"episode {res.key()} failed: {res.error}", file=sys.stderr)
+
+    try:
+        execute(specs, store, workers=args.workers, backend=args.backend, on_result=progress,
+                ray_address=args.ray_address, retry_failed=args.retry_failed, on_plan=planned,
+                in_process=_run_in_gui if args.gui else None)
+    finally:
+        for bar in bars:
+            bar.close()
     # The table: this policy, mode and protocol, made from this command's inputs (rows of other
     # inputs can only be other episodes: ResultStore.check_inputs refuses a mix).
     want = {k: v for k, v in compared(spec_inputs(specs[0])).items() if k != "scenario_sha256"}

@@ -16,10 +16,12 @@ from sil_sumo.commands.suite_alks import register_alks
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES
 from sil_sumo.core.paths import results_root
-from sil_sumo.experiments.batch import ResultStore, execute, spec_inputs
+from sil_sumo.core.spec import EpisodeSpec
+from sil_sumo.experiments.batch import ResultStore, execute
 from sil_sumo.experiments.suite import REFERENCE_POLICY, classify, render_suite_report, suite_specs, summary_table
 from sil_sumo.metrics import EpisodeResult
-from sil_sumo.policies import make_policy, policy_names
+from sil_sumo.policies import policy_names
+from sil_sumo.policies.registry import check_policy
 from sil_sumo.suite.case import DESIRED_SPEED_KMH
 from sil_sumo.suite.critical import expand, families
 from sil_sumo.suite.runtime import case_scenario, run_case, run_spec
@@ -110,31 +112,34 @@ def cmd_suite(args: argparse.Namespace) -> int:
             from sil_sumo.training.trainer import ensure_checkpoint  # lazy: torch, only for a neural policy
 
             ensure_checkpoint(pol, scenario, None, quiet=args.quiet)
-        policy = make_policy(pol, scenario, **options)      # fail early on a bad rule file
-        specs = suite_specs(fams, cases, pol, vd, options, getattr(policy, "checkpoint", None),
+        checked = check_policy(pol, scenario, **options)      # fail early on a bad rule file
+        specs = suite_specs(fams, cases, pol, vd, options, checked.checkpoint,
                             record_dir=str(Path(out).resolve()) if args.explain else "", explain=args.explain,
                             rss=not args.no_rss)
-        store.check_inputs(specs)
-        if args.retry_failed:
-            store.drop_failed(specs)
-        todo = [s for s in specs if not store.done(s)]
-        t0, w0 = _cpu_s(), time.perf_counter()
-        if args.gui:
-            for spec in todo:
-                case = cases[fams[0].name][0]
-                store.append(run_case(case, pol, spec=spec, gui=True), spec_inputs(spec))
-        else:
-            bar = tqdm(total=len(todo), unit="case", desc=f"critical {pol}", file=sys.stderr,
-                       disable=args.quiet or not todo)
+        todo: list[EpisodeSpec] = []
+        bars: list[Any] = []
 
-            def progress(res: EpisodeResult) -> None:
+        def planned(left: list[EpisodeSpec], dropped: int, pol: str = pol) -> None:
+            todo.extend(left)
+            if not args.gui:
+                bars.append(tqdm(total=len(left), unit="case", desc=f"critical {pol}", file=sys.stderr,
+                                 disable=args.quiet or not left))
+
+        def progress(res: EpisodeResult) -> None:
+            for bar in bars:
                 bar.update(1)
-                if res.status == "failed":
-                    print(f"case {res.scenario}/{res.episode} failed: {res.error}", file=sys.stderr)
+            if res.status == "failed":
+                print(f"case {res.scenario}/{res.episode} failed: {res.error}", file=sys.stderr)
 
-            try:
-                execute(todo, store, workers=args.workers, on_result=progress, runner=run_spec)
-            finally:
+        def in_gui(spec: EpisodeSpec, pol: str = pol) -> EpisodeResult:
+            return run_case(cases[fams[0].name][0], pol, spec=spec, gui=True)
+
+        t0, w0 = _cpu_s(), time.perf_counter()
+        try:
+            execute(specs, store, workers=args.workers, on_result=progress, runner=run_spec,
+                    retry_failed=args.retry_failed, on_plan=planned, in_process=in_gui if args.gui else None)
+        finally:
+            for bar in bars:
                 bar.close()
         cpu, wall = _cpu_s() - t0, time.perf_counter() - w0
         print(f"{pol}: {len(todo)} cases run now ({len(specs) - len(todo)} already stored), CPU time "

@@ -548,16 +548,25 @@ def cap_workers(requested: int) -> tuple[int, str]:
 def execute(specs: Iterable[EpisodeSpec], store: ResultStore, workers: int = 1,
             backend: str = "local", on_result: Callable[[EpisodeResult], None] | None = None,
             ray_address: str | None = None,
-            runner: Callable[[EpisodeSpec], EpisodeResult] | None = None) -> int:
+            runner: Callable[[EpisodeSpec], EpisodeResult] | None = None, retry_failed: bool = False,
+            on_plan: Callable[[list[EpisodeSpec], int], None] | None = None,
+            in_process: Callable[[EpisodeSpec], EpisodeResult] | None = None) -> int:
     """Run every spec not yet in ``store``; returns how many were run now.
 
-    Takes the store's lock and refuses stored rows made from other inputs first. Local workers
-    are capped by ``cap_workers`` (message on stderr). ``runner`` (a module-level function, so
-    workers can import it) runs one spec instead of ``RUNNER``: e.g. a scenario-suite case."""
+    The one place that takes the store's lock, refuses stored rows made from other inputs, drops
+    the failed rows of ``specs`` first when ``retry_failed`` (so they run again) and finds what
+    is left to run; ``on_plan(todo, dropped)`` hears it before any episode runs (a message, a
+    progress bar). Local workers are capped by ``cap_workers`` (message on stderr). ``runner``
+    (a module-level function, so workers can import it) runs one spec instead of ``RUNNER``:
+    e.g. a scenario-suite case. ``in_process`` runs each spec in this process instead, its
+    exceptions propagating (``--gui``: the sumo-gui window belongs to this process)."""
     specs = list(specs)
     store.lock()
     store.check_inputs(specs)
+    dropped = store.drop_failed(specs) if retry_failed else 0
     todo = [s for s in specs if not store.done(s)]
+    if on_plan is not None:
+        on_plan(todo, dropped)
     if not todo:
         return 0
 
@@ -566,7 +575,10 @@ def execute(specs: Iterable[EpisodeSpec], store: ResultStore, workers: int = 1,
         if on_result:
             on_result(res)
 
-    if backend == "ray":
+    if in_process is not None:
+        for spec in todo:
+            record(spec, in_process(spec))
+    elif backend == "ray":
         _execute_ray(todo, record, workers, ray_address)
     elif backend != "local":
         raise SilSumoError(f"unknown backend {backend!r} (local or ray)")

@@ -27,8 +27,8 @@ from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.protocol import DESIRED_SPEED_INPUT, start_window_note
 from sil_sumo.experiments.batch import ResultStore, execute, run_inputs
-from sil_sumo.policies import REGISTRY, make_policy
-from sil_sumo.policies.neural import load_neural_policy
+from sil_sumo.policies import REGISTRY
+from sil_sumo.policies.registry import check_policy
 from sil_sumo.policies.sil import DEFAULT_RULES, read_rules_file
 
 #: The paper's policies (Table 'tabresults'), traffic modes and scenarios.
@@ -167,10 +167,9 @@ def check_policies(cfg: PaperConfig, say: Callable[[str], None] = print,
 
                 if cfg.train:
                     ensure_checkpoint(name, scenario, cfg.data_dir or None)
-                pol = load_neural_policy(name, scenario, data_dir=cfg.data_dir or None)
-                checkpoints[name] = pol.checkpoint
+                checkpoints[name] = str(check_policy(name, scenario, data_dir=cfg.data_dir or None).checkpoint)
             else:
-                make_policy(name, scenario)
+                check_policy(name, scenario)
             ok.append(name)
         except (SilSumoError, ImportError, OSError, RuntimeError, ValueError) as exc:
             missing[name] = f"{type(exc).__name__}: {exc}"
@@ -284,16 +283,18 @@ def run_experiment(cfg: PaperConfig, out: str | Path, workers: int = 1, backend:
     checkpoints: dict[str, str] = {}
     available, missing = check_policies(cfg, say, checkpoints)
     specs = experiment_plan(cfg, out, available, cell_inputs(cfg, checkpoints))
-    store.check_inputs(specs)
-    todo = [s for s in specs if not store.done(s)]
     old = Manifest.read(out)
     manifest = Manifest(config=_config_dict(cfg), command=command or (old.command if old else ""),
                         sources=sources, unavailable=missing, runs=list(old.runs) if old else [],
                         renders=list(old.renders) if old else [])
-    manifest.write(out)
-    say(f"experiment: {len(specs)} episodes planned, {len(specs) - len(todo)} already done -> {store.path}")
+
+    def planned(todo: list[EpisodeSpec], dropped: int) -> None:
+        manifest.write(out)
+        say(f"experiment: {len(specs)} episodes planned, {len(specs) - len(todo)} already done -> {store.path}")
+
     t0 = time.perf_counter()
-    n = execute(todo, store, workers=workers, backend=backend, on_result=on_result, ray_address=ray_address)
+    n = execute(specs, store, workers=workers, backend=backend, on_result=on_result, ray_address=ray_address,
+                on_plan=planned)
     wall = time.perf_counter() - t0
     manifest.runs.append({"started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(time.time() - wall)),
                           "episodes_run": n, "wall_s": round(wall, 1), "workers": workers, "backend": backend,

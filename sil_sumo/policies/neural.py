@@ -76,16 +76,24 @@ def default_checkpoint(kind: str, scenario: Scenario, data_dir: str | None = Non
     return checkpoint_path(scenario_dir(scenario, data_dir_from(data_dir)).name, kind)
 
 
+def checkpoint_of(kind: str, scenario: Scenario, checkpoint: str | None = None,
+                  data_dir: str | None = None) -> Path:
+    """The checkpoint file ``kind``'s policy for ``scenario`` loads: ``checkpoint``, else
+    ``default_checkpoint`` (which must exist: else a ``SilSumoError`` naming ``train``)."""
+    path = Path(checkpoint) if checkpoint else default_checkpoint(kind, scenario, data_dir)
+    if not checkpoint and not path.is_file():
+        raise SilSumoError(f"no {kind} checkpoint at {path}: run "
+                           f"python -m sil_sumo train --policy {kind} --scenario {scenario.name}")
+    return path
+
+
 def load_neural_policy(kind: str, scenario: Scenario, checkpoint: str | None = None, data_dir: str | None = None,
                        stochastic: bool = False) -> NeuralPolicy:
     """The ``kind`` policy for ``scenario`` from its checkpoint (default ``default_checkpoint``).
 
     Never trains: without a checkpoint it says which command makes one (``train``; ``run`` and
     ``experiment`` train a missing one first, and say so)."""
-    path = Path(checkpoint) if checkpoint else default_checkpoint(kind, scenario, data_dir)
-    if not checkpoint and not path.is_file():
-        raise SilSumoError(f"no {kind} checkpoint at {path}: run "
-                           f"python -m sil_sumo train --policy {kind} --scenario {scenario.name}")
+    path = checkpoint_of(kind, scenario, checkpoint, data_dir)
     from sil_sumo.policies.checkpoint import load_checkpoint  # lazy: torch, only when a checkpoint is read
 
     model, meta = load_checkpoint(path)
@@ -98,4 +106,4 @@ def load_neural_policy(kind: str, scenario: Scenario, checkpoint: str | None = N
                         stochastic=bool(stochastic), checkpoint=str(path))
 
 
-__all__ = ["NeuralPolicy", "checkpoint_path", "default_checkpoint", "load_neural_policy"]
+__all__ = ["NeuralPolicy", "checkpoint_of", "checkpoint_path", "default_checkpoint", "load_neural_policy"]
