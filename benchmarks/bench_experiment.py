@@ -36,7 +36,8 @@ def measure(policies: list[str], highd: str, ngsim: str, episodes: int, mode: st
     ``episodes`` per direction."""
     from sil_sumo.cache import ensure_converted
     from sil_sumo.core.scenario import load_scenario
-    from sil_sumo.experiments.batch import EpisodeSpec, run_spec
+    from sil_sumo.core.spec import EpisodeSpec
+    from sil_sumo.experiments.failures import run_spec
 
     cells: dict[str, dict] = {}
     for scen, pols in ((highd, policies), (ngsim, ["sil"] if ngsim and "sil" in policies else [])):

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sil_sumo.experiments.batch import ResultStore
+from sil_sumo.experiments.store import ResultStore
 from sil_sumo.metrics import aggregate
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -3,8 +3,9 @@ import json
 
 import pytest
 
-from sil_sumo.experiments import batch
-from sil_sumo.experiments.batch import ResultStore, execute, plan
+from sil_sumo.experiments import failures
+from sil_sumo.experiments.batch import execute, plan
+from sil_sumo.experiments.store import EPISODES_FILE, ResultStore
 from sil_sumo.metrics import EpisodeResult
 
 
@@ -17,7 +18,7 @@ def fake_episode(spec):
 
 @pytest.fixture
 def fake(monkeypatch):
-    monkeypatch.setattr(batch, "RUNNER", fake_episode)
+    monkeypatch.setattr(failures, "RUNNER", fake_episode)
 
 
 def test_plan_is_deterministic_and_complete():
@@ -40,7 +41,7 @@ def test_resume_skips_finished_and_never_duplicates(tmp_path, fake):
     specs = plan("s", "keep", ["l2r"], "replay", [0], 5)
     execute(specs[:3], ResultStore(tmp_path))
     # A kill mid-write leaves a partial last line: it is dropped, finished rows are kept.
-    path = tmp_path / batch.EPISODES_FILE
+    path = tmp_path / EPISODES_FILE
     with open(path, "a") as f:
         f.write('{"scenario": "s", "direc')
     store = ResultStore(tmp_path)

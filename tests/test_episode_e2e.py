@@ -6,8 +6,10 @@ import math
 import pytest
 
 from sil_sumo.core.decision import BRAKE, CATCH_UP, LK, Decision, Policy
+from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.episode import Episode, World, run_episode
-from sil_sumo.experiments.batch import EpisodeSpec, ResultStore, execute, plan
+from sil_sumo.experiments.batch import execute, plan
+from sil_sumo.experiments.store import ResultStore
 
 pytestmark = pytest.mark.e2e
 

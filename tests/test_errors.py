@@ -10,7 +10,7 @@ from converters.netbuild import NetconvertError
 from sil_sumo.cli import USER_ERRORS
 from sil_sumo.core.errors import EpisodeError, NoEntryGapError, SilSumoError
 from sil_sumo.core.names import FAILURE_ENDS, EndReason
-from sil_sumo.experiments.batch import CAUSE_EPISODE, CAUSE_INPUT, failure_cause
+from sil_sumo.experiments.failures import CAUSE_EPISODE, CAUSE_INPUT, failure_cause
 from sil_sumo.suite.alks import Unsupported
 
 

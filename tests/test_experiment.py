@@ -13,9 +13,10 @@ from pathlib import Path
 import pytest
 
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.experiments.batch import ResultStore, execute
+from sil_sumo.experiments.batch import execute
 from sil_sumo.experiments.paper import Manifest, PaperConfig, check_policies, experiment_plan, run_experiment
 from sil_sumo.experiments.report import render_report, render_table_csv, render_table_md
+from sil_sumo.experiments.store import ResultStore
 from sil_sumo.metrics import EpisodeResult
 
 ROOT = Path(__file__).resolve().parents[1]

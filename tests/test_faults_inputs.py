@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.experiments import batch
-from sil_sumo.experiments.batch import CAUSE_INPUT, run_spec
+from sil_sumo.experiments import failures
+from sil_sumo.experiments.failures import CAUSE_INPUT, run_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,14 +33,14 @@ def test_the_rules_are_read_once_per_run(small_highd: Path, tmp_path: Path, monk
     rules = tmp_path / "rules.pl"
     shutil.copy(ROOT / "rules" / "sil_rules.pl", rules)
     sha = hashlib.sha256(rules.read_bytes()).hexdigest()
-    real = batch.RUNNER
+    real = failures.RUNNER
 
     def edit_then_run(spec):
         res = real(spec)
         rules.write_text("this is not a rule base.\n")      # edited while the run goes on
         return res
 
-    monkeypatch.setattr(batch, "RUNNER", edit_then_run)
+    monkeypatch.setattr(failures, "RUNNER", edit_then_run)
     out = tmp_path / "run"
     code = main(["run", "--scenario", str(small_highd), "--policy", "sil", "--episodes", "2", "--direction",
                  "l2r", "--rules", str(rules), "--out", str(out), "--quiet"])

@@ -14,7 +14,7 @@ from cli_helpers import cli_here, one_line
 from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.experiments.batch import ResultStore
+from sil_sumo.experiments.store import ResultStore
 from sil_sumo.metrics import EpisodeResult
 
 ROOT = Path(__file__).resolve().parents[1]

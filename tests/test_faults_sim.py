@@ -75,7 +75,7 @@ def test_one_live_env_per_process_and_checked_actions_and_seeds(small_highd: Pat
 def test_an_incomplete_fcd_file_fails_its_episode_as_an_io_error(tmp_path: Path) -> None:
     from sil_sumo.core.spec import EpisodeSpec
     from sil_sumo.episode.recorder import fcd_args
-    from sil_sumo.experiments.batch import CAUSE_INPUT, run_spec
+    from sil_sumo.experiments.failures import CAUSE_INPUT, run_spec
     from sil_sumo.metrics import EpisodeResult
 
     def truncated_fcd(spec):      # SUMO stopped writing half-way (full disk, ulimit -f)

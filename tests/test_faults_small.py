@@ -36,7 +36,7 @@ def test_nan_and_huge_options_are_one_line(args: list[str], option: str, tmp_pat
 
 def test_a_full_disk_names_the_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from sil_sumo.core import safe_io
-    from sil_sumo.experiments.batch import ResultStore
+    from sil_sumo.experiments.store import ResultStore
 
     def full(fd: int) -> None:
         raise OSError(28, "No space left on device")

@@ -18,17 +18,12 @@ from cli_helpers import cli_here, one_line
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import load_scenario
-from sil_sumo.experiments import batch
-from sil_sumo.experiments.batch import (
-    CAUSE_INPUT,
-    CAUSE_WORKER_LOST,
-    ResultStore,
-    canonical_scenario,
-    cap_workers,
-    execute,
-    plan,
-    run_inputs,
-)
+from sil_sumo.experiments import failures
+from sil_sumo.experiments.batch import execute, plan
+from sil_sumo.experiments.failures import CAUSE_INPUT, CAUSE_WORKER_LOST
+from sil_sumo.experiments.inputs import canonical_scenario, run_inputs
+from sil_sumo.experiments.pool import cap_workers
+from sil_sumo.experiments.store import ResultStore
 from sil_sumo.metrics import EpisodeResult
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -90,7 +85,7 @@ def test_data_source_rules_and_checkpoint_are_inputs(tmp_path: Path) -> None:
 
 
 def test_rerun_with_other_inputs_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(batch, "RUNNER", ok_episode)
+    monkeypatch.setattr(failures, "RUNNER", ok_episode)
     synthetic = plan("s", "keep", ["l2r"], "replay", [0], 2, inputs=(("data", "synthetic"),))
     execute(synthetic, ResultStore(tmp_path))
     real = plan("s", "keep", ["l2r"], "replay", [0], 2, inputs=(("data", "real: /d"),))
@@ -122,7 +117,7 @@ def test_second_writer_is_refused_and_a_dead_holder_does_not_block(small_highd: 
     holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
         import sys, time
         sys.path.insert(0, {str(ROOT)!r})
-        from sil_sumo.experiments.batch import ResultStore
+        from sil_sumo.experiments.store import ResultStore
         s = ResultStore({str(tmp_path)!r}); s.lock(command="the first run")
         print("locked", flush=True); time.sleep(120)
         """)], stdout=subprocess.PIPE, text=True)
@@ -144,10 +139,10 @@ def test_second_writer_is_refused_and_a_dead_holder_does_not_block(small_highd: 
 
 def test_io_failures_are_marked_and_retried(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     specs = plan("s", "keep", ["l2r"], "replay", [0], 3)
-    monkeypatch.setattr(batch, "RUNNER", io_failing_episode)
+    monkeypatch.setattr(failures, "RUNNER", io_failing_episode)
     execute(specs, ResultStore(tmp_path))
     assert [r["extra"]["cause"] for r in rows(tmp_path)] == [CAUSE_INPUT] * 3
-    monkeypatch.setattr(batch, "RUNNER", ok_episode)
+    monkeypatch.setattr(failures, "RUNNER", ok_episode)
     store = ResultStore(tmp_path)
     assert execute(specs, store) == 0                 # failed rows are kept ...
     assert store.drop_failed(specs) == 3              # ... until asked to retry them
@@ -203,7 +198,7 @@ def test_cli_failed_replay_check_and_corrupt_meta(small_highd: Path, nets_copy: 
 # ------------------------------------------------------------------ point 5: dead workers, orphans, cap
 
 def test_a_killed_worker_costs_one_episode(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(batch, "RUNNER", killing_episode)   # pickled by reference into the workers
+    monkeypatch.setattr(failures, "RUNNER", killing_episode)   # pickled by reference into the workers
     specs = plan("s", "keep", ["l2r"], "replay", [0], 4)
     store = ResultStore(tmp_path)
     assert execute(specs, store, workers=2) == 4
@@ -237,10 +232,10 @@ def test_killing_the_parent_ends_its_workers(tmp_path: Path, sig: int) -> None:
         import sys
         sys.path[:0] = [{str(tmp_path)!r}, {str(ROOT)!r}]
         import slow_runner
-        from sil_sumo.experiments import batch
-        batch.RUNNER = slow_runner.slow
+        from sil_sumo.experiments import batch, failures, store
+        failures.RUNNER = slow_runner.slow
         specs = batch.plan("s", "keep", ["l2r"], "replay", [0], 4)
-        batch.execute(specs, batch.ResultStore({str(tmp_path / 'out')!r}), workers=2)
+        batch.execute(specs, store.ResultStore({str(tmp_path / 'out')!r}), workers=2)
         """)])
     try:
         deadline = time.time() + 60
@@ -317,7 +312,7 @@ def _holder(out: Path, partial: bytes) -> subprocess.Popen:
     p = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
         import sys, time
         sys.path.insert(0, {str(ROOT)!r})
-        from sil_sumo.experiments.batch import ResultStore
+        from sil_sumo.experiments.store import ResultStore
         s = ResultStore({str(out)!r}); s.lock(command="the holder")
         with open(s.path, "ab") as f:
             f.write({partial!r}); f.flush()

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from sil_sumo.experiments.batch import file_hash
+from sil_sumo.experiments.inputs import file_hash
 
 ROOT = Path(__file__).resolve().parents[1]
 #: What pyproject.toml packages. The build writes build/ and *.egg-info into its source folder,

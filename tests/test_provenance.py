@@ -12,8 +12,8 @@ import pytest
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.provenance import UNKNOWN, code_hash, code_provenance, compared, describe_code
 from sil_sumo.core.spec import EpisodeSpec, spec_inputs
-from sil_sumo.experiments.batch import ResultStore
 from sil_sumo.experiments.report import code_lines
+from sil_sumo.experiments.store import ResultStore
 from sil_sumo.experiments.verify import sample_rows
 from sil_sumo.metrics import EpisodeResult
 

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import pytest
 
-from sil_sumo.experiments.batch import ResultStore, execute, plan
+from sil_sumo.experiments.batch import execute, plan
+from sil_sumo.experiments.store import ResultStore
 
 pytestmark = pytest.mark.e2e
 
@@ -117,7 +118,8 @@ def test_a_wrong_ray_address_fails_fast_with_one_line(tmp_path, monkeypatch):
     import pytest
 
     from sil_sumo.core.errors import SilSumoError
-    from sil_sumo.experiments.batch import ResultStore, execute, plan
+    from sil_sumo.experiments.batch import execute, plan
+    from sil_sumo.experiments.store import ResultStore
 
     monkeypatch.setenv("SIL_SUMO_RAY_TIMEOUT_S", "2")
     specs = plan("s", "keep", ["l2r"], "replay", [0], 1)

@@ -20,20 +20,14 @@ from sil_sumo.core.paths import results_root
 from sil_sumo.core.provenance import compared
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.schema import DIRECTIONS, ScenarioFiles
-from sil_sumo.core.spec import EpisodeSpec
+from sil_sumo.core.spec import EpisodeSpec, spec_inputs
 from sil_sumo.episode.episode import run_episode
 from sil_sumo.episode.protocol import DESIRED_SPEED_INPUT, start_window_note
-from sil_sumo.experiments.batch import (
-    CAUSE_EPISODE,
-    ResultStore,
-    canonical_scenario,
-    execute,
-    plan,
-    row_inputs,
-    run_inputs,
-    spec_inputs,
-)
+from sil_sumo.experiments.batch import execute, plan
 from sil_sumo.experiments.bench import format_breakdown, run_bench
+from sil_sumo.experiments.failures import CAUSE_EPISODE
+from sil_sumo.experiments.inputs import canonical_scenario, row_inputs, run_inputs
+from sil_sumo.experiments.store import ResultStore
 from sil_sumo.metrics import EpisodeResult, aggregate, format_table
 from sil_sumo.policies import policy_names
 from sil_sumo.policies.neural import default_checkpoint

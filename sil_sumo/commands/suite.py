@@ -17,7 +17,8 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES
 from sil_sumo.core.paths import results_root
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.experiments.batch import ResultStore, execute
+from sil_sumo.experiments.batch import execute
+from sil_sumo.experiments.store import ResultStore
 from sil_sumo.experiments.suite import REFERENCE_POLICY, classify, render_suite_report, suite_specs, summary_table
 from sil_sumo.metrics import EpisodeResult
 from sil_sumo.policies import policy_names

@@ -32,7 +32,8 @@ import numpy as np
 
 from sil_sumo.core.paths import results_root
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.experiments.batch import ResultStore, execute
+from sil_sumo.experiments.batch import execute
+from sil_sumo.experiments.store import ResultStore
 from sil_sumo.metrics import episode_key
 
 #: Seed of the sample of episodes without a collision.

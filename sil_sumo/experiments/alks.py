@@ -24,7 +24,9 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import POLICY_NAMES
 from sil_sumo.core.provenance import code_provenance
 from sil_sumo.core.scenario import load_scenario
-from sil_sumo.experiments.batch import ResultStore, failed_result, failure_cause, policy_inputs
+from sil_sumo.experiments.failures import failed_result, failure_cause
+from sil_sumo.experiments.inputs import policy_inputs
+from sil_sumo.experiments.store import ResultStore
 from sil_sumo.policies.neural import default_checkpoint
 from sil_sumo.suite.alks import AlksParams, AlksScenario, Selection, catalogue, select
 from sil_sumo.suite.runtime import case_spec, run_case

@@ -26,7 +26,9 @@ from sil_sumo.core.params import KMH
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.protocol import DESIRED_SPEED_INPUT, start_window_note
-from sil_sumo.experiments.batch import ResultStore, execute, run_inputs
+from sil_sumo.experiments.batch import execute
+from sil_sumo.experiments.inputs import run_inputs
+from sil_sumo.experiments.store import ResultStore
 from sil_sumo.policies import REGISTRY
 from sil_sumo.policies.registry import check_policy
 from sil_sumo.policies.sil import DEFAULT_RULES, read_rules_file

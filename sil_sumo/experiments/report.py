@@ -21,9 +21,9 @@ from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import PAPER_POLICIES
 from sil_sumo.core.provenance import UNKNOWN, code_provenance, describe_code
-from sil_sumo.experiments.batch import EPISODES_FILE, ResultStore
 from sil_sumo.experiments.paper import Manifest, config_from_dict
 from sil_sumo.experiments.plots import make_figures
+from sil_sumo.experiments.store import EPISODES_FILE, ResultStore
 from sil_sumo.metrics import PAPER_RESULTS, aggregate, section_key
 
 #: (aggregate key, table label, number format, compared with the paper's figure).

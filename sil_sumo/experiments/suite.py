@@ -22,7 +22,7 @@ from sil_sumo.core.names import NEURAL_POLICIES
 from sil_sumo.core.provenance import code_provenance
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.experiments.batch import file_hash, policy_inputs
+from sil_sumo.experiments.inputs import file_hash, policy_inputs
 from sil_sumo.suite.case import Case
 from sil_sumo.suite.critical import SUITE, Family
 from sil_sumo.suite.runtime import case_spec

@@ -20,7 +20,9 @@ from sil_sumo.core.names import NEURAL_POLICIES, PAPER_R2L_SIGNS
 from sil_sumo.core.provenance import code_provenance, compared, describe_code
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.experiments.batch import EPISODES_FILE, ResultStore, execute, row_inputs, run_inputs
+from sil_sumo.experiments.batch import execute
+from sil_sumo.experiments.inputs import row_inputs, run_inputs
+from sil_sumo.experiments.store import EPISODES_FILE, ResultStore
 from sil_sumo.metrics import episode_key
 from sil_sumo.policies.neural import default_checkpoint
 
