@@ -9,7 +9,7 @@ from __future__ import annotations
 import pytest
 
 from sil_sumo.core.params import KMH, CCParams
-from sil_sumo.suite.case import Actor, Case, Ego, LaneChangeAction, Maneuver, Road, SpeedAction, Start, Trigger
+from sil_sumo.suite.case import Actor, Case, CaseEgo, LaneChangeAction, Maneuver, Road, SpeedAction, Start, Trigger
 from sil_sumo.suite.roads import RoadSpec, build_road
 from sil_sumo.suite.runtime import run_case
 
@@ -30,7 +30,7 @@ def cc_stopping_distance_m(v: float) -> float:
 
 def _case(nets_dir, actors, v: float) -> Case:
     net, _ = build_road(RoadSpec())
-    return Case("cc/0", "test", "cc", 0, (), Road(str(net)), Ego(Start(lane=1, speed_mps=v, s_m=150.0), v),
+    return Case("cc/0", "test", "cc", 0, (), Road(str(net)), CaseEgo(Start(lane=1, speed_mps=v, s_m=150.0), v),
                 tuple(actors), duration_s=14.0)
 
 

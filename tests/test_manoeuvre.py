@@ -1,10 +1,10 @@
 """The manoeuvre executor: a begun lane change is held until it completes; an abort goes back."""
 from sil_sumo.core.decision import CATCH_UP, LK, LLC, RLC, Decision
-from sil_sumo.episode.manoeuvre import AVState, arrive, execute_manoeuvre
+from sil_sumo.episode.manoeuvre import AVMotion, arrive, execute_manoeuvre
 
 
 def _av(lane=1):
-    return AVState(x=0.0, y=0.0, speed=30.0, v_lat=0.0, accel=0.0, lane=lane, origin_lane=lane,
+    return AVMotion(x=0.0, y=0.0, speed=30.0, v_lat=0.0, accel=0.0, lane=lane, origin_lane=lane,
                    target_lane=lane, changing=False)
 
 

@@ -21,10 +21,10 @@ from sil_sumo.core.errors import NoEntryGapError
 from sil_sumo.core.names import AV_ID
 from sil_sumo.core.params import AVParams, PaperProtocolParams, RegimeParams
 from sil_sumo.core.scenario import EpisodeParams, Scenario
-from sil_sumo.episode.manoeuvre import AVState
+from sil_sumo.episode.manoeuvre import AVMotion
 from sil_sumo.sim.road import Carriageway
 from sil_sumo.sim.session import NO_CHECKS_MODE
-from sil_sumo.sim.traffic import Nearby, ReplayTraffic, TrafficData
+from sil_sumo.sim.traffic import Nearby, Traffic, TrafficData
 
 #: SUMO vehicle type of the AV (a copy of DEFAULT_VEHTYPE with the AV's size).
 AV_TYPE = "av"
@@ -114,7 +114,7 @@ class Entry:
                 return s * sign
         return None
 
-    def place(self, conn: Any, traffic: ReplayTraffic, rng: np.random.Generator | None, lane: int | None,
+    def place(self, conn: Any, traffic: Traffic, rng: np.random.Generator | None, lane: int | None,
               speed: float, kinematic: bool = True) -> tuple[float, int] | None:
         """Entry x (centre) and lane at the start of the carriageway with a free gap: ``lane``
         first, then the others (in random order with ``rng``); None when no lane has room."""
@@ -131,7 +131,7 @@ class Entry:
                 return x, ln
         return None
 
-    def first_place(self, conn: Any, traffic: ReplayTraffic, rng: np.random.Generator, lane0: int,
+    def first_place(self, conn: Any, traffic: Traffic, rng: np.random.Generator, lane0: int,
                     v0: float, t0_s: float) -> tuple[float, int, float]:
         """The AV's first place and speed: (centre x, lane, speed). Paper protocol: 15 px
         downstream of where the recorded vehicles appear, no gap check; strict: a free gap at
@@ -144,7 +144,7 @@ class Entry:
                 return placed[0], placed[1], v0 * factor
         raise NoEntryGapError(f"no free entry gap at t={t0_s:.2f} s in any lane")
 
-    def wrap(self, av: AVState, conn: Any, traffic: ReplayTraffic) -> str:
+    def wrap(self, av: AVMotion, conn: Any, traffic: Traffic) -> str:
         """Re-enter at the start when the front nears the recorded window's end (see module doc).
 
         When no lane has a gap fit for its speed at the entry, the AV drives on and retries every
@@ -174,7 +174,7 @@ class Entry:
         return NO_WRAP
 
 
-def add_av(conn: Any, road: Carriageway, av: AVState, p: AVParams, sumo_driven: bool) -> None:
+def add_av(conn: Any, road: Carriageway, av: AVMotion, p: AVParams, sumo_driven: bool) -> None:
     """Create the AV's vehicle type (once per SUMO run) and insert the AV."""
     if AV_TYPE not in conn.vehicletype.getIDList():
         conn.vehicletype.copy("DEFAULT_VEHTYPE", AV_TYPE)
@@ -186,7 +186,7 @@ def add_av(conn: Any, road: Carriageway, av: AVState, p: AVParams, sumo_driven: 
     insert_av(conn, road, av, p, sumo_driven)
 
 
-def insert_av(conn: Any, road: Carriageway, av: AVState, p: AVParams, sumo_driven: bool) -> None:
+def insert_av(conn: Any, road: Carriageway, av: AVMotion, p: AVParams, sumo_driven: bool) -> None:
     """Add the AV to SUMO on the segment under it, with a route along the rest of the road
     (its own models off unless SUMO drives it)."""
     seg = road.segment_at(av.x)
@@ -206,8 +206,8 @@ def insert_av(conn: Any, road: Carriageway, av: AVState, p: AVParams, sumo_drive
         conn.vehicle.setLaneChangeMode(AV_ID, NO_CHECKS_MODE)
 
 
-def reinsert_av(conn: Any, road: Carriageway, av: AVState, p: AVParams, sumo_driven: bool,
-                traffic: ReplayTraffic) -> None:
+def reinsert_av(conn: Any, road: Carriageway, av: AVMotion, p: AVParams, sumo_driven: bool,
+                traffic: Traffic) -> None:
     """After a jump back along the lane: remove the AV from SUMO and insert it at its new place
     (see the module docstring); its context subscription went with it."""
     conn.vehicle.remove(AV_ID)

@@ -1,7 +1,7 @@
 """One episode: the AV among recorded traffic in libsumo, from insertion to its end (paper §5).
 
 Each step k (simulation time t_k), in ``Episode.observe`` then ``Episode.act``:
-  1. the neighbours of the AV are gathered (``ReplayTraffic.nearby``) and the collision of record
+  1. the neighbours of the AV are gathered (``Traffic.nearby``) and the collision of record
      is checked (``monitor``: oriented-box overlap, ``sil_sumo.sim.collision``);
   2. perception turns them into the paper's predicate vector (``sil_sumo.core.perception``);
   3. the policy decides a lane action and a longitudinal acceleration;
@@ -40,7 +40,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from lxml import etree
 
 from sil_sumo.cache import data_dir_from, find_converted
 from sil_sumo.core.decision import LK, Decision, EgoState
@@ -54,7 +53,7 @@ from sil_sumo.episode import entry as entry_mod
 from sil_sumo.episode.entry import Entry, add_av, reinsert_av, start_regime, start_time
 from sil_sumo.episode.manoeuvre import (
     LANE_END_LOOKAHEAD_M,
-    AVState,
+    AVMotion,
     LaneKeepLockout,
     arrive,
     execute_manoeuvre,
@@ -72,10 +71,11 @@ from sil_sumo.sim.controllers import (
     LongitudinalController,
     heading_deg,
 )
+from sil_sumo.sim.demand import Demand
 from sil_sumo.sim.replay import vehicle_calls
 from sil_sumo.sim.road import Carriageway, Segment, read_carriageways
 from sil_sumo.sim.session import Session
-from sil_sumo.sim.traffic import ReplayTraffic, make_traffic, thinned
+from sil_sumo.sim.traffic import Traffic, TrafficData, make_traffic, thinned
 
 #: How far around the AV neighbours are gathered beyond the radar range, m (vehicle lengths).
 NEARBY_MARGIN_M = 30.0
@@ -105,87 +105,6 @@ class EpisodeStart:
     start_density_veh_km_lane: float = math.nan
 
 
-#: speedFactor written into the recorded vTypes: SUMO refuses a vehicle.add whose departSpeed
-#: exceeds the lane limit x the vehicle's speedFactor ("too high for the departure edge"), and a
-#: vehicle enters at its recorded speed, which may be above the limit. Each vehicle's own factor
-#: is set right after it is added (the route file's) and again when SUMO's models take it over.
-ENTRY_TYPE_SPEED_FACTOR = 3.0
-
-
-#: Id prefix of the template vTypes the recorded vehicles' types are copied from (``Demand``).
-TEMPLATE_PREFIX = "__sil_sumo_vtype_"
-
-
-@dataclass
-class Demand:
-    """The route file's vTypes and routes without its vehicles, read once per process.
-
-    SUMO parses every vType of an additional file at each load (~60 µs each; 1,659 in the
-    synthetic highd_25, one per recorded size: ~0.1 s per episode). So the file SUMO loads holds
-    one template per group of vTypes that differ only in id, length and width, and each
-    recorded type is made when its first vehicle enters (``type_maker``: a copy of its template
-    with its own length and width, the same parameters as its element)."""
-
-    #: The additional file's elements: templates, vTypes that are not copied, routes.
-    elements: list[bytes]
-    #: vType id -> (template id, length m, width m) for the types made on demand.
-    made: dict[str, tuple[str, float, float]]
-
-    @classmethod
-    def read(cls, routes: Path) -> Demand:
-        """From ``routes`` (a .rou.xml); the vTypes get ``speedFactor`` ENTRY_TYPE_SPEED_FACTOR."""
-        templates: dict[tuple, str] = {}
-        made: dict[str, tuple[str, float, float]] = {}
-        types: list[bytes] = []
-        rest: list[bytes] = []
-        for _, el in etree.iterparse(str(routes), tag=("vType", "route", "vTypeDistribution")):
-            parent = el.getparent()
-            if parent is not None and parent.tag in ("vehicle", "vTypeDistribution"):
-                continue  # an embedded route belongs to its vehicle; a distribution's vTypes to it
-            copy = etree.fromstring(etree.tostring(el))
-            for vtype in ([copy] if copy.tag == "vType" else copy.iter("vType")):
-                vtype.set("speedFactor", repr(ENTRY_TYPE_SPEED_FACTOR))
-            if copy.tag != "vType":
-                rest.append(etree.tostring(copy))
-                continue
-            if len(copy) or copy.get("length") is None or copy.get("width") is None:
-                types.append(etree.tostring(copy))    # with children or default sizes: as it is
-                continue
-            key = tuple(sorted((k, v) for k, v in copy.attrib.items() if k not in ("id", "length", "width")))
-            tpl = templates.get(key)
-            if tpl is None:
-                tpl = templates[key] = f"{TEMPLATE_PREFIX}{len(templates)}"
-                template = etree.fromstring(etree.tostring(copy))
-                template.set("id", tpl)
-                types.append(etree.tostring(template))
-            made[copy.get("id")] = (tpl, float(copy.get("length")), float(copy.get("width")))
-        return cls(types + rest, made)
-
-    def write(self, out: Path) -> Path:
-        """The additional file SUMO loads (templates, other vTypes, routes); temp, then rename."""
-        tmp = out.with_name(out.name + ".tmp")
-        tmp.write_bytes(b"<?xml version='1.0' encoding='UTF-8'?>\n<additional>"
-                        + b"".join(self.elements) + b"</additional>")
-        tmp.replace(out)
-        return out
-
-    def type_maker(self, conn: Any) -> Callable[[str], None]:
-        """For one SUMO run: ``make(type_id)`` creates a recorded vType on first use."""
-        done: set[str] = set()
-        vt = conn.vehicletype
-
-        def make(type_id: str) -> None:
-            if type_id in done:
-                return
-            done.add(type_id)
-            spec = self.made.get(type_id)
-            if spec is not None:
-                vt.copy(spec[0], type_id)
-                vt.setLength(type_id, spec[1])
-                vt.setWidth(type_id, spec[2])
-        return make
-
-
 class World:
     """What one worker process keeps across episodes: scenario, files, road, traffic data, SUMO."""
 
@@ -197,7 +116,7 @@ class World:
         self.meta: dict[str, Any] = json.loads(files.meta.read_text())
         self.synthetic = bool(self.meta.get("synthetic", False))
         self.carriageways: dict[str, Carriageway] = read_carriageways(files.net)
-        self.traffic_data = ReplayTraffic.load_data(files)
+        self.traffic_data = TrafficData.load(files)
         self.step_length_s = self.traffic_data.step_length_s
         self.dropped = thinned(self.traffic_data, scenario.traffic.vehicle_fraction, scenario.traffic.thinning_seed)
         self.session: Session | None = None
@@ -220,7 +139,7 @@ class World:
             cls._cache[key] = cls(scenario, files)
         return cls._cache[key]
 
-    def traffic(self, mode: str, conn: Any) -> ReplayTraffic:
+    def traffic(self, mode: str, conn: Any) -> Traffic:
         """The traffic of ``mode`` in the SUMO run of ``conn`` (recorded vTypes made on demand)."""
         traffic = make_traffic(mode, self.traffic_data, conn, self.dropped)
         traffic.replay.type_maker = self.demand.type_maker(conn)
@@ -351,14 +270,14 @@ class Episode:
         self.policy.reset(int(rng.integers(0, 2**31 - 1)))
         x, lane, v0 = entry.first_place(conn, traffic, rng, lane0, v0, t0)
         y = float(entry.entry_seg.lane_centre_y_m[lane])
-        self.av = av = AVState(x=x, y=y, speed=v0, v_lat=0.0, accel=0.0, lane=lane, origin_lane=lane,
+        self.av = av = AVMotion(x=x, y=y, speed=v0, v_lat=0.0, accel=0.0, lane=lane, origin_lane=lane,
                                target_lane=lane, changing=False)
         self.started = EpisodeStart(t0, lane, v0, *start_regime(
             self.world.traffic_data, self.road, self.k, self.window, self.world.dropped))
         self.place_av(conn, av)
         return self.observe()
 
-    def place_av(self, conn: Any, av: AVState) -> None:
+    def place_av(self, conn: Any, av: AVMotion) -> None:
         """Insert the AV at its state ``av`` and reset the controllers and counters (the start of
         the AV side, shared with the suite); ``act`` moves it (moveToXY) before the next step."""
         sc = self.sc
@@ -575,7 +494,7 @@ class Episode:
         return (valid[0], valid[1], road.lane_remaining_m(seg, lane, front_x),
                 road.lane_remaining_m(seg, lane + 1, front_x), road.lane_remaining_m(seg, lane - 1, front_x))
 
-    def _treadmill(self, av: AVState) -> None:
+    def _treadmill(self, av: AVMotion) -> None:
         """Re-enter at the start when the AV nears the recorded window's end (``Entry.wrap``)."""
         what = self.entry.wrap(av, self.conn, self.traffic)
         if what == entry_mod.NO_WRAP:
@@ -594,7 +513,7 @@ class Episode:
             self.safety.jumped()
         self.wraps += 1
 
-    def _push(self, conn: Any, av: AVState) -> None:
+    def _push(self, conn: Any, av: AVMotion) -> None:
         """Put the AV at its new state in SUMO (front bumper, heading, speed); after a jump it is
         inserted again first (``reinsert_av``)."""
         sign = self.road.sign
@@ -609,7 +528,7 @@ class Episode:
         self._move_av(AV_ID, seg.edge_id, max(av.lane, 0), fx, fy, heading, 2)
         self._set_av_speed(AV_ID, av.speed)
 
-    def _read_back(self, conn: Any, av: AVState) -> None:
+    def _read_back(self, conn: Any, av: AVMotion) -> None:
         """The SUMO-driven AV's state from SUMO (kept as is until SUMO has inserted it)."""
         fx, fy = conn.vehicle.getPosition(AV_ID)
         if fx < -1e6:   # INVALID_DOUBLE_VALUE: added, not yet on the road

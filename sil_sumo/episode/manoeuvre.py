@@ -21,8 +21,9 @@ LANE_END_LOOKAHEAD_M = 150.0
 
 
 @dataclass
-class AVState:
-    """The AV's kinematic state in the SUMO frame (centre), plus its manoeuvre."""
+class AVMotion:
+    """The AV as the simulation moves it: its kinematic state in the SUMO frame (centre), plus its
+    manoeuvre. (A policy sees ``core.decision.EgoState``; perception takes ``core.perception.Ego``.)"""
 
     x: float
     y: float
@@ -38,7 +39,7 @@ class AVState:
     manoeuvre_end_time: float = -math.inf   #: when the last change (or abort) ended, s
 
 
-def execute_manoeuvre(decision: Decision, av: AVState, lane_now: int, n_lanes: int, t: float,
+def execute_manoeuvre(decision: Decision, av: AVMotion, lane_now: int, n_lanes: int, t: float,
                       cooldown_s: float) -> bool:
     """The manoeuvre executor: hold a begun lane change until it completes; an abort steers back
     to the origin lane; LLC/RLC start a change, but not within ``cooldown_s`` of the end of the
@@ -82,7 +83,7 @@ class LaneKeepLockout:
         self._count += changing
 
 
-def arrive(av: AVState, t: float) -> bool:
+def arrive(av: AVMotion, t: float) -> bool:
     """The change in progress has arrived in its target lane at ``t`` s: it ends. True for a
     completed change (the episode counts it); False for an abort, back where it started."""
     av.changing = False
@@ -95,7 +96,7 @@ def arrive(av: AVState, t: float) -> bool:
     return True
 
 
-def renumber(av: AVState, old: Segment, new: Segment) -> None:
+def renumber(av: AVMotion, old: Segment, new: Segment) -> None:
     """Lane indices of the manoeuvre in the numbering of the next segment (same lateral place)."""
     def move(i: int) -> int:
         y = float(old.lane_centre_y_m[min(max(i, 0), old.n_lanes - 1)])

@@ -21,7 +21,7 @@ from sil_sumo.core.decision import Decision
 from sil_sumo.core.perception import Perception
 from sil_sumo.core.predicates import SECTORS
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.episode.manoeuvre import AVState
+from sil_sumo.episode.manoeuvre import AVMotion
 from sil_sumo.metrics import section_key
 
 #: How long before a collision the explanation trace is kept, s.
@@ -106,7 +106,7 @@ class Recorder:
         self.records: list[Item] = []
         self.explain = bool(spec.explain)
 
-    def keep(self, t: float, decision: Decision, perc: Perception, av: AVState) -> None:
+    def keep(self, t: float, decision: Decision, perc: Perception, av: AVMotion) -> None:
         """Keep this step's decision (raw; formatted only when a trace is written)."""
         item = (t, decision, perc, av.lane, av.target_lane, av.speed, av.x, av.y)
         self.trace.append(item)

@@ -14,7 +14,7 @@ from typing import Any
 from sil_sumo.core.names import SCRIPTED_MODE
 from sil_sumo.core.params import RSSParams, SurrogateParams
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.episode.manoeuvre import AVState
+from sil_sumo.episode.manoeuvre import AVMotion
 from sil_sumo.episode.observers import StepInput, StepObserver, SurrogateObserver, VehicleKinematics
 from sil_sumo.episode.rss import RSSObserver
 from sil_sumo.metrics import EpisodeResult
@@ -62,7 +62,7 @@ class SafetyFeed:
         """The AV was re-placed (treadmill): the next step is not continuous with this one."""
         self._continuous = False
 
-    def feed(self, t: float, seg: Segment, av: AVState, nearby: Nearby, changing: bool | None) -> None:
+    def feed(self, t: float, seg: Segment, av: AVMotion, nearby: Nearby, changing: bool | None) -> None:
         """One step: the AV's state ``av`` and its ``nearby`` vehicles at time ``t``, s."""
         dt, sign = self.step_s, self.sign
         acc = (av.speed - self._av_speed) / dt if self._av_speed is not None else math.nan

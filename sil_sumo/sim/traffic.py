@@ -150,15 +150,14 @@ def pd_series(values: np.ndarray, index: Any) -> Any:
     return pd.Series(values, index=index)
 
 
-class ReplayTraffic:
-    """The replay mode: every recorded vehicle on its track; the other modes derive from it and
-    hand vehicles to SUMO's models."""
+class Traffic:
+    """The recorded traffic in one SUMO run, the base of the three modes: its replay engine (every
+    recorded vehicle enters, and is moved on its track while it is replayed), the neighbours of
+    a point, the hand-over of a vehicle to SUMO's models (``release``) and the per-step hooks a
+    mode overrides (``advance``, ``observe``, ``nearby``)."""
 
-    mode = "replay"
-
-    @staticmethod
-    def load_data(files: ScenarioFiles) -> TrafficData:
-        return TrafficData.load(files)
+    #: The traffic mode (``core.names.TRAFFIC_MODES``) a subclass implements.
+    mode = ""
 
     def __init__(self, data: TrafficData, conn: SumoConnection, dropped: frozenset[str] = frozenset()) -> None:
         self.data = data
@@ -348,7 +347,13 @@ class ReplayTraffic:
         self._subscribed = True
 
 
-class ReactiveTraffic(ReplayTraffic):
+class ReplayTraffic(Traffic):
+    """The replay mode (the paper's): every recorded vehicle on its track; nobody reacts to the AV."""
+
+    mode = "replay"
+
+
+class ReactiveTraffic(Traffic):
     """Every vehicle enters at its recorded state; SUMO's IDM + LC2013 drive it from then on."""
 
     mode = "reactive"
@@ -375,7 +380,7 @@ class ReactiveTraffic(ReplayTraffic):
         return self._lateral_speed(self._nearby_sumo(conn, x, y, radius_m, None, around_av))
 
 
-class HybridTraffic(ReplayTraffic):
+class HybridTraffic(Traffic):
     """Replay until a vehicle would interfere with the AV, then SUMO's models drive it.
 
     A replayed vehicle is handed over when (a) the AV is its leader — it is in the AV's lane or
@@ -452,7 +457,7 @@ def _concat(a: Nearby, b: Nearby) -> Nearby:
 
 
 #: The traffic class of each mode (``sil_sumo.core.names.TRAFFIC_MODES``).
-MODES: dict[str, type[ReplayTraffic]] = {"replay": ReplayTraffic, "reactive": ReactiveTraffic, "hybrid": HybridTraffic}
+MODES: dict[str, type[Traffic]] = {"replay": ReplayTraffic, "reactive": ReactiveTraffic, "hybrid": HybridTraffic}
 assert tuple(MODES) == TRAFFIC_MODES
 
 
@@ -466,7 +471,8 @@ def thinned(data: TrafficData, fraction: float, seed: int) -> frozenset[str]:
     return frozenset(v for v, k in zip(ids, keep) if not k)
 
 
-def make_traffic(mode: str, data: TrafficData, conn: SumoConnection, dropped: frozenset[str] = frozenset()) -> ReplayTraffic:
+def make_traffic(mode: str, data: TrafficData, conn: SumoConnection, dropped: frozenset[str] = frozenset()) -> Traffic:
+    """The traffic of ``mode`` on ``data`` in the SUMO run of ``conn``, without the ``dropped`` vehicles."""
     if mode not in MODES:
         raise SilSumoError(f"unknown traffic mode {mode!r} (known: {', '.join(TRAFFIC_MODES)})")
     return MODES[mode](data, conn, dropped)

@@ -44,7 +44,7 @@ from sil_sumo.sim.road import read_carriageways
 from sil_sumo.suite.case import (
     Actor,
     Case,
-    Ego,
+    CaseEgo,
     LaneChangeAction,
     LaneOffsetAction,
     Maneuver,
@@ -473,7 +473,7 @@ def to_case(sc: AlksScenario, assignment: dict[str, str], index: int, seed: int,
                             maneuvers=tuple(mans)))
     values = tuple((k, _number(v)) for k, v in sorted(assignment.items()))
     return Case(id=f"{SUITE}/{sc.key}/{index}", suite=SUITE, family=sc.key, index=index, params=values,
-                road=Road(str(net), direction), ego=Ego(Start(pe.lane, pe.speed, s_m=pe.s, offset_m=pe.offset),
+                road=Road(str(net), direction), ego=CaseEgo(Start(pe.lane, pe.speed, s_m=pe.s, offset_m=pe.offset),
                                                         desired_speed_mps=max(pe.speed, 0.1)),
                 actors=tuple(actors), duration_s=duration, seed=seed, av_scenario=params.av_scenario,
                 stop_after=stop_after, stop_delay_s=stop_delay,

@@ -49,7 +49,7 @@ API (kept stable; the OpenSCENARIO importer ``sil_sumo.alks`` builds on it):
 - ``run_case(case, policy, ...) -> EpisodeResult`` (in ``sil_sumo.suite.runtime``).
 
 A case runs on the scenario's AV parameter set (``Case.av_scenario``: perception, controllers,
-AV size; default highd_25), with V_d = ``Ego.desired_speed_mps``.
+AV size; default highd_25), with V_d = ``CaseEgo.desired_speed_mps``.
 """
 from __future__ import annotations
 
@@ -93,7 +93,7 @@ class Start:
 
 
 @dataclass(frozen=True)
-class Ego:
+class CaseEgo:
     """The AV: its start and its desired speed V_d, m/s."""
 
     start: Start
@@ -214,7 +214,7 @@ class Case:
     index: int
     params: tuple[tuple[str, float], ...]
     road: Road
-    ego: Ego
+    ego: CaseEgo
     actors: tuple[Actor, ...] = ()
     background: tuple[Background, ...] = ()
     duration_s: float = 20.0

@@ -44,7 +44,7 @@ from sil_sumo.suite.case import (
     Actor,
     Background,
     Case,
-    Ego,
+    CaseEgo,
     LaneChangeAction,
     Maneuver,
     Road,
@@ -131,7 +131,7 @@ def _car(vid: str, lane: int, speed: float, ds: float, *maneuvers: Maneuver) -> 
                  maneuvers=tuple(maneuvers))
 
 
-def _cut_in(p: FamilyParams, vd: float) -> tuple[Ego, tuple[Actor, ...], tuple[Background, ...], float]:
+def _cut_in(p: FamilyParams, vd: float) -> tuple[CaseEgo, tuple[Actor, ...], tuple[Background, ...], float]:
     dv = p.dv_kmh * KMH
     lane, step = (2, -1) if p.side == "left" else (0, 1)
     approach = 3.0                         # s of closing in before the trigger
@@ -140,10 +140,10 @@ def _cut_in(p: FamilyParams, vd: float) -> tuple[Ego, tuple[Actor, ...], tuple[B
     cut = _car("cut_in", lane, vd - dv, ds, Maneuver("cut_in", Trigger("ttc", p.ttc_s),
                                                         LaneChangeAction(step, shape="sinusoidal", dimension="rate",
                                                                          value=p.lat_speed_mps)))
-    return Ego(Start(lane=1, speed_mps=vd, s_m=EGO_S_M), vd), (cut,), (), approach + p.ttc_s + 3.5 / p.lat_speed_mps
+    return CaseEgo(Start(lane=1, speed_mps=vd, s_m=EGO_S_M), vd), (cut,), (), approach + p.ttc_s + 3.5 / p.lat_speed_mps
 
 
-def _cut_out(p: FamilyParams, vd: float) -> tuple[Ego, tuple[Actor, ...], tuple[Background, ...], float]:
+def _cut_out(p: FamilyParams, vd: float) -> tuple[CaseEgo, tuple[Actor, ...], tuple[Background, ...], float]:
     vr = p.revealed_kmh * KMH
     closing = max(vd - vr, 0.5)
     lead_ds = p.thw_s * vd + CAR_LENGTH_M
@@ -152,34 +152,34 @@ def _cut_out(p: FamilyParams, vd: float) -> tuple[Ego, tuple[Actor, ...], tuple[
     lead = _car("leader", 1, vd, lead_ds, Maneuver("cut_out", Trigger("ttc", p.reveal_ttc_s, of="revealed"),
                                                    LaneChangeAction(1, shape="sinusoidal", dimension="rate", value=1.5)))
     revealed = _car("revealed", 1, vr, rev_ds)
-    return (Ego(Start(lane=1, speed_mps=vd, s_m=EGO_S_M), vd), (lead, revealed), (),
+    return (CaseEgo(Start(lane=1, speed_mps=vd, s_m=EGO_S_M), vd), (lead, revealed), (),
             approach + p.reveal_ttc_s + (vd - vr) / 7.0 + 3.0)
 
 
-def _lead_braking(p: FamilyParams, vd: float) -> tuple[Ego, tuple[Actor, ...], tuple[Background, ...], float]:
+def _lead_braking(p: FamilyParams, vd: float) -> tuple[CaseEgo, tuple[Actor, ...], tuple[Background, ...], float]:
     v = p.ego_speed_kmh * KMH
     lead = _car("leader", 1, v, p.thw_s * v + CAR_LENGTH_M,
                 Maneuver("brake", Trigger("time", 2.0),
                          SpeedAction(target_mps=0.0, shape="linear", dimension="rate", value=p.decel_mps2)))
-    return Ego(Start(lane=1, speed_mps=v, s_m=EGO_S_M), v), (lead,), (), 2.0 + v / p.decel_mps2
+    return CaseEgo(Start(lane=1, speed_mps=v, s_m=EGO_S_M), v), (lead,), (), 2.0 + v / p.decel_mps2
 
 
-def _gap_acceptance(p: FamilyParams, vd: float) -> tuple[Ego, tuple[Actor, ...], tuple[Background, ...], float]:
+def _gap_acceptance(p: FamilyParams, vd: float) -> tuple[CaseEgo, tuple[Actor, ...], tuple[Background, ...], float]:
     slow = _car("slow", 0, p.slow_kmh * KMH, 60.0 + CAR_LENGTH_M)
     fast = _car("fast", 1, vd + p.closing_kmh * KMH, -(p.gap_m + CAR_LENGTH_M))
-    return Ego(Start(lane=0, speed_mps=vd, s_m=EGO_S_M + 100.0), vd), (slow, fast), (), 15.0
+    return CaseEgo(Start(lane=0, speed_mps=vd, s_m=EGO_S_M + 100.0), vd), (slow, fast), (), 15.0
 
 
-def _merge(p: FamilyParams, vd: float) -> tuple[Ego, tuple[Actor, ...], tuple[Background, ...], float]:
+def _merge(p: FamilyParams, vd: float) -> tuple[CaseEgo, tuple[Actor, ...], tuple[Background, ...], float]:
     vt = p.traffic_kmh * KMH
     spacing = 1000.0 / p.density_veh_km
     bg = Background(lane=1, count=int(900.0 / spacing), spacing_m=spacing, s_from_m=900.0, speed_mps=vt,
                     jitter_m=min(0.2 * spacing, 5.0), desired_speed_mps=vt)
     v0 = max(vt + p.dv_kmh * KMH, 1.0)
-    return Ego(Start(lane=0, speed_mps=v0, s_m=EGO_S_M), vd), (), (bg,), 22.0
+    return CaseEgo(Start(lane=0, speed_mps=v0, s_m=EGO_S_M), vd), (), (bg,), 22.0
 
 
-def _tailgater(p: FamilyParams, vd: float) -> tuple[Ego, tuple[Actor, ...], tuple[Background, ...], float]:
+def _tailgater(p: FamilyParams, vd: float) -> tuple[CaseEgo, tuple[Actor, ...], tuple[Background, ...], float]:
     v = p.ego_speed_kmh * KMH
     lead = _car("leader", 1, v, p.lead_thw_s * v + CAR_LENGTH_M,
                 Maneuver("brake", Trigger("time", 3.0),
@@ -188,10 +188,10 @@ def _tailgater(p: FamilyParams, vd: float) -> tuple[Ego, tuple[Actor, ...], tupl
                      CAR_LENGTH_M, CAR_WIDTH_M, driver="sumo", car_follow_model="Krauss", tau_s=p.follower_thw_s,
                      decel_mps2=4.5, emergency_decel_mps2=4.5, desired_speed_mps=v + 10.0 * KMH,
                      action_step_s=p.follower_reaction_s, lane_change_mode=0)
-    return Ego(Start(lane=1, speed_mps=v, s_m=EGO_S_M), v), (lead, follower), (), 3.0 + v / p.lead_decel_mps2
+    return CaseEgo(Start(lane=1, speed_mps=v, s_m=EGO_S_M), v), (lead, follower), (), 3.0 + v / p.lead_decel_mps2
 
 
-Builder = Callable[[FamilyParams, float], tuple[Ego, tuple[Actor, ...], tuple[Background, ...], float]]
+Builder = Callable[[FamilyParams, float], tuple[CaseEgo, tuple[Actor, ...], tuple[Background, ...], float]]
 #: builder name -> (function, the parameters it reads).
 BUILDERS: dict[str, tuple[Builder, tuple[str, ...]]] = {
     "cut_in": (_cut_in, ("side", "ttc_s", "dv_kmh", "lat_speed_mps")),

@@ -24,12 +24,13 @@ from sil_sumo.core.names import AV_ID, SCRIPTED_MODE
 from sil_sumo.core.params import KMH
 from sil_sumo.core.scenario import Scenario, load_scenario
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.episode.episode import ENTRY_TYPE_SPEED_FACTOR, Episode, EpisodeStart
-from sil_sumo.episode.manoeuvre import AVState
+from sil_sumo.episode.episode import Episode, EpisodeStart
+from sil_sumo.episode.manoeuvre import AVMotion
 from sil_sumo.episode.recorder import fcd_args
 from sil_sumo.metrics import EpisodeResult, free_distance_m
 from sil_sumo.policies import make_policy
 from sil_sumo.sim.controllers import heading_deg
+from sil_sumo.sim.demand import ENTRY_TYPE_SPEED_FACTOR
 from sil_sumo.sim.replay import vehicle_calls
 from sil_sumo.sim.road import Carriageway, read_carriageways
 from sil_sumo.sim.session import Session
@@ -95,7 +96,7 @@ class ScriptedTraffic:
         self.ended: set[str] = set()
         self.ended_at: dict[str, float] = {}   # "actor/maneuver" -> case time it ended, s
         self.sumo_ids: list[str] = []
-        self._av: AVState | None = None
+        self._av: AVMotion | None = None
         self._prev_y: dict[str, float] = {}
         self._route = "__suite_route"
 
@@ -197,9 +198,9 @@ class ScriptedTraffic:
         self.ended_at.setdefault(key, t)
 
     def after_first_step(self, conn: Any) -> None:
-        """Nothing to do after the first step (the interface of ``ReplayTraffic``)."""
+        """Nothing to do after the first step (the interface of ``Traffic``)."""
 
-    def observe(self, conn: Any, av: AVState, road: Any, nearby: Nearby, av_length_m: float) -> None:
+    def observe(self, conn: Any, av: AVMotion, road: Any, nearby: Nearby, av_length_m: float) -> None:
         """Remember the AV's state: the triggers of the next ``advance`` read it."""
         self._av = av
 
@@ -350,7 +351,7 @@ class ScriptedTraffic:
     def nearby(self, conn: Any, x: float, y: float, radius_m: float, road: Any = None,
                around_av: bool = True) -> Nearby:
         """Scripted actors from their exact state, SUMO-driven vehicles from SUMO (lateral speed
-        from the centre's move over the last step, as ``ReplayTraffic._lateral_speed``)."""
+        from the centre's move over the last step, as ``Traffic._lateral_speed``)."""
         sign = self.road.sign
         ids, xs, ys, hs, sp, vl, ln, wd, rep = [], [], [], [], [], [], [], [], []
         for a in self.scripted:
@@ -462,7 +463,7 @@ class CaseEpisode(Episode):
         self.policy.reset(int(np.random.default_rng([int(case.seed), int(case.index), 5]).integers(0, 2**31 - 1)))
         lane = st.lane
         y = self.road.sign * (traffic.lane_lat(s0, lane) + st.offset_m)
-        self.av = av = AVState(x=traffic.x_of(s0), y=y, speed=st.speed_mps, v_lat=0.0, accel=0.0, lane=lane,
+        self.av = av = AVMotion(x=traffic.x_of(s0), y=y, speed=st.speed_mps, v_lat=0.0, accel=0.0, lane=lane,
                                origin_lane=lane, target_lane=lane, changing=False)
         self.started = EpisodeStart(0.0, lane, st.speed_mps, "critical")
         self.place_av(conn, av)
@@ -471,7 +472,7 @@ class CaseEpisode(Episode):
             conn.vehicle.setMaxSpeed(AV_ID, case.ego.desired_speed_mps)
         return self.observe()
 
-    def _treadmill(self, av: AVState) -> None:
+    def _treadmill(self, av: AVMotion) -> None:
         """No treadmill: a case's road is long enough for its duration."""
 
     def finish(self) -> EpisodeResult:
