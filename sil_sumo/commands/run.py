@@ -63,11 +63,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "second standard setting); recorded in the rows' inputs when it differs")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--ray-address", default=None, help="Ray cluster address for --backend ray")
-    p.add_argument("--out", type=Path, default=None, help="results folder (default results/runs/SCENARIO_POLICY_MODE; $SIL_SUMO_RESULTS replaces results/)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="results folder (default results/runs/SCENARIO_POLICY_MODE; "
+                        "$SIL_SUMO_RESULTS replaces results/)")
     p.add_argument("--data-dir", default=None, help="real dataset folder (else $SIL_SUMO_DATA, else synthetic)")
     p.add_argument("--gui", action="store_true", help="watch in sumo-gui (through traci; runs in this process)")
     p.add_argument("--fcd", action="store_true", help="write SUMO FCD output per episode into OUT/")
-    p.add_argument("--explain", action="store_true", help="store each step's decision and explanation in OUT/explanations/")
+    p.add_argument("--explain", action="store_true",
+                   help="store each step's decision and explanation in OUT/explanations/")
     p.add_argument("--rules", default=None, help="SIL rule base file (default rules/sil_rules.pl)")
     p.add_argument("--rss", action="store_true",
                    help="judge every step with RSS (ad-rss): rss_* fields in the rows; costs several x per step "
@@ -156,6 +159,50 @@ def desired_speed_inputs(scenario: Scenario, kmh: float | None) -> dict[str, flo
     return {DESIRED_SPEED_INPUT: float(kmh)}
 
 
+def _run_batch(args: argparse.Namespace, specs: list[EpisodeSpec], store: ResultStore, label: str,
+               desc: str) -> None:
+    """Run the episodes of ``specs`` not yet in ``store`` (``execute``), saying how many and
+    showing progress (``desc``: the bar's); ``--gui`` runs them in this process."""
+    bars: list[Any] = []
+
+    def planned(todo: list[EpisodeSpec], dropped: int) -> None:
+        if args.retry_failed:
+            print(f"--retry-failed: {dropped} failed episode(s) will run again", file=sys.stderr)
+        print(f"{label}; {len(specs)} episodes ({len(specs) - len(todo)} already done) -> {store.path}",
+              file=sys.stderr)
+        if not args.quiet and not args.gui and todo:
+            bars.append(tqdm(total=len(todo), unit="ep", desc=desc, file=sys.stderr))
+
+    def progress(res: EpisodeResult) -> None:
+        for bar in bars:
+            bar.update(1)
+            bar.set_postfix_str(f"last: {res.end_reason or res.status}")
+        if res.status == "failed":
+            print(f"episode {res.key()} failed: {res.error}", file=sys.stderr)
+
+    try:
+        execute(specs, store, workers=args.workers, backend=args.backend, on_result=progress,
+                ray_address=args.ray_address, retry_failed=args.retry_failed, on_plan=planned,
+                in_process=_run_in_gui if args.gui else None)
+    finally:
+        for bar in bars:
+            bar.close()
+
+
+def _policy_options(args: argparse.Namespace) -> tuple[dict[str, Any], bytes]:
+    """The policy options the run's rows record (the rule file's path, a neural policy's data
+    folder), and the SIL rule file's bytes, read once per run (b'' for another policy)."""
+    options: dict[str, Any] = {}
+    if args.rules:
+        options["rules"] = os.path.abspath(args.rules)   # not resolved: /dev/stdin stays itself
+    rules_bytes = b""
+    if args.policy == "sil":
+        rules_bytes = read_rules_file(options.get("rules") or DEFAULT_RULES)
+    if args.data_dir and args.policy in NEURAL_POLICIES:
+        options["data_dir"] = str(Path(args.data_dir).resolve())  # the checkpoint of that data
+    return options, rules_bytes
+
+
 def _run_in_gui(spec: EpisodeSpec) -> EpisodeResult:
     """One episode in this process, watched in sumo-gui (``--gui``)."""
     return run_episode(spec, gui=True)
@@ -186,17 +233,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if desired_speed_inputs(scenario, args.desired_speed_kmh):
         suffix += f"_v{args.desired_speed_kmh:g}"
     out = args.out or results_root() / "runs" / f"{scenario.name}_{args.policy}_{args.mode}{suffix}"
-    options: dict[str, Any] = {}
-    if args.rules:
-        options["rules"] = os.path.abspath(args.rules)   # not resolved: /dev/stdin stays itself
-    rules_bytes = b""
-    if args.policy == "sil":
-        rules_bytes = read_rules_file(options.get("rules") or DEFAULT_RULES)   # read once per run
-        options_build: dict[str, Any] = {"rules_bytes": rules_bytes}
-    else:
-        options_build = {}
-    if args.data_dir and args.policy in NEURAL_POLICIES:
-        options["data_dir"] = str(Path(args.data_dir).resolve())  # the checkpoint of that data
+    options, rules_bytes = _policy_options(args)
+    options_build: dict[str, Any] = {"rules_bytes": rules_bytes} if args.policy == "sil" else {}
     if args.policy in NEURAL_POLICIES:
         from sil_sumo.training.trainer import ensure_checkpoint  # lazy: torch, only for a neural policy
 
@@ -224,31 +262,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     store = ResultStore(out)
     synthetic = bool(meta.get("synthetic"))
     label = "SYNTHETIC traffic (no real data configured)" if synthetic else f"real data: {files.root}"
-    bars: list[Any] = []
-
-    def planned(todo: list[EpisodeSpec], dropped: int) -> None:
-        if args.retry_failed:
-            print(f"--retry-failed: {dropped} failed episode(s) will run again", file=sys.stderr)
-        print(f"{scenario.name}: {label}; {len(specs)} episodes ({len(specs) - len(todo)} already done) "
-              f"-> {store.path}", file=sys.stderr)
-        if not args.quiet and not args.gui and todo:
-            bars.append(tqdm(total=len(todo), unit="ep", desc=f"{scenario.name} {args.policy} {args.mode}",
-                             file=sys.stderr))
-
-    def progress(res: EpisodeResult) -> None:
-        for bar in bars:
-            bar.update(1)
-            bar.set_postfix_str(f"last: {res.end_reason or res.status}")
-        if res.status == "failed":
-            print(f"episode {res.key()} failed: {res.error}", file=sys.stderr)
-
-    try:
-        execute(specs, store, workers=args.workers, backend=args.backend, on_result=progress,
-                ray_address=args.ray_address, retry_failed=args.retry_failed, on_plan=planned,
-                in_process=_run_in_gui if args.gui else None)
-    finally:
-        for bar in bars:
-            bar.close()
+    _run_batch(args, specs, store, f"{scenario.name}: {label}", f"{scenario.name} {args.policy} {args.mode}")
     # The table: this policy, mode and protocol, made from this command's inputs (rows of other
     # inputs can only be other episodes: ResultStore.check_inputs refuses a mix).
     want = {k: v for k, v in compared(spec_inputs(specs[0])).items() if k != "scenario_sha256"}

@@ -67,6 +67,37 @@ def _cpu_s() -> float:
     return me.ru_utime + me.ru_stime + ch.ru_utime + ch.ru_stime
 
 
+def _run_cases(args: argparse.Namespace, store: ResultStore, specs: list[EpisodeSpec], pol: str,
+               gui_case: Any) -> int:
+    """Run the cases of ``specs`` not yet in ``store`` with policy ``pol`` (a progress bar; with
+    ``--gui``, ``gui_case`` in sumo-gui in this process); how many ran."""
+    todo: list[EpisodeSpec] = []
+    bars: list[Any] = []
+
+    def planned(left: list[EpisodeSpec], dropped: int) -> None:
+        todo.extend(left)
+        if not args.gui:
+            bars.append(tqdm(total=len(left), unit="case", desc=f"critical {pol}", file=sys.stderr,
+                             disable=args.quiet or not left))
+
+    def progress(res: EpisodeResult) -> None:
+        for bar in bars:
+            bar.update(1)
+        if res.status == "failed":
+            print(f"case {res.scenario}/{res.episode} failed: {res.error}", file=sys.stderr)
+
+    def in_gui(spec: EpisodeSpec) -> EpisodeResult:
+        return run_case(gui_case, pol, spec=spec, gui=True)
+
+    try:
+        execute(specs, store, workers=args.workers, on_result=progress, runner=run_spec,
+                retry_failed=args.retry_failed, on_plan=planned, in_process=in_gui if args.gui else None)
+    finally:
+        for bar in bars:
+            bar.close()
+    return len(todo)
+
+
 def cmd_suite(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise SilSumoError("--workers must be >= 1")
@@ -85,7 +116,8 @@ def cmd_suite(args: argparse.Namespace) -> int:
     elif args.family:
         unknown = set(args.family) - {f.name for f in fams}
         if unknown:
-            raise SilSumoError(f"--family: unknown {', '.join(sorted(unknown))} (known: {', '.join(f.name for f in fams)})")
+            raise SilSumoError(f"--family: unknown {', '.join(sorted(unknown))} "
+                               f"(known: {', '.join(f.name for f in fams)})")
         fams = [f for f in fams if f.name in args.family]
     vd = float(args.desired_speed_kmh)
     cases = {f.name: expand(f, vd) for f in fams}
@@ -117,33 +149,10 @@ def cmd_suite(args: argparse.Namespace) -> int:
         specs = suite_specs(fams, cases, pol, vd, options, checked.checkpoint,
                             record_dir=str(Path(out).resolve()) if args.explain else "", explain=args.explain,
                             rss=not args.no_rss)
-        todo: list[EpisodeSpec] = []
-        bars: list[Any] = []
-
-        def planned(left: list[EpisodeSpec], dropped: int, pol: str = pol) -> None:
-            todo.extend(left)
-            if not args.gui:
-                bars.append(tqdm(total=len(left), unit="case", desc=f"critical {pol}", file=sys.stderr,
-                                 disable=args.quiet or not left))
-
-        def progress(res: EpisodeResult) -> None:
-            for bar in bars:
-                bar.update(1)
-            if res.status == "failed":
-                print(f"case {res.scenario}/{res.episode} failed: {res.error}", file=sys.stderr)
-
-        def in_gui(spec: EpisodeSpec, pol: str = pol) -> EpisodeResult:
-            return run_case(cases[fams[0].name][0], pol, spec=spec, gui=True)
-
         t0, w0 = _cpu_s(), time.perf_counter()
-        try:
-            execute(specs, store, workers=args.workers, on_result=progress, runner=run_spec,
-                    retry_failed=args.retry_failed, on_plan=planned, in_process=in_gui if args.gui else None)
-        finally:
-            for bar in bars:
-                bar.close()
+        n_run = _run_cases(args, store, specs, pol, cases[fams[0].name][0])
         cpu, wall = _cpu_s() - t0, time.perf_counter() - w0
-        print(f"{pol}: {len(todo)} cases run now ({len(specs) - len(todo)} already stored), CPU time "
+        print(f"{pol}: {n_run} cases run now ({len(specs) - n_run} already stored), CPU time "
               f"{cpu:.1f} s, wall {wall:.1f} s, {args.workers} worker(s)")
     rows = store.all_rows()
     store.write_parquet()

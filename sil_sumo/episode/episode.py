@@ -75,7 +75,7 @@ from sil_sumo.sim.demand import Demand
 from sil_sumo.sim.replay import vehicle_calls
 from sil_sumo.sim.road import Carriageway, Segment, read_carriageways
 from sil_sumo.sim.session import Session
-from sil_sumo.sim.traffic import Traffic, TrafficData, make_traffic, thinned
+from sil_sumo.sim.traffic import Nearby, Traffic, TrafficData, make_traffic, thinned
 
 #: How far around the AV neighbours are gathered beyond the radar range, m (vehicle lengths).
 NEARBY_MARGIN_M = 30.0
@@ -350,32 +350,17 @@ class Episode:
             key = (lane_now, seg.n_lanes)
             lon = self._lane_lon.get(key)
             if lon is None:   # V_d = the lane's maximum
-                lon = self._lane_lon[key] = replace(self.lon_params, desired_speed_mps=self.paper.desired_speed_mps(*key))
+                lon = self._lane_lon[key] = replace(self.lon_params,
+                                                    desired_speed_mps=self.paper.desired_speed_mps(*key))
             self.policy.set_longitudinal(lon)
         n_lanes = seg.n_lanes
-        if n_near:
-            # A vehicle on a lane line is in each lane its body reaches into (one row per lane).
-            rows, rel = seg.body_lanes(lane_now, nearby.y, nearby.width, sc.perception.body_overlap_m)
-            if rows is None:
-                nb = Neighbours.of_arrays(ds, dy, rel, nearby.speed, nearby.length, nearby.width, nearby.ids)
-            else:
-                ids = nearby.ids
-                nb = Neighbours.of_arrays(ds.take(rows), dy.take(rows), rel, nearby.speed.take(rows),
-                                          nearby.length.take(rows), nearby.width.take(rows),
-                                          tuple(ids[r] for r in rows.tolist()))
-        else:
-            nb = NO_NEIGHBOURS
+        nb = self._neighbours(seg, lane_now, nearby, ds, dy) if n_near else NO_NEIGHBOURS
         ego = Ego(av.speed, av_len, av_wid, *self._lanes_around(seg, lane_now, av.x))
         perc = perceive(ego, nb, sc.perception)
         self.monitor.track_front(perc, nb.ids, t)
         measure(self.margins, perc, av.speed)
         traffic.observe(conn, av, self.road, around, av_len)
-        if self.distance >= sc.episode.track_length_m:
-            self.end_reason = EndReason.TRACK_LENGTH
-        elif t - self.t_start >= sc.episode.time_limit_s:
-            self.end_reason = EndReason.TIME_LIMIT
-        elif not traffic.has_frame(self.k + 1):
-            self.end_reason = EndReason.DATA_END
+        self.end_reason = self._run_end(t)
         if self.end_reason is not None:
             return None
         centre_lat = self.road.lateral(float(seg.lane_centre_y_m[lane_now]))
@@ -410,8 +395,8 @@ class Episode:
             av.v_lat = v_lat
             av.x += sign * av.speed * dt
             av.y += sign * v_lat * dt
-            if (av.changing and abs(self.road.lateral(av.y) - self.road.lateral(target_y)) < sc.lateral.arrive_tolerance_m
-                    and arrive(av, t)):
+            off_target_m = abs(self.road.lateral(av.y) - self.road.lateral(target_y))
+            if av.changing and off_target_m < sc.lateral.arrive_tolerance_m and arrive(av, t):
                 self.lane_changes += 1
             self.max_abs_jerk_mps3 = max(self.max_abs_jerk_mps3, abs(a - self.prev_accel) / dt)
             self.prev_accel = a
@@ -468,6 +453,30 @@ class Episode:
         return res
 
     # --- helpers -------------------------------------------------------------------------
+    def _neighbours(self, seg: Segment, lane_now: int, nearby: Nearby, ds: np.ndarray, dy: np.ndarray) -> Neighbours:
+        """The vehicles of ``nearby`` in the AV's frame (``ds``, ``dy``: their offsets along /
+        across its direction, m) with their lane relative to ``lane_now``; a vehicle on a lane
+        line is in each lane its body reaches into (one row per lane)."""
+        rows, rel = seg.body_lanes(lane_now, nearby.y, nearby.width, self.sc.perception.body_overlap_m)
+        if rows is None:
+            return Neighbours.of_arrays(ds, dy, rel, nearby.speed, nearby.length, nearby.width, nearby.ids)
+        ids = nearby.ids
+        return Neighbours.of_arrays(ds.take(rows), dy.take(rows), rel, nearby.speed.take(rows),
+                                    nearby.length.take(rows), nearby.width.take(rows),
+                                    tuple(ids[r] for r in rows.tolist()))
+
+    def _run_end(self, t: float) -> EndReason | None:
+        """Whether the run ends at time ``t`` s: the track length driven, the time limit reached,
+        or the recording's end (None: it goes on)."""
+        ep = self.sc.episode
+        if self.distance >= ep.track_length_m:
+            return EndReason.TRACK_LENGTH
+        if t - self.t_start >= ep.time_limit_s:
+            return EndReason.TIME_LIMIT
+        if not self.traffic.has_frame(self.k + 1):
+            return EndReason.DATA_END
+        return None
+
     def _lanes_around(self, seg: Segment, lane: int, x: float) -> tuple[bool, bool, float, float, float]:
         """Whether the lanes left / right of ``lane`` are valid to change into, and the remaining
         length of it and of them ahead of the AV's front bumper at ``x``, m (``Ego``'s lane
