@@ -1,7 +1,7 @@
 """One episode: the AV among recorded traffic in libsumo, from insertion to its end (paper §5).
 
 Each step k (simulation time t_k), in ``Episode.observe`` then ``Episode.act``:
-  1. the neighbours of the AV are gathered (``ReplayTraffic.nearby``) and the collision of record
+  1. the neighbours of the AV are gathered (``Traffic.nearby``) and the collision of record
      is checked (``monitor``: oriented-box overlap, ``sil_sumo.sim.collision``);
   2. perception turns them into the paper's predicate vector (``sil_sumo.core.perception``);
   3. the policy decides a lane action and a longitudinal acceleration;
@@ -34,16 +34,15 @@ import math
 import tempfile
 import time as _time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from lxml import etree
 
 from sil_sumo.cache import data_dir_from, find_converted
 from sil_sumo.core.decision import LK, Decision, EgoState
-from sil_sumo.core.names import AV_ID
+from sil_sumo.core.names import AV_ID, EndReason
 from sil_sumo.core.params import LongitudinalParams, PaperProtocolParams
 from sil_sumo.core.perception import Ego, Neighbours, Perception, perceive
 from sil_sumo.core.scenario import Scenario, load_scenario
@@ -53,14 +52,14 @@ from sil_sumo.episode import entry as entry_mod
 from sil_sumo.episode.entry import Entry, add_av, reinsert_av, start_regime, start_time
 from sil_sumo.episode.manoeuvre import (
     LANE_END_LOOKAHEAD_M,
-    AVState,
+    AVMotion,
     LaneKeepLockout,
     arrive,
     execute_manoeuvre,
     lane_continues,
     renumber,
 )
-from sil_sumo.episode.monitor import CollisionMonitor, measure
+from sil_sumo.episode.monitor import CollisionMonitor, CollisionRecord, FrontMargins, measure
 from sil_sumo.episode.protocol import seen, spec_scenario, subset
 from sil_sumo.episode.recorder import Recorder, fcd_args
 from sil_sumo.episode.safety import SafetyFeed
@@ -71,10 +70,11 @@ from sil_sumo.sim.controllers import (
     LongitudinalController,
     heading_deg,
 )
+from sil_sumo.sim.demand import Demand
 from sil_sumo.sim.replay import vehicle_calls
 from sil_sumo.sim.road import Carriageway, Segment, read_carriageways
 from sil_sumo.sim.session import Session
-from sil_sumo.sim.traffic import ReplayTraffic, make_traffic, thinned
+from sil_sumo.sim.traffic import Nearby, Traffic, TrafficData, make_traffic, thinned
 
 #: How far around the AV neighbours are gathered beyond the radar range, m (vehicle lengths).
 NEARBY_MARGIN_M = 30.0
@@ -91,85 +91,17 @@ class Observation:
     time_s: float
 
 
-#: speedFactor written into the recorded vTypes: SUMO refuses a vehicle.add whose departSpeed
-#: exceeds the lane limit x the vehicle's speedFactor ("too high for the departure edge"), and a
-#: vehicle enters at its recorded speed, which may be above the limit. Each vehicle's own factor
-#: is set right after it is added (the route file's) and again when SUMO's models take it over.
-ENTRY_TYPE_SPEED_FACTOR = 3.0
+@dataclass(frozen=True)
+class EpisodeStart:
+    """Where and how an episode started (the row's start fields): recorded time s, lane, speed
+    m/s, and the traffic regime with what it was judged from (``entry.start_regime``)."""
 
-
-#: Id prefix of the template vTypes the recorded vehicles' types are copied from (``Demand``).
-TEMPLATE_PREFIX = "__sil_sumo_vtype_"
-
-
-@dataclass
-class Demand:
-    """The route file's vTypes and routes without its vehicles, read once per process.
-
-    SUMO parses every vType of an additional file at each load (~60 µs each; 1,659 in the
-    synthetic highd_25, one per recorded size: ~0.1 s per episode). So the file SUMO loads holds
-    one template per group of vTypes that differ only in id, length and width, and each
-    recorded type is made when its first vehicle enters (``type_maker``: a copy of its template
-    with its own length and width, the same parameters as its element)."""
-
-    #: The additional file's elements: templates, vTypes that are not copied, routes.
-    elements: list[bytes]
-    #: vType id -> (template id, length m, width m) for the types made on demand.
-    made: dict[str, tuple[str, float, float]]
-
-    @classmethod
-    def read(cls, routes: Path) -> Demand:
-        """From ``routes`` (a .rou.xml); the vTypes get ``speedFactor`` ENTRY_TYPE_SPEED_FACTOR."""
-        templates: dict[tuple, str] = {}
-        made: dict[str, tuple[str, float, float]] = {}
-        types: list[bytes] = []
-        rest: list[bytes] = []
-        for _, el in etree.iterparse(str(routes), tag=("vType", "route", "vTypeDistribution")):
-            parent = el.getparent()
-            if parent is not None and parent.tag in ("vehicle", "vTypeDistribution"):
-                continue  # an embedded route belongs to its vehicle; a distribution's vTypes to it
-            copy = etree.fromstring(etree.tostring(el))
-            for vtype in ([copy] if copy.tag == "vType" else copy.iter("vType")):
-                vtype.set("speedFactor", repr(ENTRY_TYPE_SPEED_FACTOR))
-            if copy.tag != "vType":
-                rest.append(etree.tostring(copy))
-                continue
-            if len(copy) or copy.get("length") is None or copy.get("width") is None:
-                types.append(etree.tostring(copy))    # with children or default sizes: as it is
-                continue
-            key = tuple(sorted((k, v) for k, v in copy.attrib.items() if k not in ("id", "length", "width")))
-            tpl = templates.get(key)
-            if tpl is None:
-                tpl = templates[key] = f"{TEMPLATE_PREFIX}{len(templates)}"
-                template = etree.fromstring(etree.tostring(copy))
-                template.set("id", tpl)
-                types.append(etree.tostring(template))
-            made[copy.get("id")] = (tpl, float(copy.get("length")), float(copy.get("width")))
-        return cls(types + rest, made)
-
-    def write(self, out: Path) -> Path:
-        """The additional file SUMO loads (templates, other vTypes, routes); temp, then rename."""
-        tmp = out.with_name(out.name + ".tmp")
-        tmp.write_bytes(b"<?xml version='1.0' encoding='UTF-8'?>\n<additional>"
-                        + b"".join(self.elements) + b"</additional>")
-        tmp.replace(out)
-        return out
-
-    def type_maker(self, conn: Any) -> Callable[[str], None]:
-        """For one SUMO run: ``make(type_id)`` creates a recorded vType on first use."""
-        done: set[str] = set()
-        vt = conn.vehicletype
-
-        def make(type_id: str) -> None:
-            if type_id in done:
-                return
-            done.add(type_id)
-            spec = self.made.get(type_id)
-            if spec is not None:
-                vt.copy(spec[0], type_id)
-                vt.setLength(type_id, spec[1])
-                vt.setWidth(type_id, spec[2])
-        return make
+    start_time_s: float
+    start_lane: int
+    start_speed_mps: float
+    regime: str
+    start_space_mean_speed_mps: float = math.nan
+    start_density_veh_km_lane: float = math.nan
 
 
 class World:
@@ -183,7 +115,7 @@ class World:
         self.meta = ScenarioMeta.read(files)
         self.synthetic = self.meta.synthetic
         self.carriageways: dict[str, Carriageway] = read_carriageways(files.net)
-        self.traffic_data = ReplayTraffic.load_data(files)
+        self.traffic_data = TrafficData.load(files)
         self.step_length_s = self.traffic_data.step_length_s
         self.dropped = thinned(self.traffic_data, scenario.traffic.vehicle_fraction, scenario.traffic.thinning_seed)
         self.session: Session | None = None
@@ -206,7 +138,7 @@ class World:
             cls._cache[key] = cls(scenario, files)
         return cls._cache[key]
 
-    def traffic(self, mode: str, conn: Any) -> ReplayTraffic:
+    def traffic(self, mode: str, conn: Any) -> Traffic:
         """The traffic of ``mode`` in the SUMO run of ``conn`` (recorded vTypes made on demand)."""
         traffic = make_traffic(mode, self.traffic_data, conn, self.dropped)
         traffic.replay.type_maker = self.demand.type_maker(conn)
@@ -237,9 +169,11 @@ class Episode:
     sumo_extra: tuple[str, ...] = ()
 
     def __init__(self, world: World, spec: EpisodeSpec, policy: Policy, gui: bool = False,
-                 on_step: Callable[..., None] | None = None) -> None:
+                 on_step: Callable[..., None] | None = None, scenario: Scenario | None = None) -> None:
+        """``scenario``: the parameters of ``spec`` (``protocol.spec_scenario``) when the caller
+        has them already; else they are made here."""
         paper = PaperProtocolParams() if spec.protocol == "paper" else None
-        sc = spec_scenario(world.scenario, spec)
+        sc = scenario if scenario is not None else spec_scenario(world.scenario, spec)
         road = world.carriageways[spec.direction]
         self.entry = Entry(road, world.traffic_data, spec.direction, sc, paper)
         self.window = self.entry.window
@@ -305,10 +239,7 @@ class Episode:
         spec, sc, entry = self.spec, self.sc, self.entry
         self._wall0 = _time.perf_counter()
         rng = _rng(spec)
-        self.res = res = EpisodeResult(scenario=spec.scenario, direction=spec.direction, mode=spec.mode,
-                                       policy=spec.policy, seed=spec.seed, episode=spec.episode,
-                                       protocol=self.protocol, synthetic=self.world.synthetic,
-                                       track_length_m=sc.episode.track_length_m)
+        self.synthetic = self.world.synthetic
         n0 = len(entry.entry_seg.lane_ids)
         paper = self.paper
         if paper is None:
@@ -338,15 +269,14 @@ class Episode:
         self.policy.reset(int(rng.integers(0, 2**31 - 1)))
         x, lane, v0 = entry.first_place(conn, traffic, rng, lane0, v0, t0)
         y = float(entry.entry_seg.lane_centre_y_m[lane])
-        self.av = av = AVState(x=x, y=y, speed=v0, v_lat=0.0, accel=0.0, lane=lane, origin_lane=lane,
+        self.av = av = AVMotion(x=x, y=y, speed=v0, v_lat=0.0, accel=0.0, lane=lane, origin_lane=lane,
                                target_lane=lane, changing=False)
-        res.start_time_s, res.start_lane, res.start_speed_mps = t0, lane, v0
-        res.regime, res.start_space_mean_speed_mps, res.start_density_veh_km_lane = start_regime(
-            self.world.traffic_data, self.road, self.k, self.window, self.world.dropped)
+        self.started = EpisodeStart(t0, lane, v0, *start_regime(
+            self.world.traffic_data, self.road, self.k, self.window, self.world.dropped))
         self.place_av(conn, av)
         return self.observe()
 
-    def place_av(self, conn: Any, av: AVState) -> None:
+    def place_av(self, conn: Any, av: AVMotion) -> None:
         """Insert the AV at its state ``av`` and reset the controllers and counters (the start of
         the AV side, shared with the suite); ``act`` moves it (moveToXY) before the next step."""
         sc = self.sc
@@ -356,18 +286,32 @@ class Episode:
         self.distance = 0.0
         self.t_start = conn.simulation.getTime()
         self.prev_accel = 0.0
-        self.end = ""
+        #: Why the episode ended (None while it runs).
+        self.end_reason: EndReason | None = None
+        #: What the episode counts for its row (``finish``): steps, completed lane changes,
+        #: aborted ones, treadmill laps, the largest |jerk| m/s^3, the margins to the leader and
+        #: the collision of record (None: none).
+        self.steps = self.lane_changes = self.aborts = self.wraps = 0
+        self.max_abs_jerk_mps3 = 0.0
+        self.margins = FrontMargins()
+        self.collision: CollisionRecord | None = None
         paper = self.paper
         self._reach = (paper.neighbour_range_m if paper is not None
                        else max(sc.perception.radar_range_m, sc.perception.gap_range_m)) + NEARBY_MARGIN_M
 
     @property
+    def end(self) -> str:
+        """Why the episode ended, as a row stores it ('' while it runs)."""
+        return "" if self.end_reason is None else self.end_reason.value
+
+    @property
     def done(self) -> bool:
-        return bool(self.end)
+        """The episode has ended."""
+        return self.end_reason is not None
 
     def observe(self) -> Observation | None:
         """Read the scene, check the collision of record and the end conditions; None = ended."""
-        conn, traffic, av, res, sc = self.conn, self.traffic, self.av, self.res, self.sc
+        conn, traffic, av, sc = self.conn, self.traffic, self.av, self.sc
         t = conn.simulation.getTime()
         if self.policy.sumo_driven:
             self._read_back(conn, av)
@@ -387,8 +331,8 @@ class Episode:
             # The collision of record: the AV's box against the boxes close enough to touch it.
             i, heading = self.monitor.hit(av, nearby, ds, dy)
             if i >= 0:
-                self.monitor.record(res, av, nearby, i, heading, t, self.recorder.formatted_trace())
-                self.end = "collision"
+                self.collision = self.monitor.record(av, nearby, i, heading, t, self.recorder.formatted_trace())
+                self.end_reason = EndReason.COLLISION
                 return None
         if seg is not self._seg:
             if self._seg is not None:
@@ -396,42 +340,27 @@ class Episode:
             self._seg = seg
         lane_now = seg.lane_at(av.y)
         if lane_now < 0:
-            self.end = "off_road"
+            self.end_reason = EndReason.OFF_ROAD
             return None
         if self.policy.sumo_driven and lane_now != av.lane and not av.changing:
-            res.lane_changes += 1      # SUMO's own lane changes of a SUMO-driven AV
+            self.lane_changes += 1      # SUMO's own lane changes of a SUMO-driven AV
         av.lane = lane_now
-        if self.paper is not None and hasattr(self.policy, "lon"):
+        if self.paper is not None:
             key = (lane_now, seg.n_lanes)
             lon = self._lane_lon.get(key)
             if lon is None:   # V_d = the lane's maximum
-                lon = self._lane_lon[key] = replace(self.lon_params, desired_speed_mps=self.paper.desired_speed_mps(*key))
-            self.policy.lon = lon
+                lon = self._lane_lon[key] = replace(self.lon_params,
+                                                    desired_speed_mps=self.paper.desired_speed_mps(*key))
+            self.policy.set_longitudinal(lon)
         n_lanes = seg.n_lanes
-        if n_near:
-            # A vehicle on a lane line is in each lane its body reaches into (one row per lane).
-            rows, rel = seg.body_lanes(lane_now, nearby.y, nearby.width, sc.perception.body_overlap_m)
-            if rows is None:
-                nb = Neighbours.of_arrays(ds, dy, rel, nearby.speed, nearby.length, nearby.width, nearby.ids)
-            else:
-                ids = nearby.ids
-                nb = Neighbours.of_arrays(ds.take(rows), dy.take(rows), rel, nearby.speed.take(rows),
-                                          nearby.length.take(rows), nearby.width.take(rows),
-                                          tuple(ids[r] for r in rows.tolist()))
-        else:
-            nb = NO_NEIGHBOURS
+        nb = self._neighbours(seg, lane_now, nearby, ds, dy) if n_near else NO_NEIGHBOURS
         ego = Ego(av.speed, av_len, av_wid, *self._lanes_around(seg, lane_now, av.x))
         perc = perceive(ego, nb, sc.perception)
         self.monitor.track_front(perc, nb.ids, t)
-        measure(res, perc, av.speed)
+        measure(self.margins, perc, av.speed)
         traffic.observe(conn, av, self.road, around, av_len)
-        if self.distance >= sc.episode.track_length_m:
-            self.end = "track_length"
-        elif t - self.t_start >= sc.episode.time_limit_s:
-            self.end = "time_limit"
-        elif not traffic.has_frame(self.k + 1):
-            self.end = "data_end"
-        if self.end:
+        self.end_reason = self._run_end(t)
+        if self.end_reason is not None:
             return None
         centre_lat = self.road.lateral(float(seg.lane_centre_y_m[lane_now]))
         state = EgoState(speed_mps=av.speed, lane_index=lane_now, n_lanes=n_lanes,
@@ -442,7 +371,7 @@ class Episode:
 
     def act(self, decision: Decision | None) -> None:
         """Execute ``decision`` (None for a SUMO-driven AV) over one step and advance SUMO."""
-        conn, av, res, dt, sc = self.conn, self.av, self.res, self.dt, self.sc
+        conn, av, dt, sc = self.conn, self.av, self.dt, self.sc
         sign = self.road.sign
         if decision is not None:
             obs = self._obs
@@ -450,7 +379,8 @@ class Episode:
             lockout = self.lockout
             if lockout is not None and lockout.locked and decision.lane_action != LK:
                 decision = replace(decision, lane_action=LK, mandatory=False)   # point 2
-            execute_manoeuvre(decision, av, lane_now, n_lanes, t, res, sc.lateral.lane_change_cooldown_s)
+            if execute_manoeuvre(decision, av, lane_now, n_lanes, t, sc.lateral.lane_change_cooldown_s):
+                self.aborts += 1
             if lockout is not None:
                 lockout.record(av.changing)
             self.recorder.keep(t, decision, obs.perception, av)
@@ -464,9 +394,10 @@ class Episode:
             av.v_lat = v_lat
             av.x += sign * av.speed * dt
             av.y += sign * v_lat * dt
-            if av.changing and abs(self.road.lateral(av.y) - self.road.lateral(target_y)) < sc.lateral.arrive_tolerance_m:
-                arrive(av, t, res)
-            res.max_abs_jerk_mps3 = max(res.max_abs_jerk_mps3, abs(a - self.prev_accel) / dt)
+            off_target_m = abs(self.road.lateral(av.y) - self.road.lateral(target_y))
+            if av.changing and off_target_m < sc.lateral.arrive_tolerance_m and arrive(av, t):
+                self.lane_changes += 1
+            self.max_abs_jerk_mps3 = max(self.max_abs_jerk_mps3, abs(a - self.prev_accel) / dt)
             self.prev_accel = a
             self._treadmill(av)
             self.distance += av.speed * dt
@@ -480,24 +411,40 @@ class Episode:
         self.traffic.advance(conn, self.k)
         conn.simulationStep()
         self.k += 1
-        res.steps += 1
+        self.steps += 1
         if self.on_step is not None:
             self.on_step(self, conn, self.traffic, av)
         if self.spec.mode != "replay" and not self.traffic.subscribed:
             self.traffic.subscribe(conn, self._reach)
 
     def finish(self) -> EpisodeResult:
-        """The episode's result row (and its explanation records, when asked)."""
-        res, L = self.res, self.sc.episode.track_length_m
-        res.end_reason = self.end or "stopped"
-        res.distance_m = min(self.distance, L) if self.end == "track_length" else self.distance
-        res.time_s = self.conn.simulation.getTime() - self.t_start
-        res.mean_speed_mps = res.distance_m / res.time_s if res.time_s > 0 else 0.0
-        res.handovers = self.traffic.handovers
+        """The episode's result row, assembled from what the loop, the monitor and the manoeuvre
+        executor counted (and its explanation records, when asked)."""
+        spec, L, end = self.spec, self.sc.episode.track_length_m, self.end_reason or EndReason.STOPPED
+        distance = min(self.distance, L) if end is EndReason.TRACK_LENGTH else self.distance
+        time_s = self.conn.simulation.getTime() - self.t_start
+        extra: dict[str, Any] = {}
+        if self.aborts:
+            extra["aborts"] = self.aborts
+        if self.wraps:
+            extra["wraps"] = self.wraps
+        col = self.collision
+        if col is not None:
+            extra["collision"] = col.detail
         if self.paper is not None:
             # Point 4: the distance the authors log, laps x frame width + x (beside the driven one).
             x = (self.av.x - self.window[0]) * self.road.sign
-            res.extra["logged_distance_m"] = res.extra.get("wraps", 0) * self.paper.frame_width_m + x
+            extra["logged_distance_m"] = self.wraps * self.paper.frame_width_m + x
+        m = self.margins
+        res = EpisodeResult(
+            scenario=spec.scenario, direction=spec.direction, mode=spec.mode, policy=spec.policy,
+            seed=spec.seed, episode=spec.episode, protocol=self.protocol, synthetic=self.synthetic,
+            end_reason=end.value, collided=col is not None, at_fault=col is not None and col.at_fault,
+            collision_class=col.kind if col is not None else "", collision_with=col.other_id if col is not None else "",
+            distance_m=distance, time_s=time_s, mean_speed_mps=distance / time_s if time_s > 0 else 0.0,
+            lane_changes=self.lane_changes, min_ttc_s=m.min_ttc_s, min_thw_s=m.min_thw_s, min_gap_m=m.min_gap_m,
+            max_abs_jerk_mps3=self.max_abs_jerk_mps3, handovers=self.traffic.handovers, steps=self.steps,
+            track_length_m=L, extra=extra, **asdict(self.started))
         if self.safety is not None:
             self.safety.finish(res, res.distance_m)
         res.wall_s = _time.perf_counter() - self._wall0
@@ -505,6 +452,30 @@ class Episode:
         return res
 
     # --- helpers -------------------------------------------------------------------------
+    def _neighbours(self, seg: Segment, lane_now: int, nearby: Nearby, ds: np.ndarray, dy: np.ndarray) -> Neighbours:
+        """The vehicles of ``nearby`` in the AV's frame (``ds``, ``dy``: their offsets along /
+        across its direction, m) with their lane relative to ``lane_now``; a vehicle on a lane
+        line is in each lane its body reaches into (one row per lane)."""
+        rows, rel = seg.body_lanes(lane_now, nearby.y, nearby.width, self.sc.perception.body_overlap_m)
+        if rows is None:
+            return Neighbours.of_arrays(ds, dy, rel, nearby.speed, nearby.length, nearby.width, nearby.ids)
+        ids = nearby.ids
+        return Neighbours.of_arrays(ds.take(rows), dy.take(rows), rel, nearby.speed.take(rows),
+                                    nearby.length.take(rows), nearby.width.take(rows),
+                                    tuple(ids[r] for r in rows.tolist()))
+
+    def _run_end(self, t: float) -> EndReason | None:
+        """Whether the run ends at time ``t`` s: the track length driven, the time limit reached,
+        or the recording's end (None: it goes on)."""
+        ep = self.sc.episode
+        if self.distance >= ep.track_length_m:
+            return EndReason.TRACK_LENGTH
+        if t - self.t_start >= ep.time_limit_s:
+            return EndReason.TIME_LIMIT
+        if not self.traffic.has_frame(self.k + 1):
+            return EndReason.DATA_END
+        return None
+
     def _lanes_around(self, seg: Segment, lane: int, x: float) -> tuple[bool, bool, float, float, float]:
         """Whether the lanes left / right of ``lane`` are valid to change into, and the remaining
         length of it and of them ahead of the AV's front bumper at ``x``, m (``Ego``'s lane
@@ -531,13 +502,13 @@ class Episode:
         return (valid[0], valid[1], road.lane_remaining_m(seg, lane, front_x),
                 road.lane_remaining_m(seg, lane + 1, front_x), road.lane_remaining_m(seg, lane - 1, front_x))
 
-    def _treadmill(self, av: AVState) -> None:
+    def _treadmill(self, av: AVMotion) -> None:
         """Re-enter at the start when the AV nears the recorded window's end (``Entry.wrap``)."""
         what = self.entry.wrap(av, self.conn, self.traffic)
         if what == entry_mod.NO_WRAP:
             return
         if what == entry_mod.NO_REENTRY:
-            self.end = "no_reentry"
+            self.end_reason = EndReason.NO_REENTRY
             return
         if what == entry_mod.PLACED_WRAP:
             self._seg = self.road.segments[0]
@@ -548,9 +519,9 @@ class Episode:
         self._jumped = True
         if self.safety is not None:
             self.safety.jumped()
-        self.res.extra["wraps"] = self.res.extra.get("wraps", 0) + 1
+        self.wraps += 1
 
-    def _push(self, conn: Any, av: AVState) -> None:
+    def _push(self, conn: Any, av: AVMotion) -> None:
         """Put the AV at its new state in SUMO (front bumper, heading, speed); after a jump it is
         inserted again first (``reinsert_av``)."""
         sign = self.road.sign
@@ -565,7 +536,7 @@ class Episode:
         self._move_av(AV_ID, seg.edge_id, max(av.lane, 0), fx, fy, heading, 2)
         self._set_av_speed(AV_ID, av.speed)
 
-    def _read_back(self, conn: Any, av: AVState) -> None:
+    def _read_back(self, conn: Any, av: AVMotion) -> None:
         """The SUMO-driven AV's state from SUMO (kept as is until SUMO has inserted it)."""
         fx, fy = conn.vehicle.getPosition(AV_ID)
         if fx < -1e6:   # INVALID_DOUBLE_VALUE: added, not yet on the road
@@ -592,4 +563,4 @@ def run_episode(spec: EpisodeSpec, gui: bool = False) -> EpisodeResult:
     if spec.rules_bytes:
         options["rules_bytes"] = spec.rules_bytes
     policy = make_policy(spec.policy, scenario, **options)
-    return Episode(world, spec, policy, gui=gui).run()
+    return Episode(world, spec, policy, gui=gui, scenario=scenario).run()

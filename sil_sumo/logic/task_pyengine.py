@@ -17,6 +17,7 @@ from sil_sumo.logic.prolog import (
     Or,
     Program,
     Var,
+    has_cut,
 )
 from sil_sumo.logic.task_bias import BUILTIN_GOALS
 
@@ -168,7 +169,7 @@ class PyEngine:
         if isinstance(f, Or):
             m = 0
             for x in f.items:
-                if _has_cut(x):
+                if has_cut(x):
                     self._warn_cut(c)
                 m |= self.formula(x, var, c)
             return m
@@ -184,8 +185,10 @@ class PyEngine:
         raise NeedsClingo(f"unsupported goal {f!r}")
 
     def _warn_cut(self, c: Clause) -> None:
-        self.warn.append(f"{self.fname}:{c.line}:{c.column}: cut inside a disjunction or "
-                         f"negation treated as true")
+        """Warn once per clause that a cut inside ';' or not(...) is taken as true."""
+        msg = f"{self.fname}:{c.line}:{c.column}: cut inside a disjunction or negation treated as true"
+        if msg not in self.warn:
+            self.warn.append(msg)
 
     def _check_defined(self, name: str, arity: int, c: Clause) -> None:
         key = (name, arity)
@@ -194,10 +197,3 @@ class PyEngine:
             self.warn.append(f"{self.fname}:{c.line}:{c.column}: {name}/{arity} is called but "
                              f"never defined: false everywhere")
 
-
-def _has_cut(f: Formula) -> bool:
-    if isinstance(f, Cut):
-        return True
-    if isinstance(f, (And, Or)):
-        return any(_has_cut(x) for x in f.items)
-    return False

@@ -11,7 +11,7 @@ from sil_sumo import cache
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.schema import META_LAYOUT, ScenarioFiles, ScenarioMeta
-from sil_sumo.experiments.batch import run_inputs
+from sil_sumo.experiments.inputs import run_inputs
 
 GEN = {"synthetic": True, "generator": "converters.synth_highd", "version": "2.0.0", "seed": 25,
        "duration_s": 1020.0, "congestion": "none", "params_sha256": "ebaaebbe"}

@@ -16,8 +16,8 @@ import pytest
 from helpers import ROOT, run_cli
 
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.experiments import batch
-from sil_sumo.experiments.batch import CAUSE_INPUT, run_spec
+from sil_sumo.experiments import failures
+from sil_sumo.experiments.failures import CAUSE_INPUT, run_spec
 
 
 def cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
@@ -31,14 +31,14 @@ def test_the_rules_are_read_once_per_run(small_highd: Path, tmp_path: Path, monk
     rules = tmp_path / "rules.pl"
     shutil.copy(ROOT / "rules" / "sil_rules.pl", rules)
     sha = hashlib.sha256(rules.read_bytes()).hexdigest()
-    real = batch.RUNNER
+    real = failures.RUNNER
 
     def edit_then_run(spec):
         res = real(spec)
         rules.write_text("this is not a rule base.\n")      # edited while the run goes on
         return res
 
-    monkeypatch.setattr(batch, "RUNNER", edit_then_run)
+    monkeypatch.setattr(failures, "RUNNER", edit_then_run)
     out = tmp_path / "run"
     code = main(["run", "--scenario", str(small_highd), "--policy", "sil", "--episodes", "2", "--direction",
                  "l2r", "--rules", str(rules), "--out", str(out), "--quiet"])
