@@ -185,3 +185,13 @@ def test_e2e_sumo_driven_ego_keeps_the_alks_set_speed():
     r = run_case(c, "idm")
     assert r.status == "ok" and r.mean_speed_mps <= c.ego.desired_speed_mps + 0.05
     assert r.mean_speed_mps > 0.9 * c.ego.desired_speed_mps
+
+
+def test_e2e_sil_stops_for_the_crossing_pedestrian():
+    """4.2_3 at 45 km/h through libsumo: the pedestrian walks from the right lane across the
+    AV's. Without h21 SIL swerved left (h6) into its way and sped up (h8) once it left the front
+    sector (a side swipe the cc driver avoids); with h21 it stops behind it and drives on."""
+    c = alks.to_case(_sc("4.2_3"), {"Ego_InitSpeed_Ve0_kph": "45.0"}, 0, 0)
+    r = run_case(c, "sil")
+    assert r.status == "ok" and not r.collided, r.end_reason
+    assert r.min_gap_m > 0

@@ -396,3 +396,40 @@ def test_back_gap_only_judges_a_follower_closing_in() -> None:
     assert perceive(ego, scene([(-10.0, 0.0, 0, 8.0, 4.5)]), pp)["backTtc_isShort"]
     assert not perceive(ego, scene([(-11.0, 0.0, 0, 8.0, 4.5)]), pp)["backTtc_isShort"]
     assert not perceive(ego, NB_EMPTY, pp)["backTtc_isShort"]
+
+
+# --- crossing objects (crossing_isAhead) ----------------------------------------------------
+def _walker(ds: float, dy: float, lat: float | None, speed: float = 0.0, ego_speed: float = 12.5):
+    """Perception of one 0.5 m x 0.6 m object at (ds, dy) walking sideways at lat m/s."""
+    nb = Neighbours([ds], [dy], [int(round(dy / 3.5))], [speed], [0.5], [0.6], ids=("ped",),
+                    lat_speed_mps=None if lat is None else [lat])
+    ego = Ego(speed_mps=ego_speed, length_m=L_AV, width_m=W_AV, left_valid=True, right_valid=True)
+    return perceive(ego, nb, PerceptionParams())
+
+
+def test_an_object_walking_into_the_path_ahead_is_crossing() -> None:
+    # 30 m ahead, 3.5 m to the right, walking left at 1.4 m/s: it enters the corridor
+    # (0.3 + 0.95 + 0.5 = 1.75 m) in 1.25 s, the AV at 12.5 m/s passes it in 2.8 s.
+    p = _walker(30.0 + 2.5, -3.5, 1.4)
+    assert p["crossing_isAhead"] and p.crossing_id == "ped"
+    assert p.crossing_gap_m == pytest.approx(30.0)
+    assert "crossing: ped in 30.0 m" in p.describe()
+    assert _walker(30.0 + 2.5, 0.5, -1.4)["crossing_isAhead"]     # in the path, walking on
+
+
+@pytest.mark.parametrize("ds, dy, lat, speed, why", [
+    (32.5, -3.5, -1.4, 0.0, "walking away from the path"),
+    (32.5, -3.5, None, 0.0, "no lateral speed measured"),
+    (32.5, -3.5, 0.3, 0.0, "too slow sideways: standing"),
+    (32.5, -3.5, 1.4, 10.0, "moving along the road: a vehicle"),
+    (82.5, -3.5, 1.4, 0.0, "beyond the stopping range (26 + 25 + 20 = 71 m)"),
+    (12.5, -9.0, 1.4, 0.0, "the AV has passed before it steps in"),
+    (-5.0, 0.0, 1.4, 0.0, "behind the AV"),
+])
+def test_what_is_not_crossing(ds, dy, lat, speed, why) -> None:
+    assert not _walker(ds, dy, lat, speed)["crossing_isAhead"], why
+
+
+def test_a_standing_av_sees_an_object_walking_towards_its_path() -> None:
+    assert _walker(15.0, -6.0, 1.0, ego_speed=0.0)["crossing_isAhead"]
+    assert not _walker(25.0, -6.0, 1.0, ego_speed=0.0)["crossing_isAhead"]   # beyond the 20 m margin

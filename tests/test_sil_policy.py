@@ -171,7 +171,7 @@ LE = LaneEndParams()
 
 @pytest.fixture(scope="module")
 def shipped():
-    """The learned rule base with h1-h20 (rules/sil_rules.pl)."""
+    """The learned rule base with h1-h21 (rules/sil_rules.pl)."""
     return SILPolicy(RuleBase.load(DEFAULT_RULES), PP, LongitudinalParams())
 
 
@@ -389,3 +389,25 @@ def test_a_tailgater_stops_braking_the_leader_does_not_need(shipped):
     # The same follower 20 m behind is outside its gap (6 + 0.5 * 7.5 m): the phase law stands.
     far = shipped.decide(road([(15.8 + 4.5, 0, v - 3.0), (-(20.0 + 4.5), 0, v - 0.2)], v=v), ego(v=v))
     assert far.accel_mps2 < -5.0 and not far.explanation.limit
+
+
+def test_stop_for_an_object_crossing_ahead_whatever_the_sectors_say(policy, shipped):
+    # ALKS 4.2_3 at 45 km/h: a pedestrian 28.6 m ahead in the right lane walks left towards the
+    # AV's lane. The front sector is empty, so h8 holds the desired speed; h21 stops the AV
+    # crossing_stop_margin_m behind it with the stopping profile sqrt(2 b (D - m)).
+    v = 12.5
+    nb = Neighbours([28.6 + 0.5 * (4.5 + 0.5)], [-3.5], [-1], [0.0], [0.5], [0.6], ("ped",), lat_speed_mps=[1.4])
+    p = perceive(Ego(v, 4.5, 1.9, True, True), nb, PP)
+    assert p["crossing_isAhead"] and not p["front_isBusy"]
+    d = shipped.decide(p, ego(v=v))
+    v_stop = math.sqrt(2 * PP.crossing_decel_mps2 * (28.6 - PP.crossing_stop_margin_m))
+    assert d.accel_mps2 == pytest.approx((v_stop - v) / LongitudinalParams().dt_s) and d.accel_mps2 < 0
+    assert d.explanation.limit == "stop: object crossing ahead in 29 m (h21)"
+    assert "crossing_isStop" in d.explanation.fired
+    # The paper's rule base has no h21: it catches up towards the pedestrian's path.
+    assert policy.decide(p, ego(v=v)).accel_mps2 >= 0.0
+    # Walking away from the AV's path: nothing to stop for.
+    away = perceive(Ego(v, 4.5, 1.9, True, True),
+                    Neighbours(nb.ds_m, nb.dy_m, nb.rel_lane, nb.speed_mps, nb.length_m, nb.width_m, ("ped",),
+                               lat_speed_mps=[-1.4]), PP)
+    assert not shipped.decide(away, ego(v=v)).explanation.limit

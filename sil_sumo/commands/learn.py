@@ -28,7 +28,7 @@ from sil_sumo.logic.knowledge import SPECS, make_dataset, write_all
 
 #: Header of the committed rule base.
 RULE_BASE_HEADER = """\
-% SIL rule base: the paper's h1-h10 (text order, sil_sumo.core.predicates.HEADS) and our h11-h20
+% SIL rule base: the paper's h1-h10 (text order, sil_sumo.core.predicates.HEADS) and our h11-h21
 % (gaps in the adjacent lanes, lanes that end; sil_sumo.core.predicates.SAFETY_HEADS), each learned by
 % sil_sumo.logic.ilp (exact mode: the smallest program consistent with every example) from a
 % freshly generated clean knowledge-acquisition dataset (sil_sumo.logic.knowledge).
@@ -47,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--task", metavar="DIR", help="a Popper task folder")
     src.add_argument("--all", action="store_true",
-                     help="learn every head (h1-h20) from freshly generated clean datasets")
+                     help="learn every head (h1-h21) from freshly generated clean datasets")
     src.add_argument("--write-tasks", metavar="DIR",
                      help="write the generated task folders (clean, 2-20%% noise, full bias)")
     src.add_argument("--from-tracks", metavar="SCENARIO",

@@ -73,6 +73,25 @@ class PerceptionParams:
     signal_stop_margin_m: float = 1.0
     #: A front vehicle slower than this stands in the lane (``front_isStopped``), m/s.
     stopped_speed_mps: float = 2.0
+    # --- ours: objects crossing the road ahead (``CROSSING``: a pedestrian) ----------
+    # An object ahead that does not move along the road (slower than stopped_speed_mps) but
+    # across it (|lateral speed| >= crossing_lateral_speed_mps) crosses the AV's path when its
+    # body is within the AV's corridor (the two half widths + crossing_corridor_margin_m of the
+    # AV's centre line) or its lateral motion takes it there before the AV has passed it, and
+    # its bumper gap is within the stopping range v^2 / (2 crossing_decel_mps2) +
+    # v * crossing_time_s + crossing_margin_m (the signal range's form).
+    #: Lateral speed above which a standing object is crossing, m/s (ours: half a slow walk).
+    crossing_lateral_speed_mps: float = 0.5
+    #: Room beside the two bodies within which a crossing object is in the AV's path, m (ours:
+    #: the AV's lateral tracking error plus a step of walking).
+    crossing_corridor_margin_m: float = 0.5
+    #: Deceleration of the stop for a crossing object, m/s^2 (the signal's comfortable value).
+    crossing_decel_mps2: float = 3.0
+    #: Time and distance parts of the crossing range, s and m (the signal range's values).
+    crossing_time_s: float = 2.0
+    crossing_margin_m: float = 20.0
+    #: The AV stops this far behind a crossing object, m (ours: a person is not a stop line).
+    crossing_stop_margin_m: float = 3.0
 
 
 @dataclass(frozen=True)

@@ -44,9 +44,17 @@ Ours (thresholds in ``PerceptionParams``):
   AV's lane / its left / right neighbour ahead of the AV's front bumper (``Ego.*_remaining_m``,
   +inf for a lane that continues to the end of the road) is < v_AV * lane_end_time_s +
   lane_end_margin_m. An invalid neighbour never 'ends'.
+* ``crossing_isAhead``: some object with ds > 0 and bumper gap g >= 0, slower along the road
+  than stopped_speed_mps, moving across it at |v_lat| >= crossing_lateral_speed_mps
+  (``Neighbours.lat_speed_mps``), is in the AV's corridor (|dy| < w = (W_TV + W_AV)/2 +
+  crossing_corridor_margin_m) or moves towards it (dy * v_lat < 0) and reaches it,
+  (|dy| - w) / |v_lat|, before the AV has passed it, (ds + (L_TV + L_AV)/2) / v_AV; and
+  g <= v_AV^2 / (2 crossing_decel_mps2) + v_AV * crossing_time_s + crossing_margin_m.
+  ``Perception.crossing_gap_m`` is the smallest such g (+inf: none), for the stop (h21).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -76,6 +84,7 @@ assert all(INDEX[g] == _GAP0 + i for i, g in enumerate(
 _LANE_END, _LEFT_END, _RIGHT_END = (INDEX[n] for n in LANE_END)
 _SIG_RED, _SIG_YELLOW, _SIG_STOPPABLE = (INDEX[n] for n in SIGNAL)
 _FRONT_STOPPED = INDEX["front_isStopped"]
+_CROSSING = INDEX["crossing_isAhead"]
 _BACK_GAP, _BACK_TTC = INDEX["backGap_isSafe"], INDEX["backTtc_isShort"]
 # The vectorised assembly below relies on the canonical layout of predicates.py.
 assert all(INDEX[f"{s}_isBusy"] == _BUSY0 + i for i, s in enumerate(SECTORS))
@@ -178,7 +187,9 @@ class Neighbours:
     ``ds_m``: centre-to-centre offset along the AV's driving direction (+ = ahead), m;
     ``dy_m``: lateral centre offset (+ = left of the AV), m; ``rel_lane``: lane offset (0 same,
     +1 adjacent left, -1 adjacent right, others ignored); ``speed_mps``: speed along the AV's
-    driving direction; ``length_m``/``width_m``: body size; ``ids``: optional vehicle ids.
+    driving direction; ``length_m``/``width_m``: body size; ``ids``: optional vehicle ids;
+    ``lat_speed_mps``: optional lateral speed (+ = towards the AV's left), m/s; None: not
+    measured (then nothing is seen crossing).
     """
 
     ds_m: np.ndarray
@@ -188,6 +199,7 @@ class Neighbours:
     length_m: np.ndarray
     width_m: np.ndarray
     ids: tuple[str, ...] = ()
+    lat_speed_mps: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         # Coerce to float64 / intp arrays (no copy when they already are) and check lengths.
@@ -205,18 +217,25 @@ class Neighbours:
                 raise ValueError(f"Neighbours.{name}: length {arr.shape[0]} != ds_m length {n}")
         if self.ids and len(self.ids) != n:
             raise ValueError(f"Neighbours.ids: length {len(self.ids)} != ds_m length {n}")
+        if self.lat_speed_mps is not None:
+            lat = np.asarray(self.lat_speed_mps, dtype=np.float64)
+            if lat.shape != (n,):
+                raise ValueError(f"Neighbours.lat_speed_mps: shape {lat.shape} != ({n},)")
+            object.__setattr__(self, "lat_speed_mps", lat)
 
     def __len__(self) -> int:
         return int(self.ds_m.shape[0])
 
     @classmethod
     def of_arrays(cls, ds_m: np.ndarray, dy_m: np.ndarray, rel_lane: np.ndarray, speed_mps: np.ndarray,
-                  length_m: np.ndarray, width_m: np.ndarray, ids: tuple[str, ...] = ()) -> "Neighbours":
+                  length_m: np.ndarray, width_m: np.ndarray, ids: tuple[str, ...] = (),
+                  lat_speed_mps: np.ndarray | None = None) -> "Neighbours":
         """From 1-d arrays of one length that already are float64 (``rel_lane``: intp), without
         the coercions and checks of the constructor (the simulation's hot loop builds them so)."""
         nb = object.__new__(cls)
         for name, value in (("ds_m", ds_m), ("dy_m", dy_m), ("rel_lane", rel_lane), ("speed_mps", speed_mps),
-                            ("length_m", length_m), ("width_m", width_m), ("ids", ids)):
+                            ("length_m", length_m), ("width_m", width_m), ("ids", ids),
+                            ("lat_speed_mps", lat_speed_mps)):
             object.__setattr__(nb, name, value)
         return nb
 
@@ -274,6 +293,10 @@ class Perception:
     #: The next signal's stop line ahead of the front bumper, m (+inf: none), and its state.
     signal_distance_m: float = float("inf")
     signal_state: str = ""
+    #: Bumper gap to the nearest object crossing ahead (``crossing_isAhead``), m (+inf: none),
+    #: and its id ('' without ids).
+    crossing_gap_m: float = float("inf")
+    crossing_id: str = ""
 
     def __getitem__(self, name: str) -> bool:
         """The value of one predicate by name, e.g. ``p["front_isBusy"]``."""
@@ -302,6 +325,8 @@ class Perception:
                              f"dv {self.rel_speed_mps[k]:+.1f} m/s")
         if self.lane_remaining_m != float("inf"):
             lines.append(f"lane ends in {self.lane_remaining_m:.1f} m")
+        if self.crossing_gap_m != float("inf"):
+            lines.append(f"crossing: {self.crossing_id or 'object'} in {self.crossing_gap_m:.1f} m")
         return "\n".join(lines) if lines else "no vehicle in any sector"
 
     @property
@@ -356,6 +381,35 @@ def _empty_perception(ego: Ego, params: PerceptionParams, ids: tuple[str, ...]) 
                       np.full(_N_SECT, float(params.empty_distance_m)), nan, nan.copy(), nan.copy(),
                       np.zeros(_N_SECT), float(ego.speed_mps), ids, float(ego.lane_remaining_m),
                       float(ego.signal_distance_m), ego.signal_state)
+
+
+def _crossing(nb: "Neighbours", gap: np.ndarray, ego: Ego, params: PerceptionParams) -> tuple[float, str]:
+    """(bumper gap m, id) of the nearest object crossing ahead (module docstring), (inf, '')
+    if none. Plain Python over the few objects that stand and move sideways (usually none)."""
+    lat = nb.lat_speed_mps
+    if lat is None:
+        return math.inf, ""
+    cand = np.flatnonzero((nb.ds_m > 0.0) & (gap >= 0.0) & (np.abs(nb.speed_mps) < params.stopped_speed_mps)
+                          & (np.abs(lat) >= params.crossing_lateral_speed_mps))
+    if cand.shape[0] == 0:
+        return math.inf, ""
+    v = float(ego.speed_mps)
+    reach = v * v / (2.0 * params.crossing_decel_mps2) + v * params.crossing_time_s + params.crossing_margin_m
+    best, who = math.inf, ""
+    for i in cand.tolist():
+        g = float(gap[i])
+        if g > reach or g >= best:
+            continue
+        dy, vl = float(nb.dy_m[i]), float(lat[i])
+        outside = abs(dy) - (0.5 * (float(nb.width_m[i]) + ego.width_m) + params.crossing_corridor_margin_m)
+        if outside > 0.0:
+            if dy * vl >= 0.0:   # beside the path and walking away from it
+                continue
+            t_pass = (float(nb.ds_m[i]) + 0.5 * (float(nb.length_m[i]) + ego.length_m)) / v if v > 0.0 else math.inf
+            if outside / abs(vl) > t_pass:   # the AV is past before it steps in
+                continue
+        best, who = g, (nb.ids[i] if nb.ids else f"#{i}")
+    return best, who
 
 
 def _signal(pred: np.ndarray, ego: Ego, params: PerceptionParams) -> None:
@@ -469,9 +523,11 @@ def perceive(ego: Ego, nb: Neighbours, params: PerceptionParams = _DEFAULT_PARAM
     _lane_end(pred, ego, params)
     _signal(pred, ego, params)
     pred[_FRONT_STOPPED] = bool(present[0]) and float(got[3][0]) < params.stopped_speed_mps
+    crossing_gap, crossing_id = _crossing(nb, gap, ego, params)
+    pred[_CROSSING] = crossing_gap != math.inf
     return Perception(pred, present, index, gap_s, got[1], got[2], got[3], dv,
                       float(ego.speed_mps), nb.ids, float(ego.lane_remaining_m),
-                      float(ego.signal_distance_m), ego.signal_state)
+                      float(ego.signal_distance_m), ego.signal_state, crossing_gap, crossing_id)
 
 
 def front_to_centre(xy: np.ndarray, heading_deg: np.ndarray | float,

@@ -46,10 +46,17 @@ SIGNAL: tuple[str, ...] = ("signal_isRed", "signal_isYellow", "signalDist_isStop
 #: Ours: the vehicle in the front sector stands or crawls (slower than
 #: stopped_speed_mps): a vehicle stopped in the lane, a queue, a breakdown.
 BLOCKED: tuple[str, ...] = ("front_isStopped",)
+#: Ours: an object ahead that stands on the road but moves across it (a pedestrian) is in the
+#: AV's path, or walks into it before the AV has passed, within the stopping range
+#: v^2 / (2 crossing_decel_mps2) + v * crossing_time_s + crossing_margin_m (``PerceptionParams``).
+#: Over every object ahead, not only the front sector's: it is seen while it still walks in
+#: an adjacent lane, and after it has left the front sector for the lane it walks into.
+CROSSING: tuple[str, ...] = ("crossing_isAhead",)
 
 #: Every base predicate, in the order of the perception predicate vector (the paper's A1
 #: predicates first, at their historical positions, then ours).
-PREDICATES: tuple[str, ...] = BUSY + VALID + VELOCITY + DISTANCE + GAP + BACK_GAP + LANE_END + SIGNAL + BLOCKED
+PREDICATES: tuple[str, ...] = (BUSY + VALID + VELOCITY + DISTANCE + GAP + BACK_GAP + LANE_END + SIGNAL + BLOCKED
+                               + CROSSING)
 
 #: Position of each predicate in the perception predicate vector.
 INDEX: dict[str, int] = {name: i for i, name in enumerate(PREDICATES)}
@@ -80,10 +87,13 @@ SAFETY_HEADS: tuple[str, ...] = (
 #: vehicle ahead stands in the lane, the right side is free and no red signal explains the
 #: standstill (h20: passing a stopped vehicle on either side; a moving leader is still passed
 #: on the left only, h6/h7).
-ROAD_HEADS: tuple[str, ...] = ("signal_isStop", "rlcBlocked_isBetter")
+#: h21, learned the same way: stop for an object crossing the road ahead (h21: a pedestrian on
+#: or walking into the AV's path within the stopping range; the stopping profile ends
+#: crossing_stop_margin_m behind it, whatever the lane action).
+ROAD_HEADS: tuple[str, ...] = ("signal_isStop", "rlcBlocked_isBetter", "crossing_isStop")
 
-#: The optional heads (a rule base without one still runs: it never holds), h11-h20.
+#: The optional heads (a rule base without one still runs: it never holds), h11-h21.
 OPTIONAL_HEADS: tuple[str, ...] = SAFETY_HEADS + ROAD_HEADS
 
-#: Every rule head of a SIL rule base, h1-h20.
+#: Every rule head of a SIL rule base, h1-h21.
 ALL_HEADS: tuple[str, ...] = HEADS + SAFETY_HEADS + ROAD_HEADS

@@ -412,13 +412,14 @@ class Episode:
         if n_near:
             # A vehicle on a lane line is in each lane its body reaches into (one row per lane).
             rows, rel = seg.body_lanes(lane_now, nearby.y, nearby.width, sc.perception.body_overlap_m)
+            lat = nearby.lateral_speed * sign   # + = towards the AV's left, as dy
             if rows is None:
-                nb = Neighbours.of_arrays(ds, dy, rel, nearby.speed, nearby.length, nearby.width, nearby.ids)
+                nb = Neighbours.of_arrays(ds, dy, rel, nearby.speed, nearby.length, nearby.width, nearby.ids, lat)
             else:
                 ids = nearby.ids
                 nb = Neighbours.of_arrays(ds.take(rows), dy.take(rows), rel, nearby.speed.take(rows),
                                           nearby.length.take(rows), nearby.width.take(rows),
-                                          tuple(ids[r] for r in rows.tolist()))
+                                          tuple(ids[r] for r in rows.tolist()), lat.take(rows))
         else:
             nb = NO_NEIGHBOURS
         ego = Ego(av.speed, av_len, av_wid, *self._lanes_around(seg, lane_now, av.x))

@@ -31,6 +31,7 @@ from sil_sumo.core.predicates import (
     ALL_HEADS,
     BLOCKED,
     BUSY,
+    CROSSING,
     DISTANCE,
     GAP,
     LANE_END,
@@ -178,6 +179,14 @@ def rlc_blocked_is_better(s: Scenario) -> bool:
         and not s["signal_isRed"]
 
 
+def crossing_is_stop(s: Scenario) -> bool:
+    """Stop for an object crossing ahead (ours): a pedestrian on the AV's path, or walking into
+    it before the AV has passed, within the stopping range is stopped for whatever else the
+    scene holds (a free front sector, a free lane beside, a green road): an evasive lane change
+    goes where it walks, and it is hit as soon as it leaves the front sector."""
+    return s["crossing_isAhead"]
+
+
 @dataclass(frozen=True)
 class DatasetSpec:
     """One induction dataset: head, the ten enumerated predicates, the expert labelling."""
@@ -304,6 +313,11 @@ _SPECS: tuple[DatasetSpec, ...] = (
                  "front_isBusy", "left_isBusy", "frontLeft_isBusy", "backRight_isBusy",
                  "signal_isYellow", "frontVel_isLower"),
                 rlc_blocked_is_better, 0, 0, 0, "h20", "-"),
+    DatasetSpec("crossing_isStop", "Crossing object", "Stop",
+                ("crossing_isAhead", "front_isBusy", "frontDist_isSafe", "frontVel_isLower",
+                 "front_isStopped", "left_isBusy", "right_isBusy", "frontLeft_isBusy",
+                 "frontRight_isBusy", "signal_isRed"),
+                crossing_is_stop, 0, 0, 0, "h21", "-"),
 )
 
 #: Dataset specification per head, in ALL_HEADS order (the paper's h1-h10, then ours).
@@ -330,7 +344,7 @@ def _complete(assigned: dict[str, bool], enumerated: frozenset[str]) -> dict[str
     for d in DISTANCE + GAP + ("backGap_isSafe",):
         s.setdefault(d, True)
     s.setdefault("backTtc_isShort", False)
-    for e in LANE_END + SIGNAL + BLOCKED:
+    for e in LANE_END + SIGNAL + BLOCKED + CROSSING:
         s.setdefault(e, False)
     return s
 
@@ -398,6 +412,7 @@ def _random_fill(assigned: dict[str, bool], enumerated: frozenset[str],
     s.setdefault("signal_isYellow", not s["signal_isRed"] and rng.random() < 0.1)
     s.setdefault("signalDist_isStoppable", rng.random() < 0.5)
     s.setdefault("front_isStopped", s["front_isBusy"] and rng.random() < 0.2)
+    s.setdefault("crossing_isAhead", rng.random() < 0.1)
     return s
 
 
@@ -448,6 +463,8 @@ def _derived(name: str) -> tuple[str, str] | None:
         return "signalDist_isTooShort", name
     if name.endswith("_isStopped"):
         return name[: -len("_isStopped")] + "_isMoving", name
+    if name == "crossing_isAhead":
+        return "crossing_isNotAhead", name
     return None
 
 

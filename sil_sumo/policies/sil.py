@@ -71,7 +71,7 @@ from sil_sumo.policies.longitudinal import phase_acceleration
 #: The shipped rule base, produced by ``python -m sil_sumo learn --all`` (package data).
 DEFAULT_RULES = default_rules()
 
-#: Labels of the heads: the paper's h1–h10 (§3.2 text order), then ours h11–h18.
+#: Labels of the heads: the paper's h1–h10 (§3.2 text order), then ours h11–h21.
 LABEL: dict[str, str] = {h: f"h{i + 1}" for i, h in enumerate(ALL_HEADS)}
 
 FATAL = {RLC: "rlc_isFatal", LLC: "llc_isFatal"}
@@ -343,6 +343,8 @@ class AccelContext:
     merge_sector: int
     #: h19 holds: stop at the next signal's line (``SILPolicy.acceleration``).
     signal_stop: bool = False
+    #: h21 holds: stop behind the object crossing ahead (``SILPolicy.acceleration``).
+    crossing_stop: bool = False
 
 
 class SILPolicy(Policy):
@@ -421,16 +423,28 @@ class SILPolicy(Policy):
             a_merge = (max(v_behind, 0.0) - speed_mps) / self.lon.dt_s
             if a_merge < a_x:
                 a_x, limit = a_merge, f"merge behind {perception.vehicle_id(SECTORS[k]) or SECTORS[k]}"
+        pp = self.pp
         if ctx.signal_stop:
-            # Signal stop (h19): the stopping profile v_stop = sqrt(2 b (D - m)) to the line.
-            pp = self.pp
-            d = perception.signal_distance_m - travelled_m
-            v_stop = math.sqrt(2.0 * pp.signal_decel_mps2 * max(d - pp.signal_stop_margin_m, 0.0))
-            a_sig = (v_stop - speed_mps) / self.lon.dt_s
+            # Signal stop (h19): the stopping profile to the line.
+            a_sig = self._stop_acceleration(perception.signal_distance_m - travelled_m, pp.signal_stop_margin_m,
+                                            pp.signal_decel_mps2, speed_mps)
             if a_sig < a_x:
                 state = {"r": "red", "y": "yellow"}.get(perception.signal_state, perception.signal_state)
                 a_x, limit = a_sig, f"stop: signal {state} in {perception.signal_distance_m:.0f} m (h19)"
+        if ctx.crossing_stop:
+            # Crossing stop (h21): the same profile, to crossing_stop_margin_m behind the object
+            # (it stands on the road: the AV's travel along the step brings it nearer).
+            a_cross = self._stop_acceleration(perception.crossing_gap_m - travelled_m, pp.crossing_stop_margin_m,
+                                              pp.crossing_decel_mps2, speed_mps)
+            if a_cross < a_x:
+                a_x, limit = a_cross, f"stop: object crossing ahead in {perception.crossing_gap_m:.0f} m (h21)"
         return a_x, limit
+
+    def _stop_acceleration(self, distance_m: float, margin_m: float, decel_mps2: float, speed_mps: float) -> float:
+        """a_x, m/s^2, of the stopping profile v_stop = sqrt(2 b max(D - m, 0)) at distance D (m):
+        (v_stop - v) / dt, so the AV can always stop m before the point (signal line, crossing)."""
+        v_stop = math.sqrt(2.0 * decel_mps2 * max(distance_m - margin_m, 0.0))
+        return (v_stop - speed_mps) / self.lon.dt_s
 
     def decide(self, perception: Perception, ego: EgoState) -> Decision:
         p = perception.predicates
@@ -441,7 +455,7 @@ class SILPolicy(Policy):
             truth = self.rules.evaluate(p.tolist())
         (rlc_fatal, llc_fatal, rlc_risky, llc_risky, lk_risky, llc_better, rlc_better,
          catch_up, follow_up, brake, rlc_gap, llc_gap, rlc_end, llc_end, llc_must, rlc_must,
-         lk_gap, too_late, signal_stop, rlc_blocked) = truth
+         lk_gap, too_late, signal_stop, rlc_blocked, crossing_stop) = truth
         removed: dict[str, tuple[str, str]] = {}
         if rlc_fatal:
             removed[RLC] = ("rlc_isFatal", "fatal")
@@ -513,7 +527,7 @@ class SILPolicy(Policy):
             side, ahead = _MERGE_BEHIND[mandatory]
             merge_sector = side if perception.present[side] else (ahead if perception.present[ahead] else -1)
         ctx = AccelContext(phase, bool(lk_risky or lk_gap or too_late or self._tailgated(perception)),
-                           merge_sector, bool(signal_stop))
+                           merge_sector, bool(signal_stop), bool(crossing_stop))
         a_x, limit = self.acceleration(perception, ego.speed_mps, ctx)
         expl = Explanation(chosen=chosen, reason=reason, winner_rule=winner, removed=removed,
                            truth=truth, phase=phase, phase_rule=phase_rule, predicates=p,
