@@ -353,7 +353,8 @@ class Episode:
                                                     desired_speed_mps=self.paper.desired_speed_mps(*key))
             self.policy.set_longitudinal(lon)
         n_lanes = seg.n_lanes
-        nb = self._neighbours(seg, lane_now, nearby, ds, dy) if n_near else NO_NEIGHBOURS
+        # lateral speeds + = towards the AV's left, as dy
+        nb = self._neighbours(seg, lane_now, nearby, ds, dy, nearby.lateral_speed * sign) if n_near else NO_NEIGHBOURS
         ego = Ego(av.speed, av_len, av_wid, *self._lanes_around(seg, lane_now, av.x))
         perc = perceive(ego, nb, sc.perception)
         self.monitor.track_front(perc, nb.ids, t)
@@ -452,17 +453,19 @@ class Episode:
         return res
 
     # --- helpers -------------------------------------------------------------------------
-    def _neighbours(self, seg: Segment, lane_now: int, nearby: Nearby, ds: np.ndarray, dy: np.ndarray) -> Neighbours:
+    def _neighbours(self, seg: Segment, lane_now: int, nearby: Nearby, ds: np.ndarray, dy: np.ndarray,
+                    lat: np.ndarray) -> Neighbours:
         """The vehicles of ``nearby`` in the AV's frame (``ds``, ``dy``: their offsets along /
-        across its direction, m) with their lane relative to ``lane_now``; a vehicle on a lane
-        line is in each lane its body reaches into (one row per lane)."""
+        across its direction, m; ``lat``: their lateral speeds in that frame, m/s) with their lane
+        relative to ``lane_now``; a vehicle on a lane line is in each lane its body reaches into
+        (one row per lane)."""
         rows, rel = seg.body_lanes(lane_now, nearby.y, nearby.width, self.sc.perception.body_overlap_m)
         if rows is None:
-            return Neighbours.of_arrays(ds, dy, rel, nearby.speed, nearby.length, nearby.width, nearby.ids)
+            return Neighbours.of_arrays(ds, dy, rel, nearby.speed, nearby.length, nearby.width, nearby.ids, lat)
         ids = nearby.ids
         return Neighbours.of_arrays(ds.take(rows), dy.take(rows), rel, nearby.speed.take(rows),
                                     nearby.length.take(rows), nearby.width.take(rows),
-                                    tuple(ids[r] for r in rows.tolist()))
+                                    tuple(ids[r] for r in rows.tolist()), lat.take(rows))
 
     def _run_end(self, t: float) -> EndReason | None:
         """Whether the run ends at time ``t`` s: the track length driven, the time limit reached,
