@@ -9,7 +9,8 @@ length set and ``--end`` = --until. Each cell runs the study twice in this proce
 wall-time ratio of the two runs and the extra time per SIL vehicle and step are reported with
 the criteria of ``sil_sumo.plugin.compare.compare``. Studies: the netgenerate grid with traffic
 lights (``grid_study``), a netgenerate spider with --tls.guess, the curved motorway with on-ramp
-and lane drop (``merge_study``).
+and lane drop (``merge_study``), the OSM-style motorway interchange in plain XML
+(``interchange_study``: slip ramps, deceleration and acceleration lanes that end).
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ from sumolib import checkBinary
 
 from sil_sumo.plugin.compare import compare, run_study
 from sil_sumo.plugin.fleet import FleetSelection
-from sil_sumo.plugin.studies import _sumocfg, grid_study, merge_study
+from sil_sumo.plugin.studies import _sumocfg, grid_study, interchange_study, merge_study
 
 
 def spider_study(folder: Path, step_s: float, seed: int = 1, end_s: float = 600.0) -> Path:
@@ -81,7 +82,7 @@ def table(rows: list[dict]) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--studies", default="grid,spider,merge," + ",".join(GAME_STUDIES))
+    ap.add_argument("--studies", default="grid,spider,merge,interchange," + ",".join(GAME_STUDIES))
     ap.add_argument("--steps", default="0.1,0.5,1.0")
     ap.add_argument("--sublane", default="off,on")
     ap.add_argument("--fraction", type=float, default=0.15)
@@ -106,6 +107,8 @@ def main() -> int:
                 cfg = grid_study(folder, step_length_s=step, end_s=a.until).sumocfg
             elif name == "merge":
                 cfg = merge_study(folder, step_length_s=step, end_s=a.until).sumocfg
+            elif name == "interchange":
+                cfg = interchange_study(folder, step_length_s=step, end_s=a.until).sumocfg
             else:
                 cfg = spider_study(folder, step, end_s=a.until)
             for sub in a.sublane.split(","):

@@ -16,7 +16,7 @@ from sil_sumo.plugin.attach import drive
 from sil_sumo.plugin.compare import compare, run_study
 from sil_sumo.plugin.fleet import FleetSelection
 from sil_sumo.plugin.params import ControllerParams, PluginParams
-from sil_sumo.plugin.studies import grid_study, merge_study
+from sil_sumo.plugin.studies import grid_study, interchange_study, merge_study
 from sil_sumo.plugin.sumo_log import LOG_OPTIONS, read_message_log
 from sil_sumo.sim.session import import_libsumo
 
@@ -219,3 +219,25 @@ def test_fleet_in_the_wheels_own_studies(tmp_path: Path, name: str, step_s: str,
     assert c["vehicles"] >= 5 and sil_run.sil_vehicle_steps > 100
     assert c["eb_sil"] <= c["eb_sumo"] and c["red_sil"] == 0 and c["stops_sil"] <= c["stops_sumo"]
     assert c["teleports_sil"] <= c["teleports_sumo"] and c["collisions_sil"] == 0
+
+
+@pytest.mark.parametrize("step_s,sublane", [(0.5, False), (1.0, True)])
+def test_fleet_on_an_osm_style_motorway_interchange(tmp_path: Path, step_s: float, sublane: bool) -> None:
+    # Two motorways crossing on a bridge, slip ramps with deceleration lanes and acceleration
+    # lanes that end, written as OSM maps them (one-way carriageways, highway.motorway types)
+    # in plain nodes/edges/connections XML through netconvert: 15 % of the vehicles SIL.
+    st = interchange_study(tmp_path, step_length_s=step_s, end_s=200.0)
+    net = (tmp_path / "interchange.net.xml").read_text()
+    assert 'type="highway.motorway_link"' in net and 'id="ramp_E"' in net
+    extra = ["--lateral-resolution", "0.3"] if sublane else []
+    sel = FleetSelection(fraction=0.15, seed=1, ids=frozenset({st.vehicle_id}))
+    sumo_run = run_study(st.sumocfg, sel, sil=False, extra=extra, until_s=500.0)
+    sil_run = run_study(st.sumocfg, sel, sil=True, extra=extra, until_s=500.0)
+    c = compare(sumo_run, sil_run)
+    assert c["vehicles"] >= 30 and c["arrived_both"] == c["vehicles"]
+    assert c["eb_sil"] <= c["eb_sumo"] and c["stops_sil"] <= c["stops_sumo"]
+    assert c["teleports_sil"] == 0 and c["collisions_sil"] == 0 and c["sil_unfinished"] == 0
+    assert c["free_stdev_max_mps"] < 0.3
+    # The ego's route (INTERCHANGE_EGO_ROUTE): deceleration lane, slip ramp, acceleration lane
+    # that ends; it merged (no teleport, no lane-end stop) within 1.2x SUMO's time.
+    assert sil_run.vehicles[st.vehicle_id].travel_s < 1.2 * sumo_run.vehicles[st.vehicle_id].travel_s

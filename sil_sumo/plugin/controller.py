@@ -32,7 +32,8 @@ decides with ``SILPolicy`` and applies the decision:
 * route: a lane whose route continuation (``getBestLanes``) ends within ``route_change_urgency``
   look-aheads per needed change is left towards the route as soon as no fatal rule of SIL
   (h1/h2, the gap rules h11/h12) removes that side, unless SIL's own mandatory merge already
-  does it; SIL's own choices never enter a lane the route cannot continue from.
+  does it; queued (below ``route_change_queue_speed_mps``) the gap rules no longer veto it
+  and SUMO's own gap check decides; SIL's own choices never enter a lane the route cannot continue from.
 * lanes that end: the sensor gives SIL the lane-end distances of the route
   (``Sensor.lane_end_m``), so SIL's own mandatory-merge rules (h15/h16) leave such a lane,
   its gap rules (h11/h12) choose the gap, and its lane-end fallback slows down to merge behind
@@ -69,6 +70,9 @@ _ACTION = {0: LK, 1: LLC, -1: RLC}
 
 
 _FRONT_SECTOR = SECTORS.index("front")
+#: SIL's gap rules (h11 rlcGap_isFatal, h12 llcGap_isFatal): in a queue they do not veto a
+#: route lane change (``PluginParams.route_change_queue_speed_mps``).
+_GAP_RULES = frozenset({"rlcGap_isFatal", "llcGap_isFatal"})
 #: Kept beyond SUMO's collision distance by the standstill guard (rounding), m.
 _STANDSTILL_MARGIN_M = 0.1
 #: A measured speed this far below the last command means SUMO held the vehicle back, m/s.
@@ -478,6 +482,10 @@ class SILController:
             urgent = here.remaining_m < p.route_change_urgency * s.lookahead_m * abs(here.offset)
             removed = expl.removed.get(_ACTION[direction]) if expl is not None else ("", "fatal")
             fatal = removed is not None and removed[1] == "fatal"
+            if fatal and removed is not None and removed[0] in _GAP_RULES \
+                    and s.speed_mps < p.route_change_queue_speed_mps:
+                # Queued before the lane end: SUMO's gap check decides (PluginParams doc).
+                fatal = False
             side_ok = s.ego.left_valid if direction > 0 else s.ego.right_valid
             if urgent and side_ok and not fatal:
                 self._begin(s, direction, "route")

@@ -79,6 +79,11 @@ class PluginParams:
     #: (each ``lane_change_request_s`` long) is asked for with laneChangeMode 256 (SUMO only
     #: avoids immediate collisions) while the vehicle slows towards the lane end to find a gap.
     route_change_retries: int = 2
+    #: Below this speed (a queue at the lane end) SIL's gap rules (h11/h12) no longer veto an
+    #: urgent route lane change: the request goes to SUMO, whose own gap check (mode 512, then
+    #: 256 after ``route_change_retries``) decides, as SUMO's drivers squeeze into a slow queue;
+    #: the rules' gap demand assumes a follower that does not brake for the merge, m/s.
+    route_change_queue_speed_mps: float = 5.0
 
 
 @dataclass(frozen=True)

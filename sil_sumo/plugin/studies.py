@@ -2,7 +2,10 @@
 
 ``grid_study``: a netgenerate grid (two lanes per direction, traffic lights) with randomTrips.py
 demand; ``merge_study``: a curved three-lane highway built with netconvert from plain XML, with
-an on-ramp merging through an acceleration lane that ends (a lane drop) and an off-ramp. Each
+an on-ramp merging through an acceleration lane that ends (a lane drop) and an off-ramp;
+``interchange_study``: two motorways crossing on a bridge with four slip ramps, written the way an
+OpenStreetMap import describes it (one-way carriageways, OSM highway types from SUMO's own
+typemap) in plain nodes/edges/connections XML for netconvert. Each
 writes a ``.sumocfg`` and returns it with the id of the vehicle meant for SIL ("ego"). Used by
 the tests and by the README example ("Plug SIL into your SUMO study"); every random source is seeded.
 """
@@ -19,7 +22,7 @@ from sumolib import checkBinary
 
 from sil_sumo.core.errors import SilSumoError
 
-__all__ = ["Study", "grid_study", "merge_study"]
+__all__ = ["Study", "grid_study", "merge_study", "interchange_study", "INTERCHANGE_EGO_ROUTE"]
 
 
 @dataclass(frozen=True)
@@ -193,3 +196,112 @@ def merge_study(folder: str | Path, seed: int = 1, step_length_s: float = 0.1,
 """)
     return Study(_sumocfg(folder, "merge", net.name, [routes.name], step_length_s, seed, end_s),
                  "ego")
+
+
+#: Approach directions of ``interchange_study`` in the order of a 90 degree left rotation:
+#: eastbound and westbound on the 3-lane motorway, northbound and southbound on the 2-lane one.
+_APPROACHES = ("E", "N", "W", "S")
+#: The ego's route through the interchange: eastbound, the deceleration lane, the slip ramp
+#: onto the southbound motorway, its acceleration lane (a lane that ends), on.
+INTERCHANGE_EGO_ROUTE: tuple[str, ...] = ("E_in", "E_dec", "ramp_E", "S_acc", "S_out")
+
+
+@dataclass(frozen=True)
+class InterchangeLayout:
+    """Geometry and demand of ``interchange_study``: m, m/s, vehicles per hour."""
+
+    approach_m: float = 1500.0       #: carriageway length either side of the crossing
+    ramp_offset_m: float = 350.0     #: diverge and merge nodes from the crossing
+    decel_lane_m: float = 200.0      #: deceleration lane before each diverge
+    accel_lane_m: float = 250.0      #: acceleration lane after each merge (then it ends)
+    carriageway_offset_m: float = 10.0  #: each carriageway's axis from the motorway's centre
+    ew_lanes: int = 3
+    ns_lanes: int = 2
+    ew_speed_mps: float = 33.33
+    ns_speed_mps: float = 27.78
+    ramp_speed_mps: float = 22.22
+    ew_through_veh_per_hour: float = 1300.0
+    ns_through_veh_per_hour: float = 800.0
+    turning_veh_per_hour: float = 250.0
+    truck_share: float = 0.1
+
+
+def _rotate(x: float, y: float, quarter_turns: int) -> tuple[float, float]:
+    for _ in range(quarter_turns % 4):
+        x, y = -y, x
+    return x, y
+
+
+def interchange_study(folder: str | Path, seed: int = 1, step_length_s: float = 0.5,
+                      end_s: float = 600.0, layout: InterchangeLayout = InterchangeLayout(),
+                      ego_depart_s: float = 20.0) -> Study:
+    """Two motorways crossing on a bridge (3 lanes east-west, 2 north-south, separate one-way
+    carriageways as OSM maps them, ``highway.motorway``/``highway.motorway_link`` from SUMO's
+    ``osmNetconvert.typ.xml``), a slip ramp for each right turn: a deceleration lane that
+    appears before the diverge, a 1-lane link, an acceleration lane after the merge that ends
+    (lane drop). Built from plain .nod/.edg/.con XML with netconvert; demand: through and
+    turning flows per approach routed by SUMO (``from``/``to``), cars and trucks, seeded."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    g = layout
+    big, near, c = g.approach_m, g.ramp_offset_m, g.carriageway_offset_m
+    right = {d: _APPROACHES[(i - 1) % 4] for i, d in enumerate(_APPROACHES)}   # E -> S, ...
+    into = {r: d for d, r in right.items()}                                     # S <- E, ...
+    nodes, edges, cons, flows = [], [], [], []
+    fmt = lambda pts: " ".join(f"{x:.2f},{y:.2f}" for x, y in pts)  # noqa: E731
+    for k, d in enumerate(_APPROACHES):
+        n = g.ew_lanes if d in ("E", "W") else g.ns_lanes
+        v = g.ew_speed_mps if d in ("E", "W") else g.ns_speed_mps
+        # The eastbound carriageway (y = -c, driving +x), rotated k quarter turns.
+        for name, x in (("start", -big), ("dec", -near - g.decel_lane_m), ("div", -near),
+                        ("mrg", near), ("drop", near + g.accel_lane_m), ("end", big)):
+            px, py = _rotate(x, -c, k)
+            kind = ' type="priority"' if name in ("dec", "div", "mrg", "drop") else ""
+            nodes.append(f'  <node id="{d}_{name}" x="{px:.2f}" y="{py:.2f}"{kind}/>')
+        mw = f'type="highway.motorway" speed="{v:g}"'
+        edges += [f'  <edge id="{d}_in" from="{d}_start" to="{d}_dec" numLanes="{n}" {mw}/>',
+                  f'  <edge id="{d}_dec" from="{d}_dec" to="{d}_div" numLanes="{n + 1}" {mw}/>',
+                  f'  <edge id="{d}_mid" from="{d}_div" to="{d}_mrg" numLanes="{n}" {mw}/>',
+                  f'  <edge id="{d}_acc" from="{d}_mrg" to="{d}_drop" numLanes="{n + 1}" {mw}/>',
+                  f'  <edge id="{d}_out" from="{d}_drop" to="{d}_end" numLanes="{n}" {mw}/>']
+        # The slip ramp to the right: a quarter circle from this diverge to the merge of the
+        # carriageway to the right (centre (-near, -near) before rotation).
+        r = near - c
+        arc = [_rotate(-near + r * math.sin(t), -near + r * math.cos(t), k)
+               for t in (math.pi / 2 * i / 12 for i in range(1, 12))]
+        shape = [_rotate(-near, -c, k), *arc, _rotate(-c, -near, k)]
+        edges.append(f'  <edge id="ramp_{d}" from="{d}_div" to="{right[d]}_mrg" numLanes="1" '
+                     f'type="highway.motorway_link" speed="{g.ramp_speed_mps:g}" shape="{fmt(shape)}"/>')
+        cons += [f'  <connection from="{d}_in" to="{d}_dec" fromLane="0" toLane="0"/>']
+        cons += [f'  <connection from="{d}_in" to="{d}_dec" fromLane="{i}" toLane="{i + 1}"/>' for i in range(n)]
+        cons += [f'  <connection from="{d}_dec" to="ramp_{d}" fromLane="0" toLane="0"/>']
+        cons += [f'  <connection from="{d}_dec" to="{d}_mid" fromLane="{i + 1}" toLane="{i}"/>' for i in range(n)]
+        cons += [f'  <connection from="{d}_mid" to="{d}_acc" fromLane="{i}" toLane="{i + 1}"/>' for i in range(n)]
+        cons += [f'  <connection from="ramp_{into[d]}" to="{d}_acc" fromLane="0" toLane="0"/>']
+        cons += [f'  <connection from="{d}_acc" to="{d}_out" fromLane="{i + 1}" toLane="{i}"/>' for i in range(n)]
+        through = g.ew_through_veh_per_hour if d in ("E", "W") else g.ns_through_veh_per_hour
+        for vtype, share in (("car", 1.0 - g.truck_share), ("truck", g.truck_share)):
+            flows.append(f'  <flow id="{d}_through_{vtype}" type="{vtype}" from="{d}_in" to="{d}_out" '
+                         f'begin="0" end="{end_s:g}" vehsPerHour="{through * share:g}" '
+                         'departLane="best" departSpeed="max"/>')
+        flows.append(f'  <flow id="{d}_right" type="car" from="{d}_in" to="{right[d]}_out" begin="0" '
+                     f'end="{end_s:g}" vehsPerHour="{g.turning_veh_per_hour:g}" departLane="best" departSpeed="max"/>')
+    stem = folder / "interchange"
+    _write(stem.with_suffix(".nod.xml"), "<nodes>\n" + "\n".join(nodes) + "\n</nodes>\n")
+    _write(stem.with_suffix(".edg.xml"), "<edges>\n" + "\n".join(edges) + "\n</edges>\n")
+    _write(stem.with_suffix(".con.xml"), "<connections>\n" + "\n".join(cons) + "\n</connections>\n")
+    net = folder / "interchange.net.xml"
+    typemap = Path(sumo.SUMO_HOME) / "data" / "typemap" / "osmNetconvert.typ.xml"
+    _run([checkBinary("netconvert"), "-n", str(stem.with_suffix(".nod.xml")),
+          "-e", str(stem.with_suffix(".edg.xml")), "-x", str(stem.with_suffix(".con.xml")),
+          "-t", str(typemap), "--no-turnarounds", "true", "--offset.disable-normalization", "true",
+          "--precision", "3", "-o", str(net)])
+    routes = folder / "interchange.rou.xml"
+    _write(routes, "<routes>\n"
+           '  <vType id="car" length="4.5" width="1.9" maxSpeed="40" speedDev="0.1" sigma="0.5"/>\n'
+           '  <vType id="truck" vClass="truck" length="12" width="2.5" maxSpeed="25" speedDev="0.05"/>\n'
+           '  <vType id="sil_car" length="4.5" width="1.9" maxSpeed="50" color="0,200,0"/>\n'
+           + "\n".join(flows) + "\n"
+           f'  <vehicle id="ego" type="sil_car" depart="{ego_depart_s:g}" departLane="best" departSpeed="max">\n'
+           f'    <route edges="{" ".join(INTERCHANGE_EGO_ROUTE)}"/>\n  </vehicle>\n</routes>\n')
+    return Study(_sumocfg(folder, "interchange", net.name, [routes.name], step_length_s, seed, end_s), "ego")
