@@ -2,13 +2,16 @@
 against the same study with SUMO's models only, measured side by side in one process.
 
     python benchmarks/bench_plugin_fleet.py [--fraction 0.15] [--grid 10] [--period 0.15]
-        [--step 0.5] [--until 600] [--warmup 200] [--sublane]
+        [--step 0.5] [--until 600] [--warmup 200] [--sublane] [--reads subscriptions,getters,context]
 
 The study: a netgenerate grid (--grid x --grid junctions, 250 m blocks, 2 lanes each way,
 traffic lights) with randomTrips demand every --period seconds. After --warmup s (both runs
 the same), CPU time (``time.process_time``: SUMO runs in-process through libsumo) is taken
 over the rest of the run; reported: SUMO's own ms per step, the SIL run's, the SIL
-vehicle-steps, the mean number of SIL vehicles, and the extra ms per SIL vehicle per step.
+vehicle-steps, the mean number of SIL vehicles, and the extra ms per SIL vehicle per step, for
+each way of reading SUMO (--reads): ``subscriptions`` (the fleet's default: variable
+subscriptions of each vehicle's own values), ``getters`` (libsumo getters only), ``context``
+(variable plus context subscriptions of the neighbours), one SIL run each after the SUMO run.
 """
 from __future__ import annotations
 
@@ -21,14 +24,18 @@ from sil_sumo.plugin.fleet import FleetSelection, SILFleet
 from sil_sumo.plugin.studies import grid_study
 from sil_sumo.sim.session import import_libsumo
 
+#: --reads -> SILFleet's (subscriptions, context).
+READS = {"subscriptions": (True, False), "getters": (False, False), "context": (True, True)}
+
 
 def run(cfg: Path, sel: FleetSelection | None, warmup_s: float, until_s: float,
-        extra: list[str]) -> dict[str, float]:
+        extra: list[str], reads: str = "subscriptions") -> dict[str, float]:
     """One run; CPU seconds after the warm-up, steps, SIL vehicle-steps."""
     conn = import_libsumo()
     conn.start(["sumo", "-c", str(cfg), "--no-step-log", "true", *extra])
     try:
-        fleet = SILFleet(conn, sel) if sel is not None else None
+        subscriptions, context = READS[reads]
+        fleet = SILFleet(conn, sel, subscriptions=subscriptions, context=context) if sel is not None else None
         sim = conn.simulation
         steps = driven = 0
         vehicles = 0
@@ -58,22 +65,27 @@ def main() -> int:
     ap.add_argument("--warmup", type=float, default=200.0)
     ap.add_argument("--sublane", action="store_true")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--reads", default="subscriptions", help="comma-separated: " + ",".join(READS))
     ap.add_argument("--work", type=Path, default=Path("/tmp/bench_plugin_fleet"))
     a = ap.parse_args()
     st = grid_study(a.work, seed=a.seed, step_length_s=a.step, trips_period_s=a.period,
                     end_s=a.until, grid_number=a.grid)
     extra = ["--lateral-resolution", "0.3"] if a.sublane else []
+    for reads in a.reads.split(","):
+        if reads not in READS:
+            ap.error(f"--reads: {reads!r} is not one of {', '.join(READS)}")
     base = run(st.sumocfg, None, a.warmup, a.until, extra)
-    sil = run(st.sumocfg, FleetSelection(fraction=a.fraction, seed=a.seed), a.warmup, a.until, extra)
     per_step_sumo = 1000.0 * base["cpu_s"] / max(base["steps"], 1)
-    per_step_sil = 1000.0 * sil["cpu_s"] / max(sil["steps"], 1)
-    mean_sil = sil["sil_vehicle_steps"] / max(sil["steps"], 1)
-    out = {"fraction": a.fraction, "grid": a.grid, "step_s": a.step, "sublane": a.sublane,
-           "mean_vehicles": round(sil["mean_vehicles"], 1), "mean_sil_vehicles": round(mean_sil, 1),
-           "sumo_ms_per_step": round(per_step_sumo, 3), "sil_run_ms_per_step": round(per_step_sil, 3),
-           "ratio": round(per_step_sil / per_step_sumo, 2) if per_step_sumo else None,
-           "extra_ms_per_sil_vehicle_step": round((per_step_sil - per_step_sumo) / max(mean_sil, 1e-9), 4)}
-    print(json.dumps(out))
+    for reads in a.reads.split(","):
+        sil = run(st.sumocfg, FleetSelection(fraction=a.fraction, seed=a.seed), a.warmup, a.until, extra, reads)
+        per_step_sil = 1000.0 * sil["cpu_s"] / max(sil["steps"], 1)
+        mean_sil = sil["sil_vehicle_steps"] / max(sil["steps"], 1)
+        out = {"reads": reads, "fraction": a.fraction, "grid": a.grid, "step_s": a.step, "sublane": a.sublane,
+               "mean_vehicles": round(sil["mean_vehicles"], 1), "mean_sil_vehicles": round(mean_sil, 1),
+               "sumo_ms_per_step": round(per_step_sumo, 3), "sil_run_ms_per_step": round(per_step_sil, 3),
+               "ratio": round(per_step_sil / per_step_sumo, 2) if per_step_sumo else None,
+               "extra_ms_per_sil_vehicle_step": round((per_step_sil - per_step_sumo) / max(mean_sil, 1e-9), 4)}
+        print(json.dumps(out), flush=True)
     return 0
 
 

@@ -8,13 +8,14 @@ from __future__ import annotations
 import json
 import statistics
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from sil_sumo.plugin import ARRIVED, DRIVING, TELEPORTED
 from sil_sumo.plugin.attach import drive
 from sil_sumo.plugin.compare import compare, run_study
-from sil_sumo.plugin.fleet import FleetSelection
+from sil_sumo.plugin.fleet import FleetSelection, SILFleet
 from sil_sumo.plugin.params import ControllerParams, PluginParams
 from sil_sumo.plugin.studies import grid_study, interchange_study, merge_study
 from sil_sumo.plugin.sumo_log import LOG_OPTIONS, read_message_log
@@ -241,3 +242,44 @@ def test_fleet_on_an_osm_style_motorway_interchange(tmp_path: Path, step_s: floa
     # The ego's route (INTERCHANGE_EGO_ROUTE): deceleration lane, slip ramp, acceleration lane
     # that ends; it merged (no teleport, no lane-end stop) within 1.2x SUMO's time.
     assert sil_run.vehicles[st.vehicle_id].travel_s < 1.2 * sumo_run.vehicles[st.vehicle_id].travel_s
+
+
+def _fleet_steps(cfg: Path, until_s: float, extra: list[str] | None = None, fraction: float = 0.3,
+                 **fleet: Any) -> list[dict]:
+    """Every ControlStep record of a SILFleet over ``fraction`` of the vehicles until ``until_s``."""
+    conn = import_libsumo()
+    conn.start(["sumo", "-c", str(cfg), "--no-step-log", "true", *(extra or [])])
+    out: list[dict] = []
+    try:
+        f = SILFleet(conn, FleetSelection(fraction=fraction, seed=1), **fleet)
+        while conn.simulation.getTime() < until_s:
+            conn.simulationStep()
+            out += [st.as_dict() for st in f.step()]
+    finally:
+        conn.close()
+    return out
+
+
+def test_subscriptions_give_the_getters_decisions_step_by_step(tmp_path: Path) -> None:
+    # The fleet reads each vehicle's own values (variable subscriptions) and, with context,
+    # its neighbours' speeds and lateral positions (context subscriptions, lanes filter): the
+    # decisions, speeds commanded and explanations are those of the getters, step by step.
+    st = interchange_study(tmp_path, step_length_s=0.5, end_s=120.0)
+    getters = _fleet_steps(st.sumocfg, 120.0, subscriptions=False)
+    assert len(getters) > 2000 and any(r.get("lane_action") in ("LLC", "RLC") for r in getters)
+    assert _fleet_steps(st.sumocfg, 120.0, subscriptions=True) == getters
+    assert _fleet_steps(st.sumocfg, 120.0, subscriptions=True, context=True) == getters
+
+
+def test_a_merge_foe_with_right_of_way_is_yielded_to(tmp_path: Path) -> None:
+    # The wheel's ramp study at 0.1 s with the sublane model: SIL car offramp.13 and onramp.31
+    # (right of way) entered junction gneJ14's merging lanes together at t=150 s and SUMO
+    # teleported offramp.13 for the overlap. The merge foe is now yielded to before the merge.
+    cfg = _wheel_study(tmp_path, "ramp")
+    extra = ["--step-length", "0.1", "--end", "200", "--lateral-resolution", "0.3"]
+    steps = _fleet_steps(cfg, 160.0, extra, fraction=0.15)
+    assert any(r["vehicle"] == "offramp.13" for r in steps)
+    ends = {r["vehicle"]: r["status"] for r in steps if r["status"] != DRIVING}
+    assert TELEPORTED not in ends.values() and "collided" not in ends.values()
+    assert any("yield: " in r.get("explanation", "") and "right of way at the merge" in r["explanation"]
+               for r in steps)

@@ -14,6 +14,9 @@ decides with ``SILPolicy`` and applies the decision:
   guard: a step never ends within SUMO's collision distance (minGap x collision.mingap-factor)
   of the leader, which the paper's phases (no standstill distance) would otherwise creep into.
   When SUMO held the vehicle back (red light), the PID restarts from the actual speed.
+  Junction merges: a vehicle with right of way on the other lane of a merge
+  (``Surroundings.merge_foes``) that would arrive before this one has cleared the conflict area
+  (plus ``merge_yield_headway_s``) makes it stop before the area ("yield: ..." in the trace).
 * lateral: SUMO's own lane-change execution, ``vehicle.changeLane(id, target, duration)`` with
   laneChangeMode 768 (``params.LANE_CHANGE_MODE``: no lane change of SUMO's own; a request is
   carried out once SUMO finds the gaps safe), so lane changes follow the lane shapes on curves
@@ -347,12 +350,15 @@ class SILController:
                 pass
 
     # --- one step ---------------------------------------------------------------------------
-    def step(self, events: "StepEvents | None" = None) -> ControlStep:
+    def step(self, events: "StepEvents | None" = None, state: dict | None = None,
+             context: dict | None = None) -> ControlStep:
         """Sense, decide and act once; returns what was done (a terminal status once gone).
 
         ``events``: SUMO's teleport/arrival/collision lists of the last step (read here when
         not given; ``SILFleet`` reads them once for all its vehicles). A vehicle in one of them
-        ends on that step: collided, teleported (handed back to SUMO), or arrived."""
+        ends on that step: collided, teleported (handed back to SUMO), or arrived. ``state`` /
+        ``context``: this vehicle's (context) subscription results of the step
+        (``Sensor.subscribe``; ``SILFleet`` reads them once for all), else getters are used."""
         if self.status != DRIVING:
             return ControlStep(self.status, float(self.conn.simulation.getTime()), vehicle_id=self.vehicle_id)
         events = events or StepEvents.read(self.conn, self._collision_ends)
@@ -361,7 +367,7 @@ class SILController:
         try:
             v0 = self._last_command_mps
             s = self.sensor.read(v0 * v0 / (2.0 * self.limits.decel_mps2) + v0 * self.dt_s
-                                 + self.params.plugin.query_margin_m)
+                                 + self.params.plugin.query_margin_m, state, context)
         except self._errors:
             return self._gone(events)
         self.steps += 1
@@ -614,6 +620,20 @@ class SILController:
             cap = stop_speed_mps(here.remaining_m - pp.lane_end_margin_m, pp.lane_end_decel_mps2, dt)
             if v_cmd > cap:
                 v_cmd = max(cap, floor)
+        for foe in s.merge_foes:
+            # Junction merge (PluginParams.merge_yield_headway_s): stop before the conflict area
+            # unless the vehicle clears it before the foe with right of way arrives.
+            a = lim.accel_mps2
+            t_clear = (-s.speed_mps + math.sqrt(s.speed_mps ** 2 + 2.0 * a * foe.ego_exit_m)) / a
+            t_foe = max(foe.foe_dist_m, 0.0) / max(foe.foe_speed_mps, 0.1)
+            if t_foe >= t_clear + pp.merge_yield_headway_s or foe.foe_yields and \
+                    t_foe > foe.ego_dist_m / max(s.speed_mps, 0.1):
+                continue                 # clear before it, or (zipper) here first
+            cap = stop_speed_mps(foe.ego_dist_m - pp.merge_stop_margin_m, lim.decel_mps2, dt)
+            if v_cmd > cap:
+                v_cmd = max(cap, floor_emergency)
+                note = (f"{'emergency: ' if v_cmd < floor - 1e-9 else ''}yield: {foe.vehicle_id} has "
+                        f"right of way at the merge in {foe.ego_dist_m:.0f} m")
         if ctx is not None and ctx.signal_stop:
             # Signal stop (h19): end the step where a stop at the line is still possible at the
             # comfortable signal decel (at most the vehicle's decel); a red light needing more
@@ -630,7 +650,7 @@ class SILController:
             # A cap set the speed: the PI and its jerk state continue from it.
             self.lon.v_ref = min(self.lon.v_ref, v_cmd)
             self.lon.accel = (v_cmd - s.speed_mps) / dt
-        if note:
+        if note.startswith("emergency"):
             self.emergencies += 1
         self.conn.vehicle.setSpeed(self.vehicle_id, v_cmd)
         self._last_command_mps = v_cmd

@@ -5,7 +5,13 @@ SIL-driven when a hash of (seed, id) falls below ``fraction``: the same vehicles
 departure order), or both (a penetration rate within the vTypes). Vehicles are taken over in
 the step they depart and let go on the step SUMO lists them as arrived, teleported or
 collided (``StepEvents``, read once per step for the whole fleet). One rule base and one
-parameter set serve every vehicle.
+parameter set serve every vehicle. With ``subscriptions`` (the default) each vehicle's own
+values and its follower are libsumo variable subscriptions, read for the whole fleet with one
+``getAllSubscriptionResults`` per step; ``context`` adds a context subscription per vehicle
+(lanes filter: its lane and the adjacent ones) for the neighbours' speeds and lateral
+positions, one ``getAllContextSubscriptionResults`` per step. Both give the same values as
+the getters (``tests/test_plugin.py`` compares the decisions step by step); what each costs is
+measured in ``results/plugin.md``.
 """
 from __future__ import annotations
 
@@ -15,8 +21,9 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.plugin.controller import ControlStep, SILController, StepEvents, _collision_action
+from sil_sumo.plugin.controller import DRIVING, ControlStep, SILController, StepEvents, _collision_action
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase
+from sil_sumo.sim.session import traci_errors
 
 __all__ = ["SILFleet", "FleetSelection"]
 
@@ -59,6 +66,10 @@ class SILFleet:
     controllers: dict[str, SILController] = field(default_factory=dict)
     finished: dict[str, ControlStep] = field(default_factory=dict)
     retired: dict[str, SILController] = field(default_factory=dict)
+    #: Read each vehicle's own values through variable subscriptions (else getters).
+    subscriptions: bool = True
+    #: Read the neighbours' speeds and lateral positions through context subscriptions.
+    context: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.rules, RuleBase):
@@ -73,17 +84,22 @@ class SILFleet:
             if vid in self.controllers or vid in self.finished:
                 continue
             if self.selection.chosen(vid, v.getTypeID(vid)):
-                self.controllers[vid] = SILController(self.conn, vid, rules=self.rules, params=self.params)
+                ctl = self.controllers[vid] = SILController(self.conn, vid, rules=self.rules, params=self.params)
+                if self.subscriptions:
+                    ctl.sensor.subscribe(self.context)
 
     def step(self) -> list[ControlStep]:
         """Take over the vehicles that departed, drive every controlled vehicle once, let go
         of those that ended; the ``ControlStep`` of each vehicle driven or ended this step."""
         events = StepEvents.read(self.conn, self._collision_ends)
         self._adopt(self.conn.simulation.getDepartedIDList())
+        v = self.conn.vehicle
+        states = v.getAllSubscriptionResults() if self.subscriptions else {}
+        contexts = v.getAllContextSubscriptionResults() if self.subscriptions and self.context else {}
         out = []
         for vid in list(self.controllers):
             ctl = self.controllers[vid]
-            st = ctl.step(events)
+            st = ctl.step(events, states.get(vid), contexts.get(vid))
             out.append(st)
             if st.terminal:
                 self.finished[vid] = st
@@ -94,3 +110,8 @@ class SILFleet:
         """Hand every controlled vehicle back to SUMO's own models."""
         for ctl in self.controllers.values():
             ctl.release()
+            if self.subscriptions and ctl.status == DRIVING:
+                try:
+                    ctl.sensor.unsubscribe(self.context)
+                except traci_errors(self.conn):
+                    pass

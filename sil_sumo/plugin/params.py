@@ -84,6 +84,13 @@ class PluginParams:
     #: 256 after ``route_change_retries``) decides, as SUMO's drivers squeeze into a slow queue;
     #: the rules' gap demand assumes a follower that does not brake for the merge, m/s.
     route_change_queue_speed_mps: float = 5.0
+    #: Junction merges: a foe with right of way (``Surroundings.merge_foes``) that reaches the
+    #: conflict area less than this after the vehicle could have cleared it (accelerating at
+    #: its accel) makes the vehicle stop before the conflict area, s (SUMO's right of way at
+    #: the link does not separate two vehicles that enter a merge together).
+    merge_yield_headway_s: float = 1.0
+    #: ... stopping this far before the conflict area, m.
+    merge_stop_margin_m: float = 1.0
 
 
 @dataclass(frozen=True)

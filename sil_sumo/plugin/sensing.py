@@ -23,13 +23,16 @@ import numpy as np
 from sil_sumo.core.perception import Ego, Neighbours
 from sil_sumo.plugin.params import ControllerParams
 
-__all__ = ["LaneInfo", "Surroundings", "Sensor"]
+__all__ = ["LaneInfo", "MergeFoe", "Surroundings", "Sensor"]
 
 #: Under the sublane model an adjacent leader closer laterally than the half widths plus this
 #: counts as a leader in the vehicle's own lane, m.
 _SUBLANE_MARGIN_M = 0.1
 #: SUMO's link state characters -> the perception's signal states ('r' stop, 'y' yellow).
 _SIGNAL_STATE = {"r": "r", "R": "r", "u": "r", "y": "y", "Y": "y"}
+#: The vehicle's own values ``Sensor.subscribe`` subscribes (TraCI constant names).
+SUBSCRIBED = ("VAR_LANE_ID", "VAR_ROAD_ID", "VAR_SPEED", "VAR_LANEPOSITION", "VAR_LANEPOSITION_LAT",
+              "VAR_LANE_INDEX", "VAR_ALLOWED_SPEED")
 #: getNeighbors mode bits: bit 0 = right (1) / left (0), bit 1 = leaders (1) / followers (0).
 _LEFT_FOLLOWERS, _RIGHT_FOLLOWERS, _LEFT_LEADERS, _RIGHT_LEADERS = 0b00, 0b01, 0b10, 0b11
 
@@ -51,6 +54,22 @@ class LaneInfo:
     #: change) stops before the route's last edge (a change needed on a later, maybe short,
     #: edge); ``remaining_m`` is then the continuation's length.
     ends: bool = False
+
+
+@dataclass(frozen=True)
+class MergeFoe:
+    """A vehicle the controlled one must yield to where their junction lanes merge into one
+    lane (SUMO's ``vehicle.getJunctionFoes`` with egoResponse): distances from each front
+    bumper to the start and the end of the conflict area, m, and the foe's speed, m/s."""
+
+    vehicle_id: str
+    ego_dist_m: float
+    foe_dist_m: float
+    ego_exit_m: float
+    foe_exit_m: float
+    foe_speed_mps: float
+    #: The foe must yield to this vehicle too (a zipper merge): first come, first served.
+    foe_yields: bool = False
 
 
 @dataclass(frozen=True)
@@ -76,6 +95,8 @@ class Surroundings:
     #: The leader on the route up to the requested range, which may lie beyond the radar
     #: (``Sensor.read``'s ``lead_range_m``): (id, bumper gap minus nothing, m; speed, m/s).
     leader: tuple[str, float, float] | None = None
+    #: Vehicles with right of way over this one at the merge of the next (or current) junction.
+    merge_foes: tuple[MergeFoe, ...] = ()
 
     @property
     def n_lanes(self) -> int:
@@ -118,6 +139,8 @@ class Sensor:
         #: edge or lane and every ``route_refresh_s`` (rerouting can change them): key, time, value.
         self._best: tuple[str, float, dict[int, tuple[float, int, float]]] | None = None
         self._links: tuple[str, float, list] | None = None
+        #: Internal lane -> the lane it leads into (merge conflicts), cached.
+        self._lane_to: dict[str, str] = {}
         self.now_s = 0.0
         #: SUMO runs the sublane model (``--lateral-resolution``): vehicles of the adjacent
         #: lanes may reach into this one (``read`` then counts them in it too).
@@ -125,6 +148,10 @@ class Sensor:
             self.sublane = float(conn.simulation.getOption("lateral-resolution")) > 0.0
         except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
             self.sublane = False
+        #: TraCI's constants (libsumo and traci both carry them), and whether ``conn`` is
+        #: libsumo (its subscription parameters are plain values, traci's typed tuples).
+        self._tc = getattr(conn, "constants", None)
+        self._libsumo = getattr(conn, "__name__", "").startswith("libsumo")
 
     # --- static lane facts (cached: networks do not change during a run) ----------------------
     def _class_ok(self, lane_id: str, change_direction: int = 0) -> bool:
@@ -169,10 +196,7 @@ class Sensor:
         b = self.params.plugin.anticipation_decel_mps2
         d = max(self._length(lane_id) - lane_pos_m, 0.0)
         cap = math.inf
-        refresh = self.params.plugin.route_refresh_s
-        if self._links is None or self._links[0] != lane_id or self.now_s - self._links[1] >= refresh:
-            self._links = (lane_id, self.now_s, list(self.conn.vehicle.getNextLinks(self.vid)[:2]))
-        for link in self._links[2]:
+        for link in self._next_links(lane_id):
             via, to = str(link[4]), str(link[0])
             if via:
                 cap = min(cap, math.sqrt((self._vmax(via) * self.speed_factor) ** 2 + 2.0 * b * d))
@@ -180,6 +204,45 @@ class Sensor:
             cap = min(cap, math.sqrt((self._vmax(to) * self.speed_factor) ** 2 + 2.0 * b * d))
             d += self._length(to)
         return cap
+
+    def _next_links(self, lane_id: str) -> list:
+        """The next two links on the route (``getNextLinks``), re-read on a new lane and every
+        ``route_refresh_s``."""
+        if self._links is None or self._links[0] != lane_id \
+                or self.now_s - self._links[1] >= self.params.plugin.route_refresh_s:
+            self._links = (lane_id, self.now_s, list(self.conn.vehicle.getNextLinks(self.vid)[:2]))
+        return self._links[2]
+
+    def _leads_to(self, internal_lane: str) -> str:
+        """The lane a junction's internal lane leads into ('' if none), cached."""
+        to = self._lane_to.get(internal_lane)
+        if to is None:
+            links = self.conn.lane.getLinks(internal_lane)
+            to = self._lane_to[internal_lane] = str(links[0][0]) if links else ""
+        return to
+
+    def merge_foes(self, lane_id: str, lane_pos_m: float, internal: bool,
+                   reach_m: float) -> tuple[MergeFoe, ...]:
+        """Vehicles this one must yield to (SUMO's egoResponse) where its junction lane and
+        theirs merge into one lane, at the next junction within ``reach_m`` (m) or on the
+        junction it is on (``vehicle.getJunctionFoes``; asked only before a link without
+        priority that has foes, or on a junction)."""
+        if not internal:
+            links = self._next_links(lane_id)
+            if not links or links[0][1] or not links[0][3] \
+                    or self._length(lane_id) - lane_pos_m > reach_m:
+                return ()
+        out = []
+        for foe in self.conn.vehicle.getJunctionFoes(self.vid, reach_m):
+            fid, ego_d, foe_d, ego_exit, foe_exit, ego_lane, foe_lane, ego_yields, foe_yields = foe[:9]
+            if not ego_yields or ego_d <= 0.0 or foe_exit <= 0.0:
+                continue
+            to = self._leads_to(str(ego_lane))
+            if not to or to != self._leads_to(str(foe_lane)):
+                continue                 # a crossing, not a merge: SUMO's right of way
+            out.append(MergeFoe(str(fid), float(ego_d), float(foe_d), float(ego_exit), float(foe_exit),
+                                float(self.conn.vehicle.getSpeed(fid)), bool(foe_yields)))
+        return tuple(out)
 
     def _body_of(self, vid: str) -> tuple[float, float, float]:
         """(length, width, minGap) of another vehicle, m (cached per id)."""
@@ -266,30 +329,83 @@ class Sensor:
             return float(dist), _SIGNAL_STATE.get(str(state), "g")
         return math.inf, ""
 
-    def read(self, lead_range_m: float = 0.0) -> Surroundings:
+    # --- subscriptions (``SILFleet``: one result dict per step for all its vehicles) ----------
+    def _ranges(self) -> tuple[float, float]:
+        """Same-lane and adjacent-lane query ranges, m (module doc)."""
+        pp = self.params
+        return (pp.perception.radar_range_m + pp.plugin.query_margin_m,
+                max(pp.perception.radar_range_m, pp.perception.gap_range_m) + pp.plugin.query_margin_m)
+
+    def subscribe(self, context: bool) -> None:
+        """Subscribe the vehicle's own per-step values (``SUBSCRIBED``) and its follower within
+        the radar; with ``context`` also a context subscription of the speed and lateral
+        position of the vehicles on its lane and the adjacent ones within the gap range
+        (``addSubscriptionFilterLanes``). Results arrive after the next simulation step."""
+        tc, v = self.conn.constants, self.conn.vehicle
+        rng, side_rng = self._ranges()
+        param: Any = rng if self._libsumo else ("d", rng)
+        v.subscribe(self.vid, [getattr(tc, name) for name in SUBSCRIBED] + [tc.VAR_FOLLOWER],
+                    parameters={tc.VAR_FOLLOWER: param})
+        if context:
+            v.subscribeContext(self.vid, tc.CMD_GET_VEHICLE_VARIABLE, side_rng,
+                               [tc.VAR_SPEED, tc.VAR_LANEPOSITION_LAT])
+            v.addSubscriptionFilterLanes([-1, 0, 1], noOpposite=True, downstreamDist=side_rng,
+                                         upstreamDist=side_rng)
+
+    def unsubscribe(self, context: bool) -> None:
+        """End ``subscribe``'s subscriptions (the vehicle drives on under SUMO's models)."""
+        tc, v = self.conn.constants, self.conn.vehicle
+        v.unsubscribe(self.vid)
+        if context:
+            v.unsubscribeContext(self.vid, tc.CMD_GET_VEHICLE_VARIABLE, self._ranges()[1])
+
+    def read(self, lead_range_m: float = 0.0, state: dict | None = None,
+             context: dict | None = None) -> Surroundings:
         """Everything the controller needs this step (raises TraCIException if the vehicle is
         gone). ``lead_range_m``: look for the leader at least this far (m; the braking distance
-        can exceed the radar range), reported in ``Surroundings.leader``."""
-        conn, vid, pp = self.conn, self.vid, self.params
+        can exceed the radar range), reported in ``Surroundings.leader``. ``state``: this
+        vehicle's subscription results of the step (``subscribe``), ``context``: its context
+        subscription results (other id -> values); each value missing there is read with the
+        getter instead (the same value: both are SUMO's state after the step)."""
+        conn, vid = self.conn, self.vid
         v = conn.vehicle
         self.now_s = float(conn.simulation.getTime())
-        lane_id = v.getLaneID(vid)
-        edge_id = v.getRoadID(vid)
-        speed = float(v.getSpeed(vid))
-        pos = float(v.getLanePosition(vid))
-        lat = float(v.getLateralLanePosition(vid))
+        tc = self._tc
+        if state:
+            lane_id = str(state[tc.VAR_LANE_ID])
+            edge_id = str(state[tc.VAR_ROAD_ID])
+            speed = float(state[tc.VAR_SPEED])
+            pos = float(state[tc.VAR_LANEPOSITION])
+            lat = float(state[tc.VAR_LANEPOSITION_LAT])
+        else:
+            lane_id = v.getLaneID(vid)
+            edge_id = v.getRoadID(vid)
+            speed = float(v.getSpeed(vid))
+            pos = float(v.getLanePosition(vid))
+            lat = float(v.getLateralLanePosition(vid))
+        ctx = context or {}
+        var_speed, var_lat = (tc.VAR_SPEED, tc.VAR_LANEPOSITION_LAT) if ctx else (0, 0)
+
+        def speed_of(other: str) -> float:
+            hit = ctx.get(other)
+            return float(hit[var_speed]) if hit else float(v.getSpeed(other))
+
+        def lat_of(other: str) -> float:
+            hit = ctx.get(other)
+            return float(hit[var_lat]) if hit else float(v.getLateralLanePosition(other))
+
         internal = edge_id.startswith(":") or not lane_id
         look = self.lookahead_m(speed)
         if internal:
             lanes: tuple[LaneInfo, ...] = ()
-            index = int(v.getLaneIndex(vid))
+            index = int(state[tc.VAR_LANE_INDEX]) if state else int(v.getLaneIndex(vid))
             left_ok = right_ok = False
         else:
             lanes = self.lanes(edge_id, pos)
-            index = int(v.getLaneIndex(vid))
+            index = int(state[tc.VAR_LANE_INDEX]) if state else int(v.getLaneIndex(vid))
             left_ok = self.side_valid(lanes, index, +1, look)
             right_ok = self.side_valid(lanes, index, -1, look)
-        allowed = float(v.getAllowedSpeed(vid))
+        allowed = float(state[tc.VAR_ALLOWED_SPEED]) if state else float(v.getAllowedSpeed(vid))
         if not internal and self.params.plugin.respect_speed_limit:
             allowed = min(allowed, self.speed_ahead_mps(lane_id, pos))
         sig_d, sig_state = self.next_signal()
@@ -298,8 +414,7 @@ class Sensor:
                   left_remaining_m=self.lane_end_m(lanes, index + 1),
                   right_remaining_m=self.lane_end_m(lanes, index - 1),
                   signal_distance_m=sig_d, signal_state=sig_state)
-        rng = pp.perception.radar_range_m + pp.plugin.query_margin_m
-        side_rng = max(pp.perception.radar_range_m, pp.perception.gap_range_m) + pp.plugin.query_margin_m
+        rng, side_rng = self._ranges()
         ids: list[str] = []
         ds: list[float] = []
         dy: list[float] = []
@@ -325,10 +440,10 @@ class Sensor:
         lead = _pair(v.getLeader(vid, max(rng, lead_range_m)))
         leader = None
         if lead is not None:
-            leader = (lead[0], lead[1] + self.min_gap_m, float(v.getSpeed(lead[0])))
+            leader = (lead[0], lead[1] + self.min_gap_m, speed_of(lead[0]))
             if lead[1] <= rng:
                 add(lead[0], lead[1], True, 0, None)
-        follow = _pair(v.getFollower(vid, rng))
+        follow = _pair(state[tc.VAR_FOLLOWER] if state else v.getFollower(vid, rng))
         if follow is not None:
             add(follow[0], follow[1], False, 0, None)
         if left_ok or right_ok:
@@ -348,18 +463,19 @@ class Sensor:
         # path is also a leader in its own lane (SUMO counts the overlap as a collision).
         for other, gap, side, side_lane in intruders:
             w_side = self._width(side_lane) if side_lane else width_here
-            dy_other = side * 0.5 * (width_here + w_side) + float(v.getLateralLanePosition(other)) - lat
+            dy_other = side * 0.5 * (width_here + w_side) + lat_of(other) - lat
             if abs(dy_other) < 0.5 * (self.width_m + self._body_of(other)[1]) + _SUBLANE_MARGIN_M:
                 add(other, gap, True, 0, None)
                 if leader is None or gap + self.min_gap_m < leader[1]:
-                    leader = (other, gap + self.min_gap_m, float(v.getSpeed(other)))
-        speeds = [float(v.getSpeed(i)) for i in ids]
+                    leader = (other, gap + self.min_gap_m, speed_of(other))
+        speeds = [speed_of(i) for i in ids]
         lengths = [self._body_of(i)[0] for i in ids]
         widths = [self._body_of(i)[1] for i in ids]
         nb = Neighbours(np.array(ds), np.array(dy), np.array(rel, dtype=np.intp), np.array(speeds),
                         np.array(lengths), np.array(widths), tuple(ids)) if ids else Neighbours.empty()
+        foes = self.merge_foes(lane_id, pos, internal, max(rng, lead_range_m)) if lane_id else ()
         return Surroundings(time_s=self.now_s, edge_id=edge_id, lane_id=lane_id,
                             lane_index=index, internal=internal, lanes=lanes, lane_pos_m=pos,
                             lateral_offset_m=lat, speed_mps=speed,
                             allowed_speed_mps=min(allowed, self.max_speed_mps), lookahead_m=look,
-                            ego=ego, neighbours=nb, leader=leader)
+                            ego=ego, neighbours=nb, leader=leader, merge_foes=foes)
