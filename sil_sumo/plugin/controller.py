@@ -315,7 +315,8 @@ class SILController:
             self._sublane = False
         #: Unexecuted route lane-change requests in a row (``route_change_retries``).
         self._route_misses = 0
-        self._lon_by_speed: dict[float, Any] = {}
+        self._lon_by_speed: dict[tuple[float, float], Any] = {}
+        self._perception_by_c: dict[float, Any] = {}
         self.lane_change: LaneChange | None = None
         #: Counters over the controlled run.
         self.lane_changes = 0
@@ -371,7 +372,8 @@ class SILController:
         except self._errors:
             return self._gone(events)
         self.steps += 1
-        perception = perceive(s.ego, s.neighbours, self.params.perception)
+        critical = self._critical_m(s.speed_mps)
+        perception = perceive(s.ego, s.neighbours, self._perception_params(critical[0]))
         self._update_lane_change(s)
         lc = self.lane_change
         if lc is None and self._sublane and not s.internal and abs(s.lateral_offset_m) > _STRADDLE_M:
@@ -383,7 +385,7 @@ class SILController:
                        changing_lanes=lc is not None, origin_lane=lc.origin if lc else s.lane_index,
                        target_lane=lc.target if lc else s.lane_index,
                        lateral_offset_m=s.lateral_offset_m, time_s=s.time_s)
-        self._set_desired_speed(s.allowed_speed_mps)
+        self._set_desired_speed(s.allowed_speed_mps, critical[1])
         view = self._policy_view(perception)
         decision = self.policy.decide(view, ego)
         action, reason, note = self._lane(s, decision)
@@ -516,21 +518,44 @@ class SILController:
         self._request(s.lane_index + direction)
 
     # --- longitudinal -----------------------------------------------------------------------
-    def _set_desired_speed(self, allowed_speed_mps: float) -> None:
+    def _critical_m(self, speed_mps: float) -> tuple[float, float]:
+        """The critical distance C of this step for the perception (frontDist/backDist_isSafe)
+        and for the phase equations, m: the paper's C (15 m, a motorway's), or with
+        ``critical_headway_s`` at most headway x speed and at least ``critical_min_m``
+        (``PluginParams``; rounded to 0.5 m)."""
+        pe, lon, pp = self.params.perception, self.params.longitudinal, self.params.plugin
+        if pp.critical_headway_s is None:
+            return pe.safe_distance_m, lon.critical_distance_m
+        c = max(pp.critical_min_m, round(2.0 * pp.critical_headway_s * speed_mps) / 2.0)
+        return min(pe.safe_distance_m, c), min(lon.critical_distance_m, c)
+
+    def _perception_params(self, safe_distance_m: float) -> Any:
+        """The perception parameters with this step's C (cached per value)."""
+        pe = self.params.perception
+        if safe_distance_m == pe.safe_distance_m:
+            return pe
+        hit = self._perception_by_c.get(safe_distance_m)
+        if hit is None:
+            hit = self._perception_by_c[safe_distance_m] = dataclasses.replace(pe, safe_distance_m=safe_distance_m)
+        return hit
+
+    def _set_desired_speed(self, allowed_speed_mps: float, critical_distance_m: float) -> None:
         """V_d = the vehicle's own desired speed in SUMO (lane limit x speedFactor, maxSpeed,
         slower links ahead: ``allowed_speed_mps``) with ``vehicle_desired_speed``, else
-        min(paper V_d, that) when respect_speed_limit."""
+        min(paper V_d, that) when respect_speed_limit; and this step's C (``_critical_m``)."""
         base = self.params.longitudinal
         pp = self.params.plugin
-        if not pp.respect_speed_limit:
-            return
-        v_d = round(allowed_speed_mps if pp.vehicle_desired_speed
-                    else min(base.desired_speed_mps, allowed_speed_mps), 3)
-        lon = self._lon_by_speed.get(v_d)
+        v_d = base.desired_speed_mps
+        if pp.respect_speed_limit:
+            v_d = round(allowed_speed_mps if pp.vehicle_desired_speed
+                        else min(base.desired_speed_mps, allowed_speed_mps), 3)
+        key = (v_d, critical_distance_m)
+        lon = self._lon_by_speed.get(key)
         if lon is None:
             if len(self._lon_by_speed) > 256:
                 self._lon_by_speed.clear()
-            lon = self._lon_by_speed[v_d] = dataclasses.replace(base, desired_speed_mps=v_d)
+            lon = self._lon_by_speed[key] = dataclasses.replace(base, desired_speed_mps=v_d,
+                                                                critical_distance_m=critical_distance_m)
         self.policy.lon = lon
 
     def _speed(self, s: Surroundings, decision: Decision, p: Perception,

@@ -91,6 +91,14 @@ class PluginParams:
     merge_yield_headway_s: float = 1.0
     #: ... stopping this far before the conflict area, m.
     merge_stop_margin_m: float = 1.0
+    #: The paper's critical distance C (15 m, learned on motorways at 30 m/s) becomes
+    #: min(C, max(critical_min_m, critical_headway_s x speed)) in the plug-in, for the
+    #: perception (frontDist/backDist_isSafe) and the phase equations: in queues and city
+    #: traffic SIL stopped 15 m behind its leader where SUMO's drivers keep their minGap, and
+    #: missed greens a queue of SUMO cars got through; s (None: the paper's constant C) and m
+    #: (beyond SUMO's standstill distance, which the phase equations already keep).
+    critical_headway_s: float | None = 1.0
+    critical_min_m: float = 2.0
 
 
 @dataclass(frozen=True)
