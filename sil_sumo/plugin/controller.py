@@ -374,7 +374,7 @@ class SILController:
         self.steps += 1
         critical = self._critical_m(s.speed_mps)
         perception = perceive(s.ego, s.neighbours, self._perception_params(critical[0]))
-        self._update_lane_change(s)
+        self._update_lane_change(s, perception)
         lc = self.lane_change
         if lc is None and self._sublane and not s.internal and abs(s.lateral_offset_m) > _STRADDLE_M:
             # Sublane model: no change is held, but the vehicle is off its lane centre (a request
@@ -388,7 +388,7 @@ class SILController:
         self._set_desired_speed(s.allowed_speed_mps, critical[1])
         view = self._policy_view(perception)
         decision = self.policy.decide(view, ego)
-        action, reason, note = self._lane(s, decision)
+        action, reason, note = self._lane(s, decision, perception)
         v_cmd, limit = self._speed(s, decision, perception, view)
         lc = self.lane_change
         return ControlStep(DRIVING, s.time_s, decision, action, reason, note, s.speed_mps,
@@ -414,11 +414,25 @@ class SILController:
         a request's lane index across edges, where it would mean another lane."""
         self.conn.vehicle.changeLane(self.vehicle_id, int(lane_index), 0.0)
 
-    def _update_lane_change(self, s: Surroundings) -> None:
+    @staticmethod
+    def _gaps_safe(p: Perception, direction: int) -> bool:
+        """SIL's gap predicates (h11/h12) hold on side ``direction`` (+1 left, -1 right): the
+        target lane's gaps ahead and behind are safe. A forced change (mode 256: SUMO only
+        avoids an immediate collision) needs them: forced, a car standing at a lane end was put
+        in front of one at 25 m/s (ramp, 0.5 s)."""
+        side = "Left" if direction > 0 else "Right"
+        return bool(p[f"back{side}Gap_isSafe"]) and bool(p[f"front{side}Gap_isSafe"])
+
+    def _update_lane_change(self, s: Surroundings, p: Perception) -> None:
         """Complete, expire or drop the held lane change from what SUMO did last step."""
         lc = self.lane_change
         if lc is None:
             return
+        direction = 1 if lc.target > lc.origin else -1
+        if lc.forced and not lc.started and not self._gaps_safe(p, direction):
+            # The gap closed before SUMO began the forced change: back to SUMO's gap check.
+            lc.forced = False
+            self.conn.vehicle.setLaneChangeMode(self.vehicle_id, LANE_CHANGE_MODE)
         if s.edge_id != lc.edge_id:
             self._end_change(lc)             # another edge: its indices are other lanes
             self._route_misses = 0
@@ -446,8 +460,8 @@ class SILController:
                 # ``route_change_retries`` times, or a begun one, with mode 256.
                 if lc.reason == "route":
                     self._route_misses += 1
-                if (lc.started or self._route_misses >= self.params.plugin.route_change_retries) \
-                        and not lc.forced:
+                if (lc.started or self._route_misses >= self.params.plugin.route_change_retries
+                        and self._gaps_safe(p, direction)) and not lc.forced:
                     lc.forced = True
                     self.conn.vehicle.setLaneChangeMode(self.vehicle_id, FORCED_LANE_CHANGE_MODE)
                 lc.start_s = s.time_s
@@ -463,7 +477,7 @@ class SILController:
         if lc.forced:
             self.conn.vehicle.setLaneChangeMode(self.vehicle_id, LANE_CHANGE_MODE)
 
-    def _lane(self, s: Surroundings, decision: Decision) -> tuple[str, str, str]:
+    def _lane(self, s: Surroundings, decision: Decision, p: Perception) -> tuple[str, str, str]:
         """Hold / abort / route / SIL: which lane action to execute, why, and a note."""
         lc = self.lane_change
         if lc is not None:
@@ -496,18 +510,19 @@ class SILController:
                 fatal = False
             side_ok = s.ego.left_valid if direction > 0 else s.ego.right_valid
             if urgent and side_ok and not fatal:
-                self._begin(s, direction, "route")
+                self._begin(s, direction, "route", p)
                 self.route_changes += 1
                 return _ACTION[direction], "route", \
                     f"lane {s.lane_index} continues the route {here.remaining_m:.0f} m only"
         direction = _DIRECTION[decision.lane_action]
         if direction and (s.ego.left_valid if direction > 0 else s.ego.right_valid):
-            self._begin(s, direction, "sil")
+            self._begin(s, direction, "sil", p)
             return decision.lane_action, "sil", ""
         return LK, "sil", ""
 
-    def _begin(self, s: Surroundings, direction: int, reason: str) -> None:
-        forced = reason == "route" and self._route_misses >= self.params.plugin.route_change_retries
+    def _begin(self, s: Surroundings, direction: int, reason: str, p: Perception) -> None:
+        forced = reason == "route" and self._route_misses >= self.params.plugin.route_change_retries \
+            and self._gaps_safe(p, direction)
         self.lane_change = LaneChange(s.edge_id, s.lane_index, s.lane_index + direction, s.time_s,
                                       reason, last_offset_m=s.lateral_offset_m,
                                       start_offset_m=s.lateral_offset_m, forced=forced)

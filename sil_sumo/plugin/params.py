@@ -18,8 +18,9 @@ SPEED_MODE = 0b011000
 #: (``--lateral-resolution``) mode 768 blocks TraCI requests; 512 completes them under LC2013,
 #: SL2015 and continuous lane changing (DESIGN §8; ``tests/test_plugin_studies.py``).
 LANE_CHANGE_MODE = 0b10_0000_0000
-#: laneChangeMode of a route change SUMO did not carry out ``route_change_retries`` times:
-#: bits 8-9 = 1, SUMO only avoids immediate collisions (a vehicle must not stand at a lane end).
+#: laneChangeMode of a route change SUMO did not carry out ``route_change_retries`` times, while
+#: SIL's gap predicates (h11/h12) hold for the target lane: bits 8-9 = 1, SUMO only avoids
+#: immediate collisions (a vehicle must not stand at a lane end).
 FORCED_LANE_CHANGE_MODE = 0b01_0000_0000
 
 
