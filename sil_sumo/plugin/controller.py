@@ -14,6 +14,9 @@ decides with ``SILPolicy`` and applies the decision:
   guard: a step never ends within SUMO's collision distance (minGap x collision.mingap-factor)
   of the leader, which the paper's phases (no standstill distance) would otherwise creep into.
   When SUMO held the vehicle back (red light), the PID restarts from the actual speed.
+  Junction merges: a vehicle with right of way on the other lane of a merge
+  (``Surroundings.merge_foes``) that would arrive before this one has cleared the conflict area
+  (plus ``merge_yield_headway_s``) makes it stop before the area ("yield: ..." in the trace).
 * lateral: SUMO's own lane-change execution, ``vehicle.changeLane(id, target, duration)`` with
   laneChangeMode 768 (``params.LANE_CHANGE_MODE``: no lane change of SUMO's own; a request is
   carried out once SUMO finds the gaps safe), so lane changes follow the lane shapes on curves
@@ -32,7 +35,8 @@ decides with ``SILPolicy`` and applies the decision:
 * route: a lane whose route continuation (``getBestLanes``) ends within ``route_change_urgency``
   look-aheads per needed change is left towards the route as soon as no fatal rule of SIL
   (h1/h2, the gap rules h11/h12) removes that side, unless SIL's own mandatory merge already
-  does it; SIL's own choices never enter a lane the route cannot continue from.
+  does it; queued (below ``route_change_queue_speed_mps``) the gap rules no longer veto it
+  and SUMO's own gap check decides; SIL's own choices never enter a lane the route cannot continue from.
 * lanes that end: the sensor gives SIL the lane-end distances of the route
   (``Sensor.lane_end_m``), so SIL's own mandatory-merge rules (h15/h16) leave such a lane,
   its gap rules (h11/h12) choose the gap, and its lane-end fallback slows down to merge behind
@@ -69,6 +73,9 @@ _ACTION = {0: LK, 1: LLC, -1: RLC}
 
 
 _FRONT_SECTOR = SECTORS.index("front")
+#: SIL's gap rules (h11 rlcGap_isFatal, h12 llcGap_isFatal): in a queue they do not veto a
+#: route lane change (``PluginParams.route_change_queue_speed_mps``).
+_GAP_RULES = frozenset({"rlcGap_isFatal", "llcGap_isFatal"})
 #: Kept beyond SUMO's collision distance by the standstill guard (rounding), m.
 _STANDSTILL_MARGIN_M = 0.1
 #: A measured speed this far below the last command means SUMO held the vehicle back, m/s.
@@ -312,7 +319,8 @@ class SILController:
             self._sublane = False
         #: Unexecuted route lane-change requests in a row (``route_change_retries``).
         self._route_misses = 0
-        self._lon_by_speed: dict[float, Any] = {}
+        self._lon_by_speed: dict[tuple[float, float], Any] = {}
+        self._perception_by_c: dict[float, Any] = {}
         self.lane_change: LaneChange | None = None
         #: Counters over the controlled run.
         self.lane_changes = 0
@@ -347,12 +355,15 @@ class SILController:
                 pass
 
     # --- one step ---------------------------------------------------------------------------
-    def step(self, events: "StepEvents | None" = None) -> ControlStep:
+    def step(self, events: "StepEvents | None" = None, state: dict | None = None,
+             context: dict | None = None) -> ControlStep:
         """Sense, decide and act once; returns what was done (a terminal status once gone).
 
         ``events``: SUMO's teleport/arrival/collision lists of the last step (read here when
         not given; ``SILFleet`` reads them once for all its vehicles). A vehicle in one of them
-        ends on that step: collided, teleported (handed back to SUMO), or arrived."""
+        ends on that step: collided, teleported (handed back to SUMO), or arrived. ``state`` /
+        ``context``: this vehicle's (context) subscription results of the step
+        (``Sensor.subscribe``; ``SILFleet`` reads them once for all), else getters are used."""
         if self.status != DRIVING:
             return ControlStep(self.status, float(self.conn.simulation.getTime()), vehicle_id=self.vehicle_id)
         events = events or StepEvents.read(self.conn, self._collision_ends)
@@ -361,12 +372,13 @@ class SILController:
         try:
             v0 = self._last_command_mps
             s = self.sensor.read(v0 * v0 / (2.0 * self.limits.decel_mps2) + v0 * self.dt_s
-                                 + self.params.plugin.query_margin_m)
+                                 + self.params.plugin.query_margin_m, state, context)
         except self._errors:
             return self._gone(events)
         self.steps += 1
-        perception = perceive(s.ego, s.neighbours, self.params.perception)
-        self._update_lane_change(s)
+        critical = self._critical_m(s.speed_mps)
+        perception = perceive(s.ego, s.neighbours, self._perception_params(critical[0]))
+        self._update_lane_change(s, perception)
         lc = self.lane_change
         if lc is None and self._sublane and not s.internal and abs(s.lateral_offset_m) > _STRADDLE_M:
             # Sublane model: no change is held, but the vehicle is off its lane centre (a request
@@ -377,10 +389,10 @@ class SILController:
                        changing_lanes=lc is not None, origin_lane=lc.origin if lc else s.lane_index,
                        target_lane=lc.target if lc else s.lane_index,
                        lateral_offset_m=s.lateral_offset_m, time_s=s.time_s)
-        self._set_desired_speed(s.allowed_speed_mps)
+        self._set_desired_speed(s.allowed_speed_mps, critical[1])
         view = self._policy_view(perception)
         decision = self.policy.decide(view, ego)
-        action, reason, note = self._lane(s, decision)
+        action, reason, note = self._lane(s, decision, perception)
         v_cmd, limit = self._speed(s, decision, perception, view)
         lc = self.lane_change
         return ControlStep(DRIVING, s.time_s, decision, action, reason, note, s.speed_mps,
@@ -406,11 +418,25 @@ class SILController:
         a request's lane index across edges, where it would mean another lane."""
         self.conn.vehicle.changeLane(self.vehicle_id, int(lane_index), 0.0)
 
-    def _update_lane_change(self, s: Surroundings) -> None:
+    @staticmethod
+    def _gaps_safe(p: Perception, direction: int) -> bool:
+        """SIL's gap predicates (h11/h12) hold on side ``direction`` (+1 left, -1 right): the
+        target lane's gaps ahead and behind are safe. A forced change (mode 256: SUMO only
+        avoids an immediate collision) needs them: forced, a car standing at a lane end was put
+        in front of one at 25 m/s (ramp, 0.5 s)."""
+        side = "Left" if direction > 0 else "Right"
+        return bool(p[f"back{side}Gap_isSafe"]) and bool(p[f"front{side}Gap_isSafe"])
+
+    def _update_lane_change(self, s: Surroundings, p: Perception) -> None:
         """Complete, expire or drop the held lane change from what SUMO did last step."""
         lc = self.lane_change
         if lc is None:
             return
+        direction = 1 if lc.target > lc.origin else -1
+        if lc.forced and not lc.started and not self._gaps_safe(p, direction):
+            # The gap closed before SUMO began the forced change: back to SUMO's gap check.
+            lc.forced = False
+            self.conn.vehicle.setLaneChangeMode(self.vehicle_id, LANE_CHANGE_MODE)
         if s.edge_id != lc.edge_id:
             self._end_change(lc)             # another edge: its indices are other lanes
             self._route_misses = 0
@@ -438,8 +464,8 @@ class SILController:
                 # ``route_change_retries`` times, or a begun one, with mode 256.
                 if lc.reason == "route":
                     self._route_misses += 1
-                if (lc.started or self._route_misses >= self.params.plugin.route_change_retries) \
-                        and not lc.forced:
+                if (lc.started or self._route_misses >= self.params.plugin.route_change_retries
+                        and self._gaps_safe(p, direction)) and not lc.forced:
                     lc.forced = True
                     self.conn.vehicle.setLaneChangeMode(self.vehicle_id, FORCED_LANE_CHANGE_MODE)
                 lc.start_s = s.time_s
@@ -455,7 +481,7 @@ class SILController:
         if lc.forced:
             self.conn.vehicle.setLaneChangeMode(self.vehicle_id, LANE_CHANGE_MODE)
 
-    def _lane(self, s: Surroundings, decision: Decision) -> tuple[str, str, str]:
+    def _lane(self, s: Surroundings, decision: Decision, p: Perception) -> tuple[str, str, str]:
         """Hold / abort / route / SIL: which lane action to execute, why, and a note."""
         lc = self.lane_change
         if lc is not None:
@@ -482,20 +508,25 @@ class SILController:
             urgent = here.remaining_m < p.route_change_urgency * s.lookahead_m * abs(here.offset)
             removed = expl.removed.get(_ACTION[direction]) if expl is not None else ("", "fatal")
             fatal = removed is not None and removed[1] == "fatal"
+            if fatal and removed is not None and removed[0] in _GAP_RULES \
+                    and s.speed_mps < p.route_change_queue_speed_mps:
+                # Queued before the lane end: SUMO's gap check decides (PluginParams doc).
+                fatal = False
             side_ok = s.ego.left_valid if direction > 0 else s.ego.right_valid
             if urgent and side_ok and not fatal:
-                self._begin(s, direction, "route")
+                self._begin(s, direction, "route", p)
                 self.route_changes += 1
                 return _ACTION[direction], "route", \
                     f"lane {s.lane_index} continues the route {here.remaining_m:.0f} m only"
         direction = _DIRECTION[decision.lane_action]
         if direction and (s.ego.left_valid if direction > 0 else s.ego.right_valid):
-            self._begin(s, direction, "sil")
+            self._begin(s, direction, "sil", p)
             return decision.lane_action, "sil", ""
         return LK, "sil", ""
 
-    def _begin(self, s: Surroundings, direction: int, reason: str) -> None:
-        forced = reason == "route" and self._route_misses >= self.params.plugin.route_change_retries
+    def _begin(self, s: Surroundings, direction: int, reason: str, p: Perception) -> None:
+        forced = reason == "route" and self._route_misses >= self.params.plugin.route_change_retries \
+            and self._gaps_safe(p, direction)
         self.lane_change = LaneChange(s.edge_id, s.lane_index, s.lane_index + direction, s.time_s,
                                       reason, last_offset_m=s.lateral_offset_m,
                                       start_offset_m=s.lateral_offset_m, forced=forced)
@@ -506,21 +537,44 @@ class SILController:
         self._request(s.lane_index + direction)
 
     # --- longitudinal -----------------------------------------------------------------------
-    def _set_desired_speed(self, allowed_speed_mps: float) -> None:
+    def _critical_m(self, speed_mps: float) -> tuple[float, float]:
+        """The critical distance C of this step for the perception (frontDist/backDist_isSafe)
+        and for the phase equations, m: the paper's C (15 m, a motorway's), or with
+        ``critical_headway_s`` at most headway x speed and at least ``critical_min_m``
+        (``PluginParams``; rounded to 0.5 m)."""
+        pe, lon, pp = self.params.perception, self.params.longitudinal, self.params.plugin
+        if pp.critical_headway_s is None:
+            return pe.safe_distance_m, lon.critical_distance_m
+        c = max(pp.critical_min_m, round(2.0 * pp.critical_headway_s * speed_mps) / 2.0)
+        return min(pe.safe_distance_m, c), min(lon.critical_distance_m, c)
+
+    def _perception_params(self, safe_distance_m: float) -> Any:
+        """The perception parameters with this step's C (cached per value)."""
+        pe = self.params.perception
+        if safe_distance_m == pe.safe_distance_m:
+            return pe
+        hit = self._perception_by_c.get(safe_distance_m)
+        if hit is None:
+            hit = self._perception_by_c[safe_distance_m] = dataclasses.replace(pe, safe_distance_m=safe_distance_m)
+        return hit
+
+    def _set_desired_speed(self, allowed_speed_mps: float, critical_distance_m: float) -> None:
         """V_d = the vehicle's own desired speed in SUMO (lane limit x speedFactor, maxSpeed,
         slower links ahead: ``allowed_speed_mps``) with ``vehicle_desired_speed``, else
-        min(paper V_d, that) when respect_speed_limit."""
+        min(paper V_d, that) when respect_speed_limit; and this step's C (``_critical_m``)."""
         base = self.params.longitudinal
         pp = self.params.plugin
-        if not pp.respect_speed_limit:
-            return
-        v_d = round(allowed_speed_mps if pp.vehicle_desired_speed
-                    else min(base.desired_speed_mps, allowed_speed_mps), 3)
-        lon = self._lon_by_speed.get(v_d)
+        v_d = base.desired_speed_mps
+        if pp.respect_speed_limit:
+            v_d = round(allowed_speed_mps if pp.vehicle_desired_speed
+                        else min(base.desired_speed_mps, allowed_speed_mps), 3)
+        key = (v_d, critical_distance_m)
+        lon = self._lon_by_speed.get(key)
         if lon is None:
             if len(self._lon_by_speed) > 256:
                 self._lon_by_speed.clear()
-            lon = self._lon_by_speed[v_d] = dataclasses.replace(base, desired_speed_mps=v_d)
+            lon = self._lon_by_speed[key] = dataclasses.replace(base, desired_speed_mps=v_d,
+                                                                critical_distance_m=critical_distance_m)
         self.policy.lon = lon
 
     def _speed(self, s: Surroundings, decision: Decision, p: Perception,
@@ -610,6 +664,20 @@ class SILController:
             cap = stop_speed_mps(here.remaining_m - pp.lane_end_margin_m, pp.lane_end_decel_mps2, dt)
             if v_cmd > cap:
                 v_cmd = max(cap, floor)
+        for foe in s.merge_foes:
+            # Junction merge (PluginParams.merge_yield_headway_s): stop before the conflict area
+            # unless the vehicle clears it before the foe with right of way arrives.
+            a = lim.accel_mps2
+            t_clear = (-s.speed_mps + math.sqrt(s.speed_mps ** 2 + 2.0 * a * foe.ego_exit_m)) / a
+            t_foe = max(foe.foe_dist_m, 0.0) / max(foe.foe_speed_mps, 0.1)
+            if t_foe >= t_clear + pp.merge_yield_headway_s or foe.foe_yields and \
+                    t_foe > foe.ego_dist_m / max(s.speed_mps, 0.1):
+                continue                 # clear before it, or (zipper) here first
+            cap = stop_speed_mps(foe.ego_dist_m - pp.merge_stop_margin_m, lim.decel_mps2, dt)
+            if v_cmd > cap:
+                v_cmd = max(cap, floor_emergency)
+                note = (f"{'emergency: ' if v_cmd < floor - 1e-9 else ''}yield: {foe.vehicle_id} has "
+                        f"right of way at the merge in {foe.ego_dist_m:.0f} m")
         if ctx is not None and ctx.signal_stop:
             # Signal stop (h19): end the step where a stop at the line is still possible at the
             # comfortable signal decel (at most the vehicle's decel); a red light needing more
@@ -626,7 +694,7 @@ class SILController:
             # A cap set the speed: the PI and its jerk state continue from it.
             self.lon.v_ref = min(self.lon.v_ref, v_cmd)
             self.lon.accel = (v_cmd - s.speed_mps) / dt
-        if note:
+        if note.startswith("emergency"):
             self.emergencies += 1
         self.conn.vehicle.setSpeed(self.vehicle_id, v_cmd)
         self._last_command_mps = v_cmd

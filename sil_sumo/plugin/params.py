@@ -18,8 +18,9 @@ SPEED_MODE = 0b011000
 #: (``--lateral-resolution``) mode 768 blocks TraCI requests; 512 completes them under LC2013,
 #: SL2015 and continuous lane changing (DESIGN §8; ``tests/plugin/test_plugin_studies.py``).
 LANE_CHANGE_MODE = 0b10_0000_0000
-#: laneChangeMode of a route change SUMO did not carry out ``route_change_retries`` times:
-#: bits 8-9 = 1, SUMO only avoids immediate collisions (a vehicle must not stand at a lane end).
+#: laneChangeMode of a route change SUMO did not carry out ``route_change_retries`` times, while
+#: SIL's gap predicates (h11/h12) hold for the target lane: bits 8-9 = 1, SUMO only avoids
+#: immediate collisions (a vehicle must not stand at a lane end).
 FORCED_LANE_CHANGE_MODE = 0b01_0000_0000
 
 
@@ -79,6 +80,26 @@ class PluginParams:
     #: (each ``lane_change_request_s`` long) is asked for with laneChangeMode 256 (SUMO only
     #: avoids immediate collisions) while the vehicle slows towards the lane end to find a gap.
     route_change_retries: int = 2
+    #: Below this speed (a queue at the lane end) SIL's gap rules (h11/h12) no longer veto an
+    #: urgent route lane change: the request goes to SUMO, whose own gap check (mode 512, then
+    #: 256 after ``route_change_retries``) decides, as SUMO's drivers squeeze into a slow queue;
+    #: the rules' gap demand assumes a follower that does not brake for the merge, m/s.
+    route_change_queue_speed_mps: float = 5.0
+    #: Junction merges: a foe with right of way (``Surroundings.merge_foes``) that reaches the
+    #: conflict area less than this after the vehicle could have cleared it (accelerating at
+    #: its accel) makes the vehicle stop before the conflict area, s (SUMO's right of way at
+    #: the link does not separate two vehicles that enter a merge together).
+    merge_yield_headway_s: float = 1.0
+    #: ... stopping this far before the conflict area, m.
+    merge_stop_margin_m: float = 1.0
+    #: The paper's critical distance C (15 m, learned on motorways at 30 m/s) becomes
+    #: min(C, max(critical_min_m, critical_headway_s x speed)) in the plug-in, for the
+    #: perception (frontDist/backDist_isSafe) and the phase equations: in queues and city
+    #: traffic SIL stopped 15 m behind its leader where SUMO's drivers keep their minGap, and
+    #: missed greens a queue of SUMO cars got through; s (None: the paper's constant C) and m
+    #: (beyond SUMO's standstill distance, which the phase equations already keep).
+    critical_headway_s: float | None = 1.0
+    critical_min_m: float = 2.0
 
 
 @dataclass(frozen=True)

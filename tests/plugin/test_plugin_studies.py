@@ -8,15 +8,16 @@ from __future__ import annotations
 import json
 import statistics
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from sil_sumo.plugin import ARRIVED, DRIVING, TELEPORTED
 from sil_sumo.plugin.attach import drive
 from sil_sumo.plugin.compare import compare, run_study
-from sil_sumo.plugin.fleet import FleetSelection
+from sil_sumo.plugin.fleet import FleetSelection, SILFleet
 from sil_sumo.plugin.params import ControllerParams, PluginParams
-from sil_sumo.plugin.studies import grid_study, merge_study
+from sil_sumo.plugin.studies import grid_study, interchange_study, merge_study
 from sil_sumo.plugin.sumo_log import LOG_OPTIONS, read_message_log
 from sil_sumo.sim.session import import_libsumo
 
@@ -219,3 +220,71 @@ def test_fleet_in_the_wheels_own_studies(tmp_path: Path, name: str, step_s: str,
     assert c["vehicles"] >= 5 and sil_run.sil_vehicle_steps > 100
     assert c["eb_sil"] <= c["eb_sumo"] and c["red_sil"] == 0 and c["stops_sil"] <= c["stops_sumo"]
     assert c["teleports_sil"] <= c["teleports_sumo"] and c["collisions_sil"] == 0
+
+
+@pytest.mark.parametrize("step_s,sublane", [(0.5, False), (1.0, True)])
+def test_fleet_on_an_osm_style_motorway_interchange(tmp_path: Path, step_s: float, sublane: bool) -> None:
+    # Two motorways crossing on a bridge, slip ramps with deceleration lanes and acceleration
+    # lanes that end, written as OSM maps them (one-way carriageways, highway.motorway types)
+    # in plain nodes/edges/connections XML through netconvert: 15 % of the vehicles SIL.
+    st = interchange_study(tmp_path, step_length_s=step_s, end_s=200.0)
+    net = (tmp_path / "interchange.net.xml").read_text()
+    assert 'type="highway.motorway_link"' in net and 'id="ramp_E"' in net
+    extra = ["--lateral-resolution", "0.3"] if sublane else []
+    sel = FleetSelection(fraction=0.15, seed=1, ids=frozenset({st.vehicle_id}))
+    sumo_run = run_study(st.sumocfg, sel, sil=False, extra=extra, until_s=500.0)
+    sil_run = run_study(st.sumocfg, sel, sil=True, extra=extra, until_s=500.0)
+    c = compare(sumo_run, sil_run)
+    assert c["vehicles"] >= 30 and c["arrived_both"] == c["vehicles"]
+    assert c["eb_sil"] <= c["eb_sumo"] and c["stops_sil"] <= c["stops_sumo"]
+    assert c["teleports_sil"] == 0 and c["collisions_sil"] == 0 and c["sil_unfinished"] == 0
+    assert c["free_stdev_max_mps"] < 0.3
+    # The ego's route (INTERCHANGE_EGO_ROUTE): deceleration lane, slip ramp, acceleration lane
+    # that ends; it merged (no teleport, no lane-end stop) within 1.2x SUMO's time.
+    assert sil_run.vehicles[st.vehicle_id].travel_s < 1.2 * sumo_run.vehicles[st.vehicle_id].travel_s
+
+
+def _fleet_steps(cfg: Path, until_s: float, extra: list[str] | None = None, fraction: float = 0.3,
+                 **fleet: Any) -> list[dict]:
+    """Every ControlStep record of a SILFleet over ``fraction`` of the vehicles until ``until_s``."""
+    conn = import_libsumo()
+    conn.start(["sumo", "-c", str(cfg), "--no-step-log", "true", *(extra or [])])
+    out: list[dict] = []
+    try:
+        f = SILFleet(conn, FleetSelection(fraction=fraction, seed=1), **fleet)
+        while conn.simulation.getTime() < until_s:
+            conn.simulationStep()
+            out += [st.as_dict() for st in f.step()]
+    finally:
+        conn.close()
+    return out
+
+
+def test_subscriptions_give_the_getters_decisions_step_by_step(tmp_path: Path) -> None:
+    # The fleet reads each vehicle's own values (variable subscriptions) and, with context,
+    # its neighbours' speeds and lateral positions (context subscriptions, lanes filter): the
+    # decisions, speeds commanded and explanations are those of the getters, step by step.
+    st = interchange_study(tmp_path, step_length_s=0.5, end_s=120.0)
+    getters = _fleet_steps(st.sumocfg, 120.0, subscriptions=False)
+    assert len(getters) > 2000 and any(r.get("lane_action") in ("LLC", "RLC") for r in getters)
+    assert _fleet_steps(st.sumocfg, 120.0, subscriptions=True) == getters
+    assert _fleet_steps(st.sumocfg, 120.0, subscriptions=True, context=True) == getters
+
+
+def test_a_merge_foe_with_right_of_way_is_yielded_to(tmp_path: Path) -> None:
+    # The wheel's ramp study at 0.1 s with the sublane model: a SIL car and a car with right of
+    # way entered junction gneJ14's merging lanes together and SUMO teleported the SIL car for
+    # the overlap (offramp.13 at 151 s, 15 % SIL). The merge foe is now yielded to before the
+    # conflict area, named in the trace; no teleport, no collision (30 % SIL, the first minute).
+    cfg = _wheel_study(tmp_path, "ramp")
+    extra = ["--step-length", "0.1", "--end", "200", "--lateral-resolution", "0.3"]
+    steps = _fleet_steps(cfg, 60.0, extra, fraction=0.3)
+    ends = {r["vehicle"]: r["status"] for r in steps if r["status"] != DRIVING}
+    assert ends and TELEPORTED not in ends.values() and "collided" not in ends.values()
+    said = [r for r in steps if "yield: " in r.get("explanation", "")]
+    assert said and all("right of way at the merge" in r["explanation"] for r in said)
+    # It waited for the foe: slower while yielding than its speed before it.
+    first = said[0]
+    before = [r["speed_mps"] for r in steps if r.get("vehicle") == first["vehicle"]
+              and r["status"] == DRIVING and r["t"] < first["t"]]
+    assert min(r["speed_mps"] for r in said if r["vehicle"] == first["vehicle"]) < before[-1]
