@@ -86,3 +86,21 @@ def test_states_labelled_by_rollouts_and_a_rule_learned(small_highd, tmp_path, c
         vec += [t.holds(s["features"][FEATURE_INDEX[t.feature]]) for t in rb.thresholds]
         truth = dict(zip(ALL_HEADS, rb.evaluate(vec)))
         assert truth[target] == (not holds_on(hyp, s["predicates"], s["features"]))
+
+
+def test_side_focus_and_rss_labels(small_highd):
+    """``focus='side'`` with no out-of-focus chance forks only states with a vehicle alongside
+    or a follower closing; ``danger_by='rss'`` judges every rollout with ad-rss (a count of
+    the RSS-dangerous situations the AV created) and the labels follow from it."""
+    p = OutcomeParams(horizon_s=2.0, fork_probability=0.5, min_spacing_s=0.4, focus_factor=0.0,
+                      focus="side", danger_by="rss")
+    states = list(Sampler(str(small_highd), "replay", p).states([5], 2, ("l2r", "r2l"), max_states=6))
+    assert len(states) >= 3
+    for st in states:
+        n = st.neighbours
+        assert st.predicates["right_isBusy"] or st.predicates["left_isBusy"] or st.predicates["back_isBusy"], n
+        for name, r in st.rollouts.items():
+            assert r.censored == "no lane" or isinstance(r.rss_created, int), (name, r)
+        assert label_state(st.predicates, st.rollouts, p) == st.labels
+    with pytest.raises(ValueError, match="danger_by"):
+        OutcomeParams(danger_by="ssam")

@@ -199,3 +199,56 @@ def test_heldout_evaluation_by_vehicle(tmp_path):
     assert brake["learned"]["f1"]["mean"] > 0.8 and brake["majority"]["f1"]["mean"] == 0.0
     assert brake["rule"] and "frontGap_m_lt_" in brake["rule"]
     assert out["heads"]["rlc_taken"]["skipped"] == "no positive example"
+
+
+def test_severe_negatives_cost_more_in_fscore(tmp_path):
+    """Two candidate rules for 'safe': A (right_isFree) is the better F_beta on counts, but covers
+    the negatives that were collisions; B (frontRight_isFree) covers only mild negatives. With
+    every error alike A wins; with collisions at 10 false positives each, B."""
+    rng = random.Random(3)
+    samples, values, labels, severe = [], [], [], []
+    for _ in range(400):
+        s = {p: rng.random() < 0.5 for p in PREDICATES}
+        a, b = not s["right_isBusy"], not s["frontRight_isBusy"]
+        y = (a and rng.random() < 0.95) or (b and rng.random() < 0.75)
+        crash = a and not y            # A's negatives are the collisions
+        samples.append(s)
+        values.append([0.0] * len(FEATURES))
+        labels.append(y)
+        severe.append(crash)
+    files, _ = build_task("safe", samples, values, labels, "test")
+    task = load_task(write_task(tmp_path / "safe", files))
+    mask = sum(1 << i for i, c in enumerate(severe) if c)
+
+    def rule(cost: float) -> set[tuple[str, bool]]:
+        res = learn_fscore(task, FScoreParams(beta=0.25, max_body=1, max_clauses=1, severe_cost=cost),
+                           severe=mask)
+        return {(l.predicate, l.positive) for c in res.hypothesis.clauses for l in c}
+
+    assert mask and rule(1.0) == {("right_isBusy", False)}
+    assert rule(10.0) != {("right_isBusy", False)}
+
+
+def test_action_head_is_learned_on_its_precondition(tmp_path):
+    """rlc_isSafe is learned on the states with a right lane and the rule carries the
+    precondition: laneless states (always unsafe) no longer drown the car alongside, which the
+    relevance filter keeps and the rule tests (the issue-26 side swipes)."""
+    from sil_sumo.experiments.outcome_rules import OutcomeLearnParams, learn_head
+
+    rng = random.Random(5)
+    states = []
+    for _ in range(300):
+        s = {p: rng.random() < 0.5 for p in PREDICATES}
+        s["right_isValid"] = rng.random() < 0.35
+        s["right_isBusy"] = s["right_isValid"] and rng.random() < 0.2
+        y = s["right_isValid"] and not s["right_isBusy"] and rng.random() < 0.9
+        crash = s["right_isBusy"] and rng.random() < 0.5
+        states.append({"predicates": s, "features": [0.0] * len(FEATURES), "hand": {"rlc_isSafe": False},
+                       "labels": {"rlc_isSafe": y},
+                       "rollouts": {"lk": {"collided": False}, "rlc": {"collided": crash, "at_fault": crash}}})
+    r = learn_head("rlc_isSafe", states, tmp_path / "rlc", OutcomeLearnParams(max_clauses=1))
+    assert r["domain"] == "right_isValid" and r["domain_states"] == sum(s["predicates"]["right_isValid"] for s in states)
+    assert all(c[0] == ("right_isValid", True) for c in r["hypothesis"].clauses)
+    assert ("right_isBusy", False) in {tuple(l) for c in r["hypothesis"].clauses for l in c}
+    assert r["severe_negatives"] > 0 and r["severe_covered"] == 0
+    assert r["learned_vs_outcome"]["tp"] + r["learned_vs_outcome"]["fn"] == sum(s["labels"]["rlc_isSafe"] for s in states)

@@ -74,9 +74,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     oc.add_argument("--states-file", nargs="+", metavar="FILE",
                     help="re-learn from labelled states written before (no simulation); "
                          "several files are pooled")
-    oc.add_argument("--focus", choices=("near", "closing"), default="near",
-                    help="states forked at the full chance: a vehicle near (default), or the AV "
-                         "closing on its leader (for brake_isNeeded)")
+    oc.add_argument("--focus", choices=("near", "closing", "side"), default="near",
+                    help="states forked at the full chance: a vehicle near (default), the AV "
+                         "closing on its leader (for brake_isNeeded), or a vehicle alongside / a "
+                         "follower closing (side: for the lane-change heads)")
+    oc.add_argument("--danger", choices=("ttc", "rss"), default="ttc",
+                    help="a dangerous situation in the labels: a time to collision below 1.5 s "
+                         "(ttc, default) or an RSS-dangerous situation the AV created (rss: ad-rss)")
     oc.add_argument("--objective", choices=("mdl", "fscore"), default="fscore",
                     help="fscore (best F_beta within the bounds, default) or mdl (two-part code); "
                          "--from-tracks always reports both (held-out figures: fscore)")
@@ -312,7 +316,7 @@ def _run_outcomes(args: argparse.Namespace) -> int:
         info["mode"] = "+".join(sorted(info["mode"]))
         label_s = 0.0
     else:
-        params = OutcomeParams(focus=args.focus, **({} if args.horizon is None
+        params = OutcomeParams(focus=args.focus, danger_by=args.danger, **({} if args.horizon is None
                                                     else {"horizon_s": args.horizon}))
         for sc in args.scenario:
             _scenario_folder(sc)          # converted on demand, as --from-tracks does

@@ -29,10 +29,12 @@ Labels (``label_state``):
     AV is at fault for or that lane keeping would not have had, brakes no neighbour harder than
     ``hard_brake_mps2`` that lane keeping did not brake that hard, brings no leader or follower
     in the AV's (new) lane within ``ttc_danger_s`` of it unless lane keeping came as close (a
-    surrogate of a dangerous situation while no RSS judge is plugged in), and the judge (if
-    any) finds no danger;
+    surrogate of a dangerous situation) - or, with ``danger_by='rss'``, has the AV create no
+    RSS-dangerous situation that lane keeping did not (ad-rss, ``rss.RSSObserver.created``) -
+    and the judge (if any) finds no danger;
   * ``brake_isNeeded``: without braking the AV hits its leader (at fault) or comes within
-    ``ttc_danger_s`` of it within the horizon.
+    ``ttc_danger_s`` of it (with 'rss': creates an RSS-dangerous situation lane keeping with
+    SIL's braking did not) within the horizon.
 """
 from __future__ import annotations
 
@@ -50,12 +52,20 @@ import numpy as np
 from sil_sumo.core.decision import LK, LLC, RLC, Decision
 from sil_sumo.core.features import feature_vector
 from sil_sumo.core.names import AV_ID
-from sil_sumo.core.predicates import ALL_HEADS
+from sil_sumo.core.predicates import ALL_HEADS, SECTORS
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.episode import Episode, World
+from sil_sumo.core.params import RSSParams
 from sil_sumo.episode.protocol import protocol_scenario
+from sil_sumo.episode.rss import RSSObserver
+from sil_sumo.episode.safety import SafetyFeed
 from sil_sumo.policies import make_policy
 
+_RIGHT, _BACK, _LEFT = (SECTORS.index(n) for n in ("right", "back", "left"))
+#: Ways of choosing the states forked at the full chance (``OutcomeParams.focus``).
+FOCUS: tuple[str, ...] = ("near", "closing", "side")
+#: What a dangerous situation is in the labels (``OutcomeParams.danger_by``).
+DANGER_BY: tuple[str, ...] = ("ttc", "rss")
 #: Rollouts run from every forked state.
 ROLLOUTS: tuple[str, ...] = ("lk", "llc", "rlc", "nobrake")
 #: Heads labelled from the rollouts.
@@ -79,7 +89,10 @@ class OutcomeParams:
     focus_range_m: float = 40.0
     #: Which states are 'in focus': 'near' (a vehicle within ``focus_range_m`` in any sector) or
     #: 'closing' (the AV closes on its leader: front TTC below ``focus_ttc_s``; for the brake
-    #: head, whose positives are rare in SIL's own closed loop).
+    #: head, whose positives are rare in SIL's own closed loop) or 'side' (a vehicle alongside,
+    #: left or right, or a follower in the AV's lane closing within ``focus_range_m``: the
+    #: states where a change is a side swipe and where lane keeping is pressed, which SIL's
+    #: own loop rarely enters; for the lane-change heads, issue 26).
     focus: str = "near"
     focus_ttc_s: float = 8.0
     min_spacing_s: float = 1.0
@@ -91,9 +104,20 @@ class OutcomeParams:
     nobrake_decel_mps2: float = 0.5
     #: Time to collision with the leader below which the situation is dangerous, s.
     ttc_danger_s: float = 1.5
+    #: What makes a situation dangerous in the labels: 'ttc' (a time to collision below
+    #: ``ttc_danger_s``, the surrogate) or 'rss' (ad-rss, ``sil_sumo.episode.rss``: the rollout
+    #: has the AV create an RSS-dangerous situation, a safe pair made dangerous by the AV's own
+    #: action, that lane keeping did not create).
+    danger_by: str = "ttc"
     #: Distance kept from the treadmill's re-entry point beyond the horizon's reach, m.
     wrap_margin_m: float = 20.0
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.focus not in FOCUS:
+            raise ValueError(f"OutcomeParams.focus must be one of {', '.join(FOCUS)}, got {self.focus!r}")
+        if self.danger_by not in DANGER_BY:
+            raise ValueError(f"OutcomeParams.danger_by must be one of {', '.join(DANGER_BY)}, got {self.danger_by!r}")
 
 
 @dataclass
@@ -113,6 +137,8 @@ class Rollout:
     progress_m: float = 0.0
     #: The pluggable judge's verdict: True = a dangerous situation was found (None = no judge).
     danger: bool | None = None
+    #: RSS-dangerous situations the AV created during the rollout (None: RSS not judged).
+    rss_created: int | None = None
     censored: str = ""
 
 
@@ -209,6 +235,11 @@ def run_rollout(ep: Episode, action: str, p: OutcomeParams,
     conn = ep.conn
     if judge is not None:
         out.danger = False
+    rss = None
+    if p.danger_by == "rss":   # a fresh judge per rollout; the restore puts the episode's own back
+        rss = RSSObserver(RSSParams())
+        ep.safety = SafetyFeed([rss], ep.dt, ep.road.sign, ep.av_params.length_m, ep.av_params.width_m, rss)
+        out.rss_created = 0
     for i in range(n):
         dec = _forced(policy.decide(obs.perception, obs.ego), action, i == 0, p)
         ep.act(dec)
@@ -245,6 +276,8 @@ def run_rollout(ep: Episode, action: str, p: OutcomeParams,
                 out.min_accel[vid] = a
         if judge is not None and judge(ep):
             out.danger = True
+    if rss is not None:
+        out.rss_created = rss.created
     out.progress_m = ep.distance - d0
     return out
 
@@ -259,6 +292,8 @@ def label_state(predicates: dict[str, bool], ro: dict[str, Rollout], p: OutcomeP
                    for v, a in r.min_accel.items())
 
     def close_call(r: Rollout) -> bool:
+        if p.danger_by == "rss":
+            return (r.rss_created or 0) > (base.rss_created or 0)
         return (r.min_front_ttc_s < p.ttc_danger_s and r.min_front_ttc_s < base.min_front_ttc_s) or \
             (r.min_back_ttc_s < p.ttc_danger_s and r.min_back_ttc_s < base.min_back_ttc_s)
 
@@ -271,7 +306,8 @@ def label_state(predicates: dict[str, bool], ro: dict[str, Rollout], p: OutcomeP
 
     nb = ro["nobrake"]
     return {"llc_isSafe": safe("left"), "rlc_isSafe": safe("right"),
-            "brake_isNeeded": (nb.collided and nb.at_fault) or nb.min_front_ttc_s < p.ttc_danger_s}
+            "brake_isNeeded": (nb.collided and nb.at_fault) or (
+                close_call(nb) if p.danger_by == "rss" else nb.min_front_ttc_s < p.ttc_danger_s)}
 
 
 def hand_labels(truth: dict[str, bool]) -> dict[str, bool]:
@@ -347,6 +383,10 @@ class Sampler:
         if p.focus == "closing":
             closing = obs.ego.speed_mps - float(perc.speed_mps[0])
             return bool(perc.present[0]) and closing > 0 and float(perc.gap_m[0]) < p.focus_ttc_s * closing
+        if p.focus == "side":
+            back = bool(perc.present[_BACK]) and float(perc.gap_m[_BACK]) < p.focus_range_m \
+                and float(perc.speed_mps[_BACK]) > obs.ego.speed_mps
+            return bool(perc.present[_RIGHT] or perc.present[_LEFT]) or back
         return bool((perc.present & (perc.gap_m < p.focus_range_m)).any())
 
     def _room(self, ep: Episode, n_h: int) -> bool:

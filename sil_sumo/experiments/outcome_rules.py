@@ -24,7 +24,7 @@ from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
 from sil_sumo.episode.outcomes import OUTCOME_HEADS, OutcomeParams, Sampler
 from sil_sumo.logic.ilp import learn
 from sil_sumo.logic.knowledge import _derived, files_sha256, write_task
-from sil_sumo.logic.prolog import parse_program
+from sil_sumo.logic.prolog import Literal, parse_program
 from sil_sumo.logic.result import Hypothesis
 from sil_sumo.logic.task import load_task
 from sil_sumo.logic.thresholds import FScoreParams, ThresholdParams, build_task, holds_on, learn_fscore, scores
@@ -53,6 +53,19 @@ DEFAULT_BETA: dict[str, float] = {"llc_isSafe": 0.25, "rlc_isSafe": 0.25, "brake
 #: default: on the 276 states of results/outcomes no clause of llc_isSafe reaches 0.7, none of
 #: rlc_isSafe 0.8 (docs/learner.md), so the bound would give the empty program.
 SAFE_CLAUSE_PRECISION_LB: dict[str, float] = {}
+#: The precondition of each action head: the label is False wherever it fails (no lane, no
+#: action), so it is part of the label's definition, not knowledge to learn. The head is learned
+#: on the states where it holds (the relevance filter then measures what matters *given* a lane:
+#: over all states, the 69 laneless ones drowned the car alongside, issue 26) and the rule is
+#: ``head :- precondition, body``.
+DOMAIN: dict[str, str] = {"llc_isSafe": "left_isValid", "rlc_isSafe": "right_isValid"}
+#: The rollout each head's label judges: its negatives that are a collision are the severe ones.
+ACTION_ROLLOUT: dict[str, str] = {"llc_isSafe": "llc", "rlc_isSafe": "rlc", "brake_isNeeded": "nobrake"}
+#: A negative whose action led to a collision costs this many false positives in F_beta
+#: (``FScoreParams.severe_cost``): a rule that calls a side swipe 'safe' must pay for it more than
+#: one that calls a neighbour's hard braking 'safe'. Ten: a collision is rarer and far worse than
+#: a harsh brake (the safety target is zero at-fault collisions, not zero harsh brakes).
+SEVERE_COST: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -69,6 +82,10 @@ class OutcomeLearnParams:
     thresholds: ThresholdParams = ThresholdParams()
     #: Per head: the clause precision lower bound (``SAFE_CLAUSE_PRECISION_LB``); {} = none.
     precision_lb: dict[str, float] = field(default_factory=lambda: dict(SAFE_CLAUSE_PRECISION_LB))
+    #: Cost of a severe false positive (``SEVERE_COST``; 1 = all errors alike).
+    severe_cost: float = SEVERE_COST
+    #: Learn an action head on its precondition's states only (``DOMAIN``).
+    restrict_domain: bool = True
 
 
 # ----------------------------------------------------------------------------- states
@@ -137,6 +154,14 @@ def read_states(path: Path) -> tuple[list[dict], dict]:
 
 
 # ----------------------------------------------------------------------------- learning
+def severe_negative(state: dict, head: str) -> bool:
+    """Whether the rollout a head judges ended in a collision the action caused (at fault, or
+    one lane keeping did not have): the negatives that cost ``SEVERE_COST``."""
+    r = state["rollouts"].get(ACTION_ROLLOUT.get(head, ""), {})
+    base = state["rollouts"].get("lk", {})
+    return bool(r.get("collided")) and (bool(r.get("at_fault")) or not base.get("collided"))
+
+
 def _counts(pred: Iterable[bool], truth: Iterable[bool]) -> dict[str, float]:
     """``scores`` rounded for the report."""
     return {k: round(v, 3) for k, v in scores(list(pred), list(truth)).items()}
@@ -148,33 +173,47 @@ def learn_head(head: str, states: list[dict], folder: Path, p: OutcomeLearnParam
     if head not in OUTCOME_HEADS:
         raise SilSumoError(f"unknown outcome head {head!r}; expected one of {', '.join(OUTCOME_HEADS)}")
     t0 = time.perf_counter()
-    samples = [s["predicates"] for s in states]
-    values = [s["features"] for s in states]
-    labels = [bool(s["labels"][head]) for s in states]
+    pre = DOMAIN.get(head) if p.restrict_domain else None
+    dom = [s for s in states if pre is None or s["predicates"][pre]]
+    samples = [s["predicates"] for s in dom]
+    values = [s["features"] for s in dom]
+    labels = [bool(s["labels"][head]) for s in dom]
     if not any(labels) or all(labels):
-        raise SilSumoError(f"{head}: every one of the {len(labels)} states is labelled "
+        raise SilSumoError(f"{head}: every one of the {len(labels)} states"
+                           + (f" where {pre} holds" if pre else "") + " is labelled "
                            f"{labels[0] if labels else '-'}; sample more states (--episodes, --states)")
     files, bias = build_task(head, samples, values, labels, "simulated outcomes", p.thresholds)
     path = write_task(folder, files)
     task = load_task(path)
+    severe = sum(1 << i for i, s in enumerate(dom) if not labels[i] and severe_negative(s, head))
     if p.objective == "fscore":
         beta = DEFAULT_BETA[head] if p.beta is None else p.beta
         res = learn_fscore(task, FScoreParams(beta=beta, max_body=p.max_body, max_clauses=p.max_clauses,
-                                              min_precision_lb=p.precision_lb.get(head)),
-                           timeout_s=p.timeout_s)
+                                              min_precision_lb=p.precision_lb.get(head),
+                                              severe_cost=p.severe_cost),
+                           timeout_s=p.timeout_s, severe=severe)
     elif p.objective == "mdl":
         res = learn(task, noisy=True, max_body=p.max_body, max_clauses=p.max_clauses,
                     timeout_s=p.timeout_s)
     else:
         raise SilSumoError(f"objective must be 'mdl' or 'fscore', got {p.objective!r}")
     h = res.hypothesis
+    if h is not None and pre is not None:
+        h = Hypothesis(h.head, tuple((Literal(pre),) + c for c in h.clauses))
+    samples = [s["predicates"] for s in states]
+    values = [s["features"] for s in states]
+    labels = [bool(s["labels"][head]) for s in states]
     learned = [holds_on(h, s, v) for s, v in zip(samples, values)]
     hand = [bool(s["hand"][head]) for s in states]
     majority = sum(labels) * 2 >= len(labels)
     used = sorted({l.predicate for c in (h.clauses if h else ()) for l in c})
     return {"head": head, "states": len(states), "n_pos": sum(labels), "n_neg": len(labels) - sum(labels),
             "dataset_sha256": files_sha256(files), "task": str(path),
-            "rule": res.to_prolog(), "status": res.status,
+            "rule": h.to_prolog() if h else "", "status": res.status,
+            "domain": pre, "domain_states": len(dom), "severe_negatives": severe.bit_count(),
+            "severe_cost": p.severe_cost if p.objective == "fscore" else None,
+            "severe_covered": sum(1 for x, y, st in zip(learned, labels, states)
+                                  if x and not y and severe_negative(st, head)),
             "objective": p.objective + (f" beta={DEFAULT_BETA[head] if p.beta is None else p.beta:g}"
                                         if p.objective == "fscore" else ""),
             "thresholds": bias.describe(used),

@@ -68,6 +68,10 @@ class FScoreParams:
     #: training precision reaches it (for safety heads: a clause that calls a state 'safe' must
     #: be right with high confidence, not on average).
     min_precision_lb: float | None = None
+    #: A negative example in ``learn_fscore``'s ``severe`` set counts this many false positives
+    #: when a program covers it (cost-sensitive F_beta: calling a collision 'safe' costs more
+    #: than calling a hard-braking neighbour 'safe'); 1 = every error alike.
+    severe_cost: float = 1.0
 
 
 # ------------------------------------------------------------------------- information
@@ -204,7 +208,7 @@ def scores(pred: Sequence[bool], truth: Sequence[bool]) -> dict[str, float]:
             "f1": f_beta(tp, fp, fn, 1.0), "accuracy": (tp + tn) / len(truth) if truth else 0.0}
 
 
-def f_beta(tp: int, fp: int, fn: int, beta: float) -> float:
+def f_beta(tp: int, fp: float, fn: int, beta: float) -> float:
     """F_beta of a confusion count (0 when nothing is predicted or nothing is positive)."""
     b2 = beta * beta
     den = (1 + b2) * tp + b2 * fn + fp
@@ -222,19 +226,22 @@ def wilson_lower(k: int, n: int, z: float = 1.96) -> float:
 
 
 def learn_fscore(task: Task, params: FScoreParams = FScoreParams(),
-                 negation: bool = True, timeout_s: float | None = None) -> LearnResult:
+                 negation: bool = True, timeout_s: float | None = None, severe: int = 0) -> LearnResult:
     """The program with the best training F_beta within the size bound (module docstring).
-    Literals: the task's body predicates and, where the bias declares it, their negations."""
+    Literals: the task's body predicates and, where the bias declares it, their negations.
+    ``severe``: bit i set when negative example i is a costly error (``FScoreParams.severe_cost``)."""
     t0 = time.perf_counter()
     deadline = None if timeout_s is None else t0 + timeout_s
     lits, masks, _ = _literals(task, "declared" if negation else "none")
     allm, pos = task.all_mask, task.pos
     n_pos = pos.bit_count()
     beta = params.beta
+    severe &= allm & ~pos
+    extra = params.severe_cost - 1.0
 
     def score(cov: int) -> float:
         tp = (cov & pos).bit_count()
-        return f_beta(tp, cov.bit_count() - tp, n_pos - tp, beta)
+        return f_beta(tp, cov.bit_count() - tp + extra * (cov & severe).bit_count(), n_pos - tp, beta)
 
     # every clause up to max_body literals (no predicate twice), pruned by positive support
     clauses: list[tuple[float, tuple[int, ...], int]] = []
