@@ -104,3 +104,28 @@ def test_side_focus_and_rss_labels(small_highd):
         assert label_state(st.predicates, st.rollouts, p) == st.labels
     with pytest.raises(ValueError, match="danger_by"):
         OutcomeParams(danger_by="ssam")
+
+
+def test_states_from_a_critical_family_case(tmp_path):
+    """A critical-suite case (scripted cut-in, no recording) forks and restores exactly, and
+    its states are labelled like a recording's (``case_episodes`` / ``Sampler.states_of``)."""
+    from sil_sumo.experiments.outcome_rules import case_episodes
+
+    ep = next(case_episodes("cut_in_right", 1, 0))
+    ep.sumo_extra = FORK_SUMO_ARGS
+    obs = ep.start()
+    for _ in range(25):
+        ep.act(ep.policy.decide(obs.perception, obs.ego))
+        obs = ep.observe()
+        assert obs is not None
+    fork = Fork(ep, str(tmp_path))
+    first = _trace(ep, ep.policy, 50)
+    fork.restore()
+    again = _trace(ep, ep.policy, 50)
+    assert len(first) > 10 and first == again
+    ep.finish()
+    p = OutcomeParams(horizon_s=2.0, fork_probability=0.2, min_spacing_s=0.5, warmup_s=0.5)
+    states = list(Sampler("critical/cut_in_right", "scripted", p).states_of(case_episodes("cut_in_right", 2, 0), 6))
+    assert states and all(s.scenario == "critical/cut_in_right" and s.mode == "scripted" for s in states)
+    for st in states:
+        assert label_state(st.predicates, st.rollouts, p) == st.labels

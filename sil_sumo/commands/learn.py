@@ -63,6 +63,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     oc.add_argument("--scenario", nargs="+", metavar="S", help="scenarios to sample states from")
     oc.add_argument("--mode", default="hybrid", choices=("replay", "reactive", "hybrid"),
                     help="traffic of the episodes and rollouts (default hybrid)")
+    oc.add_argument("--families", nargs="+", default=[], metavar="F",
+                    help="also sample states from critical-suite families (scenarios/critical/*.toml "
+                         "names, e.g. lead_braking tailgater cut_in_left), SIL driving each case")
+    oc.add_argument("--cases", type=int, default=12, metavar="N",
+                    help="with --families: cases drawn per family (seeded; default 12)")
     oc.add_argument("--seeds", nargs="+", type=int, default=[0], metavar="N")
     oc.add_argument("--episodes", type=int, default=20, metavar="N",
                     help="episodes per seed and direction (default 20)")
@@ -296,8 +301,11 @@ def _run_outcomes(args: argparse.Namespace) -> int:
         if h not in OUTCOME_HEADS:
             raise SilSumoError(f"--from-outcomes: unknown head {h!r} (one of "
                                f"{', '.join(OUTCOME_HEADS)}, or all)")
-    if args.states_file is None and not args.scenario:
-        raise SilSumoError("--from-outcomes needs --scenario S [S ...] or --states-file FILE")
+    if args.states_file is None and not args.scenario and not args.families:
+        raise SilSumoError("--from-outcomes needs --scenario S [S ...], --families F [F ...] or "
+                           "--states-file FILE")
+    if args.cases < 1:
+        raise SilSumoError(f"--cases must be >= 1, got {args.cases}")
     if args.states is None:
         args.states = 300
     if args.episodes < 1 or args.states < 1:
@@ -318,11 +326,12 @@ def _run_outcomes(args: argparse.Namespace) -> int:
     else:
         params = OutcomeParams(focus=args.focus, danger_by=args.danger, **({} if args.horizon is None
                                                     else {"horizon_s": args.horizon}))
-        for sc in args.scenario:
+        for sc in args.scenario or ():
             _scenario_folder(sc)          # converted on demand, as --from-tracks does
         t0 = time.perf_counter()
-        states, info = collect_states(args.scenario, args.mode, args.seeds, args.episodes,
-                                      args.states, params, root / "states.jsonl")
+        states, info = collect_states(args.scenario or (), args.mode, args.seeds, args.episodes,
+                                      args.states, params, root / "states.jsonl", args.families,
+                                      args.cases)
         label_s = time.perf_counter() - t0
     if not states:
         raise SilSumoError("no state could be forked (more episodes, or a longer recording)")

@@ -45,23 +45,22 @@ import random
 import tempfile
 import time
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
 from sil_sumo.core.decision import LK, LLC, RLC, Decision
 from sil_sumo.core.features import feature_vector
-from sil_sumo.core.names import AV_ID
+from sil_sumo.core.params import RSSParams
 from sil_sumo.core.predicates import ALL_HEADS, SECTORS
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.episode.episode import Episode, World
-from sil_sumo.core.params import RSSParams
 from sil_sumo.episode.protocol import protocol_scenario
 from sil_sumo.episode.rss import RSSObserver
 from sil_sumo.episode.safety import SafetyFeed
 from sil_sumo.policies import make_policy
 
-_RIGHT, _BACK, _LEFT = (SECTORS.index(n) for n in ("right", "back", "left"))
+_FRONT, _RIGHT, _BACK, _LEFT = (SECTORS.index(n) for n in ("front", "right", "back", "left"))
 #: Ways of choosing the states forked at the full chance (``OutcomeParams.focus``).
 FOCUS: tuple[str, ...] = ("near", "closing", "side")
 #: What a dangerous situation is in the labels (``OutcomeParams.danger_by``).
@@ -171,11 +170,15 @@ class LabelledState:
 # ----------------------------------------------------------------------------- fork / restore
 def _shared(ep: Episode) -> dict[int, Any]:
     """Objects a snapshot must share, not copy: SUMO, the world, the read-only traffic data."""
-    data = ep.world.traffic_data
-    keep: list[Any] = [ep.conn, ep.world, ep.policy, ep.road, ep.sc, data, data.schedule,
-                       ep.world.carriageways, ep.on_step]
-    keep.extend(vars(data).values())
-    keep.extend(vars(data.schedule).values())
+    keep: list[Any] = [ep.conn, ep.world, ep.policy, ep.road, ep.sc, ep.on_step]
+    data = getattr(ep.world, "traffic_data", None)
+    if data is not None:   # a recording's episode (a suite case has no world)
+        keep.extend([data, data.schedule, ep.world.carriageways])
+        keep.extend(vars(data).values())
+        keep.extend(vars(data.schedule).values())
+    case = getattr(ep, "case", None)
+    if case is not None:
+        keep.append(case)
     keep.extend(v for k, v in vars(ep.traffic).items()
                 if isinstance(v, np.ndarray) or k in ("data", "conn", "_rows", "_offsets"))
     return {id(o): o for o in keep}
@@ -187,8 +190,12 @@ class Fork:
     def __init__(self, ep: Episode, folder: str) -> None:
         self.ep = ep
         self.path = os.path.join(folder, "fork.xml")
-        ep.conn.simulation.saveState(self.path)
+        conn = ep.conn
+        conn.simulation.saveState(self.path)
         self.snapshot = copy.deepcopy(ep.__dict__, _shared(ep))
+        #: Every vehicle's TraCI speed / lane-change mode (not part of a saved state).
+        self.modes = {v: (conn.vehicle.getSpeedMode(v), conn.vehicle.getLaneChangeMode(v))
+                      for v in conn.vehicle.getIDList()}
 
     def restore(self) -> None:
         """Put SUMO and the episode back to the saved point (see the module docstring)."""
@@ -196,15 +203,11 @@ class Fork:
         conn = ep.conn
         conn.simulation.loadState(self.path)
         ep.__dict__.update(copy.deepcopy(self.snapshot, _shared(ep)))
-        ids = set(conn.vehicle.getIDList())
-        rep = ep.traffic.replay
-        for vid in rep._entered:   # TraCI modes are not part of a saved state
-            if vid in ids and vid not in rep.released:
-                conn.vehicle.setSpeedMode(vid, 0)
-                conn.vehicle.setLaneChangeMode(vid, 0)
-        if AV_ID in ids and not ep.policy.sumo_driven:
-            conn.vehicle.setSpeedMode(AV_ID, 0)
-            conn.vehicle.setLaneChangeMode(AV_ID, 0)
+        for vid in conn.vehicle.getIDList():   # TraCI modes are not part of a saved state
+            mode = self.modes.get(vid)
+            if mode is not None:
+                conn.vehicle.setSpeedMode(vid, mode[0])
+                conn.vehicle.setLaneChangeMode(vid, mode[1])
         if ep.traffic.subscribed:   # nor is a context subscription
             ep.traffic.unsubscribed()
             ep.traffic.subscribe(conn, ep._reach)
@@ -221,6 +224,30 @@ def _forced(decision: Decision, action: str, first: bool, p: OutcomeParams) -> D
     if action == "nobrake":
         accel = max(accel, -p.nobrake_decel_mps2)
     return replace(decision, lane_action=lane, abort=False, mandatory=mandatory, accel_mps2=accel)
+
+
+def _measure(out: Rollout, obs: Any, conn: Any) -> None:
+    """One rollout step's outcomes: the leader's and follower's least TTC (s), every perceived
+    neighbour's hardest deceleration (m/s^2)."""
+    perc = obs.perception
+    if perc.present[_FRONT]:
+        closing = obs.ego.speed_mps - float(perc.speed_mps[_FRONT])
+        if closing > 0:
+            out.min_front_ttc_s = min(out.min_front_ttc_s, max(float(perc.gap_m[_FRONT]), 0.0) / closing)
+    if perc.present[_BACK]:
+        closing = float(perc.speed_mps[_BACK]) - obs.ego.speed_mps
+        if closing > 0:
+            out.min_back_ttc_s = min(out.min_back_ttc_s, max(float(perc.gap_m[_BACK]), 0.0) / closing)
+    for k in np.flatnonzero(perc.present).tolist():
+        vid = perc.ids[int(perc.index[k])] if perc.ids else ""
+        if not vid:
+            continue
+        try:
+            a = float(conn.vehicle.getAcceleration(vid))
+        except Exception:  # noqa: BLE001 - left the simulation
+            continue
+        if a < out.min_accel.get(vid, math.inf):
+            out.min_accel[vid] = a
 
 
 def run_rollout(ep: Episode, action: str, p: OutcomeParams,
@@ -255,25 +282,7 @@ def run_rollout(ep: Episode, action: str, p: OutcomeParams,
             else:
                 out.censored = ep.end
             break
-        perc = obs.perception
-        if perc.present[0]:
-            closing = obs.ego.speed_mps - float(perc.speed_mps[0])
-            if closing > 0:
-                out.min_front_ttc_s = min(out.min_front_ttc_s, max(float(perc.gap_m[0]), 0.0) / closing)
-        if perc.present[4]:
-            closing = float(perc.speed_mps[4]) - obs.ego.speed_mps
-            if closing > 0:
-                out.min_back_ttc_s = min(out.min_back_ttc_s, max(float(perc.gap_m[4]), 0.0) / closing)
-        for k in np.flatnonzero(perc.present).tolist():
-            vid = perc.ids[int(perc.index[k])] if perc.ids else ""
-            if not vid:
-                continue
-            try:
-                a = float(conn.vehicle.getAcceleration(vid))
-            except Exception:  # noqa: BLE001 - left the simulation
-                continue
-            if a < out.min_accel.get(vid, math.inf):
-                out.min_accel[vid] = a
+        _measure(out, obs, conn)
         if judge is not None and judge(ep):
             out.danger = True
     if rss is not None:
@@ -346,17 +355,29 @@ class Sampler:
                         if direction not in world.carriageways:
                             continue
                         spec = EpisodeSpec(self.scenario, direction, self.mode, "sil", seed, e)
-                        for st in self._episode(world, spec, policy, tmp):
+                        for st in self._episode(Episode(world, spec, policy), tmp):
                             yield st
                             count += 1
                             if max_states is not None and count >= max_states:
                                 return
 
-    def _episode(self, world: World, spec: EpisodeSpec, policy: Any, tmp: str
-                 ) -> Iterator[LabelledState]:
+    def states_of(self, episodes: Iterable[Episode], max_states: int | None = None) -> Iterator[LabelledState]:
+        """Forked, labelled states of the given (not yet started) SIL episodes, e.g. suite cases."""
+        count = 0
+        with tempfile.TemporaryDirectory(prefix="sil_fork_") as tmp:
+            for ep in episodes:
+                for st in self._episode(ep, tmp):
+                    yield st
+                    count += 1
+                    if max_states is not None and count >= max_states:
+                        return
+
+    def _episode(self, ep: Episode, tmp: str) -> Iterator[LabelledState]:
         p = self.params
-        rng = random.Random(hash((p.seed, spec.seed, spec.episode, spec.direction, spec.mode)) & 0xFFFFFFFF)
-        ep = Episode(world, spec, policy)
+        spec = ep.spec
+        policy = ep.policy
+        # a str seed is hashed with SHA-512 (stable across processes; hash() of a str is not)
+        rng = random.Random(f"{p.seed}/{spec.scenario}/{spec.seed}/{spec.episode}/{spec.direction}/{spec.mode}")
         ep.sumo_extra = FORK_SUMO_ARGS
         t0 = time.perf_counter()
         obs = ep.start()
@@ -394,8 +415,12 @@ class Sampler:
         av, sign = ep.av, ep.road.sign
         front = (av.x + sign * ep.av_params.length_m / 2) * sign
         reach = av.speed * self.params.horizon_s + 0.5 * 3.0 * self.params.horizon_s ** 2
-        return ep.entry.wrap_front_x * sign - front > reach + self.params.wrap_margin_m \
-            and ep.traffic.has_frame(ep.k + n_h + 1)
+        entry = getattr(ep, "entry", None)
+        if entry is None:   # a suite case: no treadmill; the horizon must end before the track does
+            room = ep.sc.episode.track_length_m - ep.distance > reach
+        else:
+            room = entry.wrap_front_x * sign - front > reach + self.params.wrap_margin_m
+        return room and ep.traffic.has_frame(ep.k + n_h + 1)
 
     def _label(self, ep: Episode, obs: Any, tmp: str, spec: EpisodeSpec) -> LabelledState:
         p = self.params

@@ -12,23 +12,28 @@ from __future__ import annotations
 import gzip
 import json
 import os
+import random
 import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Iterator, Sequence
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.features import FEATURE_INDEX
 from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
-from sil_sumo.episode.outcomes import OUTCOME_HEADS, OutcomeParams, Sampler
+from sil_sumo.episode.episode import Episode
+from sil_sumo.episode.outcomes import OUTCOME_HEADS, LabelledState, OutcomeParams, Sampler
 from sil_sumo.logic.ilp import learn
 from sil_sumo.logic.knowledge import _derived, files_sha256, write_task
 from sil_sumo.logic.prolog import Literal, parse_program
 from sil_sumo.logic.result import Hypothesis
 from sil_sumo.logic.task import load_task
 from sil_sumo.logic.thresholds import FScoreParams, ThresholdParams, build_task, holds_on, learn_fscore, scores
+from sil_sumo.policies import make_policy
 from sil_sumo.policies.sil import RuleBase
+from sil_sumo.suite.critical import case_of, find_family
+from sil_sumo.suite.runtime import CaseEpisode, case_scenario, case_spec
 
 #: The SIL heads an outcome head replaces (module ``write_outcome_rule_base``): the outcome rule
 #: judges the whole safety of its action, so the hand-written fatal / gap / risky rules of that
@@ -89,22 +94,43 @@ class OutcomeLearnParams:
 
 
 # ----------------------------------------------------------------------------- states
+def case_episodes(family: str, cases: int, seed: int) -> Iterator[Episode]:
+    """SIL episodes (not started) on ``cases`` cases of a critical-suite family, drawn without
+    replacement from its grid with a generator seeded by (``seed``, family)."""
+    fam = find_family(family)
+    rng = random.Random(f"{seed}/{family}")
+    for i in sorted(rng.sample(range(fam.size), min(cases, fam.size))):
+        case = case_of(fam, i)
+        sc = case_scenario(case)
+        yield CaseEpisode(case, case_spec(case, "sil"), make_policy("sil", sc), sc)
+
+
 def collect_states(scenarios: Sequence[str], mode: str, seeds: list[int], episodes: int,
-                   max_states: int, params: OutcomeParams, out: Path) -> tuple[list[dict], dict]:
-    """Fork and label up to ``max_states`` states per scenario; write them to ``out`` (a
-    temporary file renamed into place); (states, info with timings)."""
+                   max_states: int, params: OutcomeParams, out: Path, families: Sequence[str] = (),
+                   cases: int = 12) -> tuple[list[dict], dict]:
+    """Fork and label up to ``max_states`` states per scenario and per critical-suite family
+    (``cases`` of its cases, ``case_episodes``); write them to ``out`` (a temporary file
+    renamed into place); (states, info with timings)."""
     states: list[dict] = []
     info: dict[str, Any] = {"params": asdict(params), "mode": mode, "seeds": seeds,
-                            "episodes": episodes, "scenarios": {}}
+                            "episodes": episodes, "scenarios": {}, "families": list(families),
+                            "cases_per_family": cases if families else 0}
     out.parent.mkdir(parents=True, exist_ok=True)
     part = out.with_name(out.name + ".part")   # states as they come (inspectable while running)
+    sources: list[tuple[str, Sampler, Iterator[LabelledState]]] = []
+    for sc in scenarios:
+        sampler = Sampler(sc, mode, params)
+        sources.append((sc, sampler, sampler.states(seeds, episodes, ("l2r", "r2l"), max_states)))
+    for fam in families:
+        sampler = Sampler(f"critical/{fam}", "scripted", params)
+        sources.append((f"critical/{fam}", sampler,
+                        sampler.states_of(case_episodes(fam, cases, params.seed), max_states)))
     with part.open("w", encoding="utf-8") as fh:
-        for sc in scenarios:
-            sampler = Sampler(sc, mode, params)
+        for sc, sampler, it in sources:
             t0 = time.perf_counter()
             c0 = time.process_time()
             n0 = len(states)
-            for st in sampler.states(seeds, episodes, ("l2r", "r2l"), max_states):
+            for st in it:
                 states.append(st.as_dict())
                 fh.write(json.dumps(states[-1]) + "\n")
                 fh.flush()
