@@ -252,3 +252,19 @@ def test_action_head_is_learned_on_its_precondition(tmp_path):
     assert ("right_isBusy", False) in {tuple(l) for c in r["hypothesis"].clauses for l in c}
     assert r["severe_negatives"] > 0 and r["severe_covered"] == 0
     assert r["learned_vs_outcome"]["tp"] + r["learned_vs_outcome"]["fn"] == sum(s["labels"]["rlc_isSafe"] for s in states)
+
+
+def test_demonstrations_of_one_direction():
+    """``of_direction`` keeps exactly the states of the vehicles travelling that way, with their
+    features, owners and labels aligned (the per-carriageway held-out figures)."""
+    from sil_sumo.logic.demonstrations import Demonstrations
+
+    dirs = ["l2r", "r2l", "r2l", "l2r", "r2l"]
+    demo = Demonstrations([{"front_isBusy": i % 2 == 0} for i in range(5)], [[float(i)] for i in range(5)],
+                          [f"v{i // 2}" for i in range(5)], {"brake_taken": [i == 2 for i in range(5)]},
+                          {"scenario": "t", "samples": 5, "vehicles": 3}, dirs)
+    r = demo.of_direction("r2l")
+    assert r.features == [[1.0], [2.0], [4.0]] and r.vehicles == ["v0", "v1", "v2"]
+    assert r.labels["brake_taken"] == [False, True, False] and r.directions == ["r2l"] * 3
+    assert r.info["samples"] == 3 and r.info["vehicles"] == 3 and r.info["direction"] == "r2l"
+    assert demo.of_direction("up").samples == []

@@ -56,6 +56,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     src.add_argument("--from-outcomes", metavar="HEAD",
                      help="label states by simulated outcomes and learn HEAD (llc_isSafe, "
                           "rlc_isSafe, brake_isNeeded, or all); see --scenario")
+    p.add_argument("--direction", choices=("both", "l2r", "r2l"), default="both",
+                   help="with --from-tracks: only the vehicles travelling this way (default both)")
     p.add_argument("--tasks-dir", metavar="DIR",
                    help="with --from-tracks / --from-outcomes: keep the task folders (and the "
                         "labelled states.jsonl) here")
@@ -68,6 +70,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          "names, e.g. lead_braking tailgater cut_in_left), SIL driving each case")
     oc.add_argument("--cases", type=int, default=12, metavar="N",
                     help="with --families: cases drawn per family (seeded; default 12)")
+    oc.add_argument("--fork-chance", type=float, default=None, metavar="P",
+                    help="chance that a step is forked (default 0.01; suite cases are short: 0.05)")
     oc.add_argument("--seeds", nargs="+", type=int, default=[0], metavar="N")
     oc.add_argument("--episodes", type=int, default=20, metavar="N",
                     help="episodes per seed and direction (default 20)")
@@ -243,6 +247,11 @@ def _run_tracks(args: argparse.Namespace) -> int:
                                              ("timeout_s", args.timeout),
                                              ("max_samples", args.states)) if v is not None})
     demo = extract_demonstrations(folder, params)
+    if args.direction != "both":   # one carriageway's vehicles (highD records two)
+        demo = demo.of_direction(args.direction)
+        if not demo.samples:
+            raise SilSumoError(f"--from-tracks {args.from_tracks}: no recorded vehicle travels "
+                               f"{args.direction}")
     with tempfile.TemporaryDirectory(prefix="sil_demo_") as tmp:
         results, info = learn_from_tracks(folder, args.tasks_dir or tmp, params, demo)
         held = heldout_evaluation(demo, Path(args.tasks_dir or tmp) / "heldout",
@@ -252,7 +261,8 @@ def _run_tracks(args: argparse.Namespace) -> int:
                           "heldout": held}, indent=2))
         return 0
     print(f"% rules from demonstrations: {info['scenario']} ({info['samples']} states of "
-          f"{info['vehicles']} recorded vehicles{', SYNTHETIC data' if info['synthetic'] else ''})")
+          f"{info['vehicles']} recorded vehicles{', SYNTHETIC data' if info['synthetic'] else ''}"
+          + (f"; direction {args.direction}" if args.direction != "both" else "") + ")")
     for r in results:
         d, lr = r.to_dict(), r.learned
         print(f"\n% {r.head}: {r.n_pos} positive / {r.n_neg} negative states; MDL cost {lr.cost}"
@@ -324,8 +334,11 @@ def _run_outcomes(args: argparse.Namespace) -> int:
         info["mode"] = "+".join(sorted(info["mode"]))
         label_s = 0.0
     else:
-        params = OutcomeParams(focus=args.focus, danger_by=args.danger, **({} if args.horizon is None
-                                                    else {"horizon_s": args.horizon}))
+        if args.fork_chance is not None and not 0 < args.fork_chance <= 1:
+            raise SilSumoError(f"--fork-chance must be in (0, 1], got {args.fork_chance}")
+        params = OutcomeParams(focus=args.focus, danger_by=args.danger,
+                               **({} if args.horizon is None else {"horizon_s": args.horizon}),
+                               **({} if args.fork_chance is None else {"fork_probability": args.fork_chance}))
         for sc in args.scenario or ():
             _scenario_folder(sc)          # converted on demand, as --from-tracks does
         t0 = time.perf_counter()

@@ -112,7 +112,9 @@ def collect_states(scenarios: Sequence[str], mode: str, seeds: list[int], episod
     (``cases`` of its cases, ``case_episodes``); write them to ``out`` (a temporary file
     renamed into place); (states, info with timings)."""
     states: list[dict] = []
-    info: dict[str, Any] = {"params": asdict(params), "mode": mode, "seeds": seeds,
+    info: dict[str, Any] = {"params": asdict(params),
+                            "mode": "+".join([mode] * bool(scenarios) + ["scripted"] * bool(families)),
+                            "seeds": seeds,
                             "episodes": episodes, "scenarios": {}, "families": list(families),
                             "cases_per_family": cases if families else 0}
     out.parent.mkdir(parents=True, exist_ok=True)

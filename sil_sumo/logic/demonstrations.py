@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import random
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +103,18 @@ class Demonstrations:
     vehicles: list[str]
     labels: dict[str, list[bool]]
     info: dict[str, Any]
+    #: The recorded direction of travel of each state's vehicle ('l2r' / 'r2l'; empty: unknown).
+    directions: list[str] = field(default_factory=list)
+
+    def of_direction(self, direction: str) -> Demonstrations:
+        """The states of the vehicles travelling ``direction`` (held-out figures per carriageway)."""
+        keep = [i for i, d in enumerate(self.directions) if d == direction]
+        return Demonstrations([self.samples[i] for i in keep], [self.features[i] for i in keep],
+                              [self.vehicles[i] for i in keep],
+                              {h: [v[i] for i in keep] for h, v in self.labels.items()},
+                              {**self.info, "direction": direction, "samples": len(keep),
+                               "vehicles": len({self.vehicles[i] for i in keep})},
+                              [direction] * len(keep))
 
 
 def extract_demonstrations(folder: str | Path, params: DemoParams = DemoParams()) -> Demonstrations:
@@ -144,6 +156,7 @@ def extract_demonstrations(folder: str | Path, params: DemoParams = DemoParams()
     samples: list[dict[str, bool]] = []
     feats: list[list[float]] = []
     owners: list[str] = []
+    dirs: list[str] = []
     labels: dict[str, list[bool]] = {h: [] for h in DEMO_HEADS}
     for i in cand:
         lo, hi = np.searchsorted(fr_sorted, col["frame"][i], "left"), \
@@ -163,6 +176,7 @@ def extract_demonstrations(folder: str | Path, params: DemoParams = DemoParams()
         samples.append(perc.as_dict())
         feats.append(feature_vector(perc))
         owners.append(str(vid[i]))
+        dirs.append(str(dirn[i]))
         d_lane = int(future[i]) - li
         labels["llc_taken"].append(d_lane > 0)
         labels["rlc_taken"].append(d_lane < 0)
@@ -170,7 +184,7 @@ def extract_demonstrations(folder: str | Path, params: DemoParams = DemoParams()
     info = {"scenario": files.name, "rows": int(len(t)), "samples": len(samples),
             "vehicles": int(t["vehicle_id"].nunique()), "params": asdict(params),
             "synthetic": bool(meta.get("synthetic", False))}
-    return Demonstrations(samples, feats, owners, labels, info)
+    return Demonstrations(samples, feats, owners, labels, info, dirs)
 
 
 def task_files(head: str, samples: list[dict[str, bool]], labels: list[bool],
