@@ -329,7 +329,7 @@ def _run_outcomes(args: argparse.Namespace) -> int:
             st, inf = read_states(Path(f))
             states.extend(st)
             for k, v in inf.get("scenarios", {}).items():
-                info["scenarios"][f"{k} ({Path(f).parent.name})"] = v
+                info["scenarios"][f"{k} ({Path(f).name})"] = v
             info["mode"].add(inf.get("mode", "?"))
         info["mode"] = "+".join(sorted(info["mode"]))
         label_s = 0.0

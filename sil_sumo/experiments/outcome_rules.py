@@ -21,7 +21,8 @@ from typing import Any, Iterable, Iterator, Sequence
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.features import FEATURE_INDEX
-from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
+from sil_sumo.core.params import PerceptionParams
+from sil_sumo.core.predicates import ALL_HEADS, BLOCKED, PREDICATES, SIGNAL
 from sil_sumo.episode.episode import Episode
 from sil_sumo.episode.outcomes import OUTCOME_HEADS, LabelledState, OutcomeParams, Sampler
 from sil_sumo.logic.ilp import learn
@@ -50,9 +51,13 @@ NEVER = {"llc_isRisky": "left_isBusy", "rlc_isRisky": "right_isBusy",
 
 
 #: Cost-sensitive defaults of F_beta per head: a lane change called safe that is not (a false
-#: positive of ``*_isSafe``) and a missed brake (a false negative of ``brake_isNeeded``) are the
-#: costly errors, so precision weighs 4x in the first (beta 0.25), recall 2x in the second.
-DEFAULT_BETA: dict[str, float] = {"llc_isSafe": 0.25, "rlc_isSafe": 0.25, "brake_isNeeded": 2.0}
+#: positive of ``*_isSafe``) is the costly error, so precision weighs 4x (beta 0.25). For
+#: ``brake_isNeeded`` both errors cost: a missed brake risks the leader, a needless one (SIL's
+#: brake phase overrides gap keeping) costs progress and brakes the traffic behind; beta 1.
+#: (Measured on the 802 states of results/outcomes: beta 2 bought recall with a clause that
+#: brakes on an empty road above 105 km/h, precision 0.33; beta 1 gives frontTtc_s < 5.2 s,
+#: precision 0.87.)
+DEFAULT_BETA: dict[str, float] = {"llc_isSafe": 0.25, "rlc_isSafe": 0.25, "brake_isNeeded": 1.0}
 #: Optionally, per head, each clause must also be right with confidence: the Wilson 95 % lower
 #: bound of its training precision at least this (``FScoreParams.min_precision_lb``). Off by
 #: default: on the 276 states of results/outcomes no clause of llc_isSafe reaches 0.7, none of
@@ -64,8 +69,10 @@ SAFE_CLAUSE_PRECISION_LB: dict[str, float] = {}
 #: over all states, the 69 laneless ones drowned the car alongside, issue 26) and the rule is
 #: ``head :- precondition, body``.
 DOMAIN: dict[str, str] = {"llc_isSafe": "left_isValid", "rlc_isSafe": "right_isValid"}
-#: The rollout each head's label judges: its negatives that are a collision are the severe ones.
-ACTION_ROLLOUT: dict[str, str] = {"llc_isSafe": "llc", "rlc_isSafe": "rlc", "brake_isNeeded": "nobrake"}
+#: The rollout each safety head's label judges: its negatives that are a collision are the
+#: severe ones (calling that action 'safe' is the costly error). brake_isNeeded has none: its
+#: costly error is a missed brake, a false negative, which its beta of 2 already weighs.
+ACTION_ROLLOUT: dict[str, str] = {"llc_isSafe": "llc", "rlc_isSafe": "rlc"}
 #: A negative whose action led to a collision costs this many false positives in F_beta
 #: (``FScoreParams.severe_cost``): a rule that calls a side swipe 'safe' must pay for it more than
 #: one that calls a neighbour's hard braking 'safe'. Ten: a collision is rarer and far worse than
@@ -177,15 +184,33 @@ def read_states(path: Path) -> tuple[list[dict], dict]:
         for key in ("predicates", "features", "labels", "hand", "rollouts"):
             if key not in obj:
                 raise SilSumoError(f"{path}:{no}: a state without field {key!r}")
+        missing = [n for n in PREDICATES if n not in obj["predicates"]]
+        if missing:   # written before the catalogue grew (signals, stopped vehicles: h19/h20)
+            bad = [n for n in missing if n not in LATER_PREDICATES]
+            if bad:
+                raise SilSumoError(f"{path}:{no}: a state without predicate {bad[0]!r}")
+            obj["predicates"] = {**obj["predicates"], **{n: False for n in missing}}
+            if "front_isStopped" in missing and obj["predicates"]["front_isBusy"]:   # from the features
+                v = obj["features"][FEATURE_INDEX["ego_speed_mps"]] + obj["features"][FEATURE_INDEX["frontDv_mps"]]
+                obj["predicates"]["front_isStopped"] = v < PerceptionParams().stopped_speed_mps
+            info.setdefault("predicates_taken_false", sorted(missing))
         states.append(obj)
     return states, info
+
+
+#: Catalogue predicates added after the first states files were written: a state without them
+#: was sampled on a road without signals (each signal predicate false); ``front_isStopped`` is
+#: recomputed from the stored leader speed (ego speed + frontDv < ``stopped_speed_mps``).
+LATER_PREDICATES: frozenset[str] = frozenset(SIGNAL + BLOCKED)
 
 
 # ----------------------------------------------------------------------------- learning
 def severe_negative(state: dict, head: str) -> bool:
     """Whether the rollout a head judges ended in a collision the action caused (at fault, or
     one lane keeping did not have): the negatives that cost ``SEVERE_COST``."""
-    r = state["rollouts"].get(ACTION_ROLLOUT.get(head, ""), {})
+    if head not in ACTION_ROLLOUT:
+        return False
+    r = state["rollouts"].get(ACTION_ROLLOUT[head], {})
     base = state["rollouts"].get("lk", {})
     return bool(r.get("collided")) and (bool(r.get("at_fault")) or not base.get("collided"))
 
