@@ -169,7 +169,12 @@ def test_from_outcomes_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     for argv, needle in ((["--from-outcomes", "all", "--states-file", str(tmp_path / "none.jsonl")], "no such states file"),
                          (["--from-outcomes", "all", "--states-file", str(bad)], f"{bad}:2: a state without field"),
                          (["--from-outcomes", "foo", "--states-file", str(bad)], "unknown head 'foo'"),
-                         (["--from-outcomes", "all"], "needs --scenario")):
+                         (["--from-outcomes", "all"], "needs --scenario"),
+                         (["--from-outcomes", "all", "--families", "lead_braking", "--cases", "0"],
+                          "--cases must be >= 1"),
+                         (["--from-outcomes", "all", "--families", "lead_braking", "--fork-chance", "2"],
+                          "--fork-chance must be in (0, 1]"),
+                         (["--from-outcomes", "all", "--families", "no_such_family"], "no critical family")):
         assert cli_main(["learn", *argv]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and needle in err[0], err
