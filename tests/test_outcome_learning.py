@@ -273,3 +273,28 @@ def test_demonstrations_of_one_direction():
     assert r.labels["brake_taken"] == [False, True, False] and r.directions == ["r2l"] * 3
     assert r.info["samples"] == 3 and r.info["vehicles"] == 3 and r.info["direction"] == "r2l"
     assert demo.of_direction("up").samples == []
+
+
+def test_from_outcomes_all_skips_a_head_whose_labels_are_alike(tmp_path, capsys):
+    """``--from-outcomes all`` learns the heads it can and reports a head labelled alike
+    everywhere (e.g. brake_isNeeded with the RSS label) as skipped, exit 0."""
+    import json
+
+    from sil_sumo.cli import main as cli_main
+
+    rng = random.Random(9)
+    lines = [json.dumps({"info": {"scenarios": {"t": {"states": 120}}, "mode": "scripted"}})]
+    for _ in range(120):
+        s = {p: rng.random() < 0.5 for p in PREDICATES}
+        y = s["right_isValid"] and not s["frontRight_isBusy"]
+        lab = {"llc_isSafe": s["left_isValid"] and not s["left_isBusy"], "rlc_isSafe": y, "brake_isNeeded": False}
+        lines.append(json.dumps({"predicates": s, "features": [0.0] * len(FEATURES), "labels": lab, "hand": lab,
+                                 "rollouts": {"lk": {"collided": False}}}))
+    path = tmp_path / "states.jsonl"
+    path.write_text("\n".join(lines) + "\n")
+    assert cli_main(["learn", "--from-outcomes", "all", "--states-file", str(path), "--tasks-dir",
+                     str(tmp_path / "t")]) == 0
+    out = capsys.readouterr().out
+    assert "% brake_isNeeded: skipped (brake_isNeeded: every one of the 120 states is labelled False" in out
+    assert "rlc_isSafe(S) :- right_isValid(S)" in out
+    assert cli_main(["learn", "--from-outcomes", "brake_isNeeded", "--states-file", str(path)]) == 2

@@ -352,10 +352,20 @@ def _run_outcomes(args: argparse.Namespace) -> int:
                             **{k: v for k, v in (("max_body", args.max_body),
                                                  ("max_clauses", args.max_clauses),
                                                  ("timeout_s", args.timeout)) if v is not None})
-    results = {h: learn_head(h, states, root / h, lp) for h in heads}
+    results, skipped = {}, {}
+    for h in heads:
+        try:
+            results[h] = learn_head(h, states, root / h, lp)
+        except SilSumoError as exc:   # with 'all': a head whose labels are all alike is skipped
+            if len(heads) == 1:
+                raise
+            skipped[h] = str(exc)
+    if not results:
+        raise SilSumoError("; ".join(skipped.values()))
     states_src = ", ".join(args.states_file) if args.states_file else str(root / "states.jsonl")
     report = {"info": info, "labelling_s": round(label_s, 1), "states_file": states_src,
-              "results": [{k: v for k, v in r.items() if k != "hypothesis"} for r in results.values()]}
+              "results": [{k: v for k, v in r.items() if k != "hypothesis"} for r in results.values()],
+              "skipped": skipped}
     if args.rules_out:
         write_outcome_rule_base(results, default_rules(), Path(args.rules_out))
         report["disagreements"] = disagreements(states, default_rules(), Path(args.rules_out))
@@ -377,6 +387,8 @@ def _run_outcomes(args: argparse.Namespace) -> int:
             print(f"%   {name:8s} vs outcome labels: precision {c['precision']:.2f} recall "
                   f"{c['recall']:.2f} F1 {c['f1']:.2f} accuracy {c['accuracy']:.2f}")
         print(f"%   agreement learned/hand rule on the same states: {r['agreement_learned_hand']:.2f}")
+    for h, why in skipped.items():
+        print(f"\n% {h}: skipped ({why})")
     if args.rules_out:
         dis = report["disagreements"]
         print(f"\n% wrote {args.rules_out}; where it and the hand rule base decide differently "
