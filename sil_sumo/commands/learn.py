@@ -56,6 +56,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     src.add_argument("--from-outcomes", metavar="HEAD",
                      help="label states by simulated outcomes and learn HEAD (llc_isSafe, "
                           "rlc_isSafe, brake_isNeeded, or all); see --scenario")
+    p.add_argument("--direction", choices=("both", "l2r", "r2l"), default="both",
+                   help="with --from-tracks: only the vehicles travelling this way (default both)")
     p.add_argument("--tasks-dir", metavar="DIR",
                    help="with --from-tracks / --from-outcomes: keep the task folders (and the "
                         "labelled states.jsonl) here")
@@ -63,6 +65,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     oc.add_argument("--scenario", nargs="+", metavar="S", help="scenarios to sample states from")
     oc.add_argument("--mode", default="hybrid", choices=("replay", "reactive", "hybrid"),
                     help="traffic of the episodes and rollouts (default hybrid)")
+    oc.add_argument("--families", nargs="+", default=[], metavar="F",
+                    help="also sample states from critical-suite families (scenarios/critical/*.toml "
+                         "names, e.g. lead_braking tailgater cut_in_left), SIL driving each case")
+    oc.add_argument("--cases", type=int, default=12, metavar="N",
+                    help="with --families: cases drawn per family (seeded; default 12)")
+    oc.add_argument("--fork-chance", type=float, default=None, metavar="P",
+                    help="chance that a step is forked (default 0.01; suite cases are short: 0.05)")
     oc.add_argument("--seeds", nargs="+", type=int, default=[0], metavar="N")
     oc.add_argument("--episodes", type=int, default=20, metavar="N",
                     help="episodes per seed and direction (default 20)")
@@ -74,9 +83,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     oc.add_argument("--states-file", nargs="+", metavar="FILE",
                     help="re-learn from labelled states written before (no simulation); "
                          "several files are pooled")
-    oc.add_argument("--focus", choices=("near", "closing"), default="near",
-                    help="states forked at the full chance: a vehicle near (default), or the AV "
-                         "closing on its leader (for brake_isNeeded)")
+    oc.add_argument("--focus", choices=("near", "closing", "side"), default="near",
+                    help="states forked at the full chance: a vehicle near (default), the AV "
+                         "closing on its leader (for brake_isNeeded), or a vehicle alongside / a "
+                         "follower closing (side: for the lane-change heads)")
+    oc.add_argument("--danger", choices=("ttc", "rss"), default="ttc",
+                    help="a dangerous situation in the labels: a time to collision below 1.5 s "
+                         "(ttc, default) or an RSS-dangerous situation the AV created (rss: ad-rss)")
     oc.add_argument("--objective", choices=("mdl", "fscore"), default="fscore",
                     help="fscore (best F_beta within the bounds, default) or mdl (two-part code); "
                          "--from-tracks always reports both (held-out figures: fscore)")
@@ -236,6 +249,11 @@ def _run_tracks(args: argparse.Namespace) -> int:
                                              ("timeout_s", args.timeout),
                                              ("max_samples", args.states)) if v is not None})
     demo = extract_demonstrations(folder, params)
+    if args.direction != "both":   # one carriageway's vehicles (highD records two)
+        demo = demo.of_direction(args.direction)
+        if not demo.samples:
+            raise SilSumoError(f"--from-tracks {args.from_tracks}: no recorded vehicle travels "
+                               f"{args.direction}")
     with tempfile.TemporaryDirectory(prefix="sil_demo_") as tmp:
         results, info = learn_from_tracks(folder, args.tasks_dir or tmp, params, demo)
         held = heldout_evaluation(demo, Path(args.tasks_dir or tmp) / "heldout",
@@ -245,7 +263,8 @@ def _run_tracks(args: argparse.Namespace) -> int:
                           "heldout": held}, indent=2))
         return 0
     print(f"% rules from demonstrations: {info['scenario']} ({info['samples']} states of "
-          f"{info['vehicles']} recorded vehicles{', SYNTHETIC data' if info['synthetic'] else ''})")
+          f"{info['vehicles']} recorded vehicles{', SYNTHETIC data' if info['synthetic'] else ''}"
+          + (f"; direction {args.direction}" if args.direction != "both" else "") + ")")
     for r in results:
         d, lr = r.to_dict(), r.learned
         print(f"\n% {r.head}: {r.n_pos} positive / {r.n_neg} negative states; MDL cost {lr.cost}"
@@ -294,8 +313,11 @@ def _run_outcomes(args: argparse.Namespace) -> int:
         if h not in OUTCOME_HEADS:
             raise SilSumoError(f"--from-outcomes: unknown head {h!r} (one of "
                                f"{', '.join(OUTCOME_HEADS)}, or all)")
-    if args.states_file is None and not args.scenario:
-        raise SilSumoError("--from-outcomes needs --scenario S [S ...] or --states-file FILE")
+    if args.states_file is None and not args.scenario and not args.families:
+        raise SilSumoError("--from-outcomes needs --scenario S [S ...], --families F [F ...] or "
+                           "--states-file FILE")
+    if args.cases < 1:
+        raise SilSumoError(f"--cases must be >= 1, got {args.cases}")
     if args.states is None:
         args.states = 300
     if args.episodes < 1 or args.states < 1:
@@ -309,18 +331,22 @@ def _run_outcomes(args: argparse.Namespace) -> int:
             st, inf = read_states(Path(f))
             states.extend(st)
             for k, v in inf.get("scenarios", {}).items():
-                info["scenarios"][f"{k} ({Path(f).parent.name})"] = v
+                info["scenarios"][f"{k} ({Path(f).name})"] = v
             info["mode"].add(inf.get("mode", "?"))
         info["mode"] = "+".join(sorted(info["mode"]))
         label_s = 0.0
     else:
-        params = OutcomeParams(focus=args.focus, **({} if args.horizon is None
-                                                    else {"horizon_s": args.horizon}))
-        for sc in args.scenario:
+        if args.fork_chance is not None and not 0 < args.fork_chance <= 1:
+            raise SilSumoError(f"--fork-chance must be in (0, 1], got {args.fork_chance}")
+        params = OutcomeParams(focus=args.focus, danger_by=args.danger,
+                               **({} if args.horizon is None else {"horizon_s": args.horizon}),
+                               **({} if args.fork_chance is None else {"fork_probability": args.fork_chance}))
+        for sc in args.scenario or ():
             _scenario_folder(sc)          # converted on demand, as --from-tracks does
         t0 = time.perf_counter()
-        states, info = collect_states(args.scenario, args.mode, args.seeds, args.episodes,
-                                      args.states, params, root / "states.jsonl")
+        states, info = collect_states(args.scenario or (), args.mode, args.seeds, args.episodes,
+                                      args.states, params, root / "states.jsonl", args.families,
+                                      args.cases)
         label_s = time.perf_counter() - t0
     if not states:
         raise SilSumoError("no state could be forked (more episodes, or a longer recording)")
@@ -328,10 +354,20 @@ def _run_outcomes(args: argparse.Namespace) -> int:
                             **{k: v for k, v in (("max_body", args.max_body),
                                                  ("max_clauses", args.max_clauses),
                                                  ("timeout_s", args.timeout)) if v is not None})
-    results = {h: learn_head(h, states, root / h, lp) for h in heads}
+    results, skipped = {}, {}
+    for h in heads:
+        try:
+            results[h] = learn_head(h, states, root / h, lp)
+        except SilSumoError as exc:   # with 'all': a head whose labels are all alike is skipped
+            if len(heads) == 1:
+                raise
+            skipped[h] = str(exc)
+    if not results:
+        raise SilSumoError("; ".join(skipped.values()))
     states_src = ", ".join(args.states_file) if args.states_file else str(root / "states.jsonl")
     report = {"info": info, "labelling_s": round(label_s, 1), "states_file": states_src,
-              "results": [{k: v for k, v in r.items() if k != "hypothesis"} for r in results.values()]}
+              "results": [{k: v for k, v in r.items() if k != "hypothesis"} for r in results.values()],
+              "skipped": skipped}
     if args.rules_out:
         write_outcome_rule_base(results, default_rules(), Path(args.rules_out))
         report["disagreements"] = disagreements(states, default_rules(), Path(args.rules_out))
@@ -353,6 +389,8 @@ def _run_outcomes(args: argparse.Namespace) -> int:
             print(f"%   {name:8s} vs outcome labels: precision {c['precision']:.2f} recall "
                   f"{c['recall']:.2f} F1 {c['f1']:.2f} accuracy {c['accuracy']:.2f}")
         print(f"%   agreement learned/hand rule on the same states: {r['agreement_learned_hand']:.2f}")
+    for h, why in skipped.items():
+        print(f"\n% {h}: skipped ({why})")
     if args.rules_out:
         dis = report["disagreements"]
         print(f"\n% wrote {args.rules_out}; where it and the hand rule base decide differently "

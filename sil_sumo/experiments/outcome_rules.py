@@ -12,23 +12,29 @@ from __future__ import annotations
 import gzip
 import json
 import os
+import random
 import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Iterator, Sequence
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.features import FEATURE_INDEX
-from sil_sumo.core.predicates import ALL_HEADS, PREDICATES
-from sil_sumo.episode.outcomes import OUTCOME_HEADS, OutcomeParams, Sampler
+from sil_sumo.core.params import PerceptionParams
+from sil_sumo.core.predicates import ALL_HEADS, BLOCKED, PREDICATES, SIGNAL
+from sil_sumo.episode.episode import Episode
+from sil_sumo.episode.outcomes import OUTCOME_HEADS, LabelledState, OutcomeParams, Sampler
 from sil_sumo.logic.ilp import learn
 from sil_sumo.logic.knowledge import _derived, files_sha256, write_task
-from sil_sumo.logic.prolog import parse_program
+from sil_sumo.logic.prolog import Literal, parse_program
 from sil_sumo.logic.result import Hypothesis
 from sil_sumo.logic.task import load_task
 from sil_sumo.logic.thresholds import FScoreParams, ThresholdParams, build_task, holds_on, learn_fscore, scores
+from sil_sumo.policies import make_policy
 from sil_sumo.policies.sil import RuleBase
+from sil_sumo.suite.critical import case_of, find_family
+from sil_sumo.suite.runtime import CaseEpisode, case_scenario, case_spec
 
 #: The SIL heads an outcome head replaces (module ``write_outcome_rule_base``): the outcome rule
 #: judges the whole safety of its action, so the hand-written fatal / gap / risky rules of that
@@ -45,14 +51,33 @@ NEVER = {"llc_isRisky": "left_isBusy", "rlc_isRisky": "right_isBusy",
 
 
 #: Cost-sensitive defaults of F_beta per head: a lane change called safe that is not (a false
-#: positive of ``*_isSafe``) and a missed brake (a false negative of ``brake_isNeeded``) are the
-#: costly errors, so precision weighs 4x in the first (beta 0.25), recall 2x in the second.
-DEFAULT_BETA: dict[str, float] = {"llc_isSafe": 0.25, "rlc_isSafe": 0.25, "brake_isNeeded": 2.0}
+#: positive of ``*_isSafe``) is the costly error, so precision weighs 4x (beta 0.25). For
+#: ``brake_isNeeded`` both errors cost: a missed brake risks the leader, a needless one (SIL's
+#: brake phase overrides gap keeping) costs progress and brakes the traffic behind; beta 1.
+#: (Measured on the 802 states of results/outcomes: beta 2 bought recall with a clause that
+#: brakes on an empty road above 105 km/h, precision 0.33; beta 1 gives frontTtc_s < 5.2 s,
+#: precision 0.87.)
+DEFAULT_BETA: dict[str, float] = {"llc_isSafe": 0.25, "rlc_isSafe": 0.25, "brake_isNeeded": 1.0}
 #: Optionally, per head, each clause must also be right with confidence: the Wilson 95 % lower
 #: bound of its training precision at least this (``FScoreParams.min_precision_lb``). Off by
 #: default: on the 276 states of results/outcomes no clause of llc_isSafe reaches 0.7, none of
 #: rlc_isSafe 0.8 (docs/learner.md), so the bound would give the empty program.
 SAFE_CLAUSE_PRECISION_LB: dict[str, float] = {}
+#: The precondition of each action head: the label is False wherever it fails (no lane, no
+#: action), so it is part of the label's definition, not knowledge to learn. The head is learned
+#: on the states where it holds (the relevance filter then measures what matters *given* a lane:
+#: over all states, the 69 laneless ones drowned the car alongside, issue 26) and the rule is
+#: ``head :- precondition, body``.
+DOMAIN: dict[str, str] = {"llc_isSafe": "left_isValid", "rlc_isSafe": "right_isValid"}
+#: The rollout each safety head's label judges: its negatives that are a collision are the
+#: severe ones (calling that action 'safe' is the costly error). brake_isNeeded has none: its
+#: costly error is a missed brake, a false negative, which its beta of 2 already weighs.
+ACTION_ROLLOUT: dict[str, str] = {"llc_isSafe": "llc", "rlc_isSafe": "rlc"}
+#: A negative whose action led to a collision costs this many false positives in F_beta
+#: (``FScoreParams.severe_cost``): a rule that calls a side swipe 'safe' must pay for it more than
+#: one that calls a neighbour's hard braking 'safe'. Ten: a collision is rarer and far worse than
+#: a harsh brake (the safety target is zero at-fault collisions, not zero harsh brakes).
+SEVERE_COST: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -69,25 +94,52 @@ class OutcomeLearnParams:
     thresholds: ThresholdParams = ThresholdParams()
     #: Per head: the clause precision lower bound (``SAFE_CLAUSE_PRECISION_LB``); {} = none.
     precision_lb: dict[str, float] = field(default_factory=lambda: dict(SAFE_CLAUSE_PRECISION_LB))
+    #: Cost of a severe false positive (``SEVERE_COST``; 1 = all errors alike).
+    severe_cost: float = SEVERE_COST
+    #: Learn an action head on its precondition's states only (``DOMAIN``).
+    restrict_domain: bool = True
 
 
 # ----------------------------------------------------------------------------- states
+def case_episodes(family: str, cases: int, seed: int) -> Iterator[Episode]:
+    """SIL episodes (not started) on ``cases`` cases of a critical-suite family, drawn without
+    replacement from its grid with a generator seeded by (``seed``, family)."""
+    fam = find_family(family)
+    rng = random.Random(f"{seed}/{family}")
+    for i in sorted(rng.sample(range(fam.size), min(cases, fam.size))):
+        case = case_of(fam, i)
+        sc = case_scenario(case)
+        yield CaseEpisode(case, case_spec(case, "sil"), make_policy("sil", sc), sc)
+
+
 def collect_states(scenarios: Sequence[str], mode: str, seeds: list[int], episodes: int,
-                   max_states: int, params: OutcomeParams, out: Path) -> tuple[list[dict], dict]:
-    """Fork and label up to ``max_states`` states per scenario; write them to ``out`` (a
-    temporary file renamed into place); (states, info with timings)."""
+                   max_states: int, params: OutcomeParams, out: Path, families: Sequence[str] = (),
+                   cases: int = 12) -> tuple[list[dict], dict]:
+    """Fork and label up to ``max_states`` states per scenario and per critical-suite family
+    (``cases`` of its cases, ``case_episodes``); write them to ``out`` (a temporary file
+    renamed into place); (states, info with timings)."""
     states: list[dict] = []
-    info: dict[str, Any] = {"params": asdict(params), "mode": mode, "seeds": seeds,
-                            "episodes": episodes, "scenarios": {}}
+    info: dict[str, Any] = {"params": asdict(params),
+                            "mode": "+".join([mode] * bool(scenarios) + ["scripted"] * bool(families)),
+                            "seeds": seeds,
+                            "episodes": episodes, "scenarios": {}, "families": list(families),
+                            "cases_per_family": cases if families else 0}
     out.parent.mkdir(parents=True, exist_ok=True)
     part = out.with_name(out.name + ".part")   # states as they come (inspectable while running)
+    sources: list[tuple[str, Sampler, Iterator[LabelledState]]] = []
+    for sc in scenarios:
+        sampler = Sampler(sc, mode, params)
+        sources.append((sc, sampler, sampler.states(seeds, episodes, ("l2r", "r2l"), max_states)))
+    for fam in families:
+        sampler = Sampler(f"critical/{fam}", "scripted", params)
+        sources.append((f"critical/{fam}", sampler,
+                        sampler.states_of(case_episodes(fam, cases, params.seed), max_states)))
     with part.open("w", encoding="utf-8") as fh:
-        for sc in scenarios:
-            sampler = Sampler(sc, mode, params)
+        for sc, sampler, it in sources:
             t0 = time.perf_counter()
             c0 = time.process_time()
             n0 = len(states)
-            for st in sampler.states(seeds, episodes, ("l2r", "r2l"), max_states):
+            for st in it:
                 states.append(st.as_dict())
                 fh.write(json.dumps(states[-1]) + "\n")
                 fh.flush()
@@ -132,11 +184,37 @@ def read_states(path: Path) -> tuple[list[dict], dict]:
         for key in ("predicates", "features", "labels", "hand", "rollouts"):
             if key not in obj:
                 raise SilSumoError(f"{path}:{no}: a state without field {key!r}")
+        missing = [n for n in PREDICATES if n not in obj["predicates"]]
+        if missing:   # written before the catalogue grew (signals, stopped vehicles: h19/h20)
+            bad = [n for n in missing if n not in LATER_PREDICATES]
+            if bad:
+                raise SilSumoError(f"{path}:{no}: a state without predicate {bad[0]!r}")
+            obj["predicates"] = {**obj["predicates"], **{n: False for n in missing}}
+            if "front_isStopped" in missing and obj["predicates"]["front_isBusy"]:   # from the features
+                v = obj["features"][FEATURE_INDEX["ego_speed_mps"]] + obj["features"][FEATURE_INDEX["frontDv_mps"]]
+                obj["predicates"]["front_isStopped"] = v < PerceptionParams().stopped_speed_mps
+            info.setdefault("predicates_taken_false", sorted(missing))
         states.append(obj)
     return states, info
 
 
+#: Catalogue predicates added after the first states files were written: a state without them
+#: was sampled on a road without signals (each signal predicate false); ``front_isStopped`` is
+#: recomputed from the stored leader speed (ego speed + frontDv < ``stopped_speed_mps``).
+LATER_PREDICATES: frozenset[str] = frozenset(SIGNAL + BLOCKED)
+
+
 # ----------------------------------------------------------------------------- learning
+def severe_negative(state: dict, head: str) -> bool:
+    """Whether the rollout a head judges ended in a collision the action caused (at fault, or
+    one lane keeping did not have): the negatives that cost ``SEVERE_COST``."""
+    if head not in ACTION_ROLLOUT:
+        return False
+    r = state["rollouts"].get(ACTION_ROLLOUT[head], {})
+    base = state["rollouts"].get("lk", {})
+    return bool(r.get("collided")) and (bool(r.get("at_fault")) or not base.get("collided"))
+
+
 def _counts(pred: Iterable[bool], truth: Iterable[bool]) -> dict[str, float]:
     """``scores`` rounded for the report."""
     return {k: round(v, 3) for k, v in scores(list(pred), list(truth)).items()}
@@ -148,33 +226,47 @@ def learn_head(head: str, states: list[dict], folder: Path, p: OutcomeLearnParam
     if head not in OUTCOME_HEADS:
         raise SilSumoError(f"unknown outcome head {head!r}; expected one of {', '.join(OUTCOME_HEADS)}")
     t0 = time.perf_counter()
-    samples = [s["predicates"] for s in states]
-    values = [s["features"] for s in states]
-    labels = [bool(s["labels"][head]) for s in states]
+    pre = DOMAIN.get(head) if p.restrict_domain else None
+    dom = [s for s in states if pre is None or s["predicates"][pre]]
+    samples = [s["predicates"] for s in dom]
+    values = [s["features"] for s in dom]
+    labels = [bool(s["labels"][head]) for s in dom]
     if not any(labels) or all(labels):
-        raise SilSumoError(f"{head}: every one of the {len(labels)} states is labelled "
+        raise SilSumoError(f"{head}: every one of the {len(labels)} states"
+                           + (f" where {pre} holds" if pre else "") + " is labelled "
                            f"{labels[0] if labels else '-'}; sample more states (--episodes, --states)")
     files, bias = build_task(head, samples, values, labels, "simulated outcomes", p.thresholds)
     path = write_task(folder, files)
     task = load_task(path)
+    severe = sum(1 << i for i, s in enumerate(dom) if not labels[i] and severe_negative(s, head))
     if p.objective == "fscore":
         beta = DEFAULT_BETA[head] if p.beta is None else p.beta
         res = learn_fscore(task, FScoreParams(beta=beta, max_body=p.max_body, max_clauses=p.max_clauses,
-                                              min_precision_lb=p.precision_lb.get(head)),
-                           timeout_s=p.timeout_s)
+                                              min_precision_lb=p.precision_lb.get(head),
+                                              severe_cost=p.severe_cost),
+                           timeout_s=p.timeout_s, severe=severe)
     elif p.objective == "mdl":
         res = learn(task, noisy=True, max_body=p.max_body, max_clauses=p.max_clauses,
                     timeout_s=p.timeout_s)
     else:
         raise SilSumoError(f"objective must be 'mdl' or 'fscore', got {p.objective!r}")
     h = res.hypothesis
+    if h is not None and pre is not None:
+        h = Hypothesis(h.head, tuple((Literal(pre),) + c for c in h.clauses))
+    samples = [s["predicates"] for s in states]
+    values = [s["features"] for s in states]
+    labels = [bool(s["labels"][head]) for s in states]
     learned = [holds_on(h, s, v) for s, v in zip(samples, values)]
     hand = [bool(s["hand"][head]) for s in states]
     majority = sum(labels) * 2 >= len(labels)
     used = sorted({l.predicate for c in (h.clauses if h else ()) for l in c})
     return {"head": head, "states": len(states), "n_pos": sum(labels), "n_neg": len(labels) - sum(labels),
             "dataset_sha256": files_sha256(files), "task": str(path),
-            "rule": res.to_prolog(), "status": res.status,
+            "rule": h.to_prolog() if h else "", "status": res.status,
+            "domain": pre, "domain_states": len(dom), "severe_negatives": severe.bit_count(),
+            "severe_cost": p.severe_cost if p.objective == "fscore" else None,
+            "severe_covered": sum(1 for x, y, st in zip(learned, labels, states)
+                                  if x and not y and severe_negative(st, head)),
             "objective": p.objective + (f" beta={DEFAULT_BETA[head] if p.beta is None else p.beta:g}"
                                         if p.objective == "fscore" else ""),
             "thresholds": bias.describe(used),

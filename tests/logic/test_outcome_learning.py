@@ -169,7 +169,12 @@ def test_from_outcomes_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     for argv, needle in ((["--from-outcomes", "all", "--states-file", str(tmp_path / "none.jsonl")], "no such states file"),
                          (["--from-outcomes", "all", "--states-file", str(bad)], f"{bad}:2: a state without field"),
                          (["--from-outcomes", "foo", "--states-file", str(bad)], "unknown head 'foo'"),
-                         (["--from-outcomes", "all"], "needs --scenario")):
+                         (["--from-outcomes", "all"], "needs --scenario"),
+                         (["--from-outcomes", "all", "--families", "lead_braking", "--cases", "0"],
+                          "--cases must be >= 1"),
+                         (["--from-outcomes", "all", "--families", "lead_braking", "--fork-chance", "2"],
+                          "--fork-chance must be in (0, 1]"),
+                         (["--from-outcomes", "all", "--families", "no_such_family"], "no critical family")):
         assert cli_main(["learn", *argv]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and needle in err[0], err
@@ -199,3 +204,97 @@ def test_heldout_evaluation_by_vehicle(tmp_path):
     assert brake["learned"]["f1"]["mean"] > 0.8 and brake["majority"]["f1"]["mean"] == 0.0
     assert brake["rule"] and "frontGap_m_lt_" in brake["rule"]
     assert out["heads"]["rlc_taken"]["skipped"] == "no positive example"
+
+
+def test_severe_negatives_cost_more_in_fscore(tmp_path):
+    """Two candidate rules for 'safe': A (right_isFree) is the better F_beta on counts, but covers
+    the negatives that were collisions; B (frontRight_isFree) covers only mild negatives. With
+    every error alike A wins; with collisions at 10 false positives each, B."""
+    rng = random.Random(3)
+    samples, values, labels, severe = [], [], [], []
+    for _ in range(400):
+        s = {p: rng.random() < 0.5 for p in PREDICATES}
+        a, b = not s["right_isBusy"], not s["frontRight_isBusy"]
+        y = (a and rng.random() < 0.95) or (b and rng.random() < 0.75)
+        crash = a and not y            # A's negatives are the collisions
+        samples.append(s)
+        values.append([0.0] * len(FEATURES))
+        labels.append(y)
+        severe.append(crash)
+    files, _ = build_task("safe", samples, values, labels, "test")
+    task = load_task(write_task(tmp_path / "safe", files))
+    mask = sum(1 << i for i, c in enumerate(severe) if c)
+
+    def rule(cost: float) -> set[tuple[str, bool]]:
+        res = learn_fscore(task, FScoreParams(beta=0.25, max_body=1, max_clauses=1, severe_cost=cost),
+                           severe=mask)
+        return {(l.predicate, l.positive) for c in res.hypothesis.clauses for l in c}
+
+    assert mask and rule(1.0) == {("right_isBusy", False)}
+    assert rule(10.0) != {("right_isBusy", False)}
+
+
+def test_action_head_is_learned_on_its_precondition(tmp_path):
+    """rlc_isSafe is learned on the states with a right lane and the rule carries the
+    precondition: laneless states (always unsafe) no longer drown the car alongside, which the
+    relevance filter keeps and the rule tests (the issue-26 side swipes)."""
+    from sil_sumo.experiments.outcome_rules import OutcomeLearnParams, learn_head
+
+    rng = random.Random(5)
+    states = []
+    for _ in range(300):
+        s = {p: rng.random() < 0.5 for p in PREDICATES}
+        s["right_isValid"] = rng.random() < 0.35
+        s["right_isBusy"] = s["right_isValid"] and rng.random() < 0.2
+        y = s["right_isValid"] and not s["right_isBusy"] and rng.random() < 0.9
+        crash = s["right_isBusy"] and rng.random() < 0.5
+        states.append({"predicates": s, "features": [0.0] * len(FEATURES), "hand": {"rlc_isSafe": False},
+                       "labels": {"rlc_isSafe": y},
+                       "rollouts": {"lk": {"collided": False}, "rlc": {"collided": crash, "at_fault": crash}}})
+    r = learn_head("rlc_isSafe", states, tmp_path / "rlc", OutcomeLearnParams(max_clauses=1))
+    assert r["domain"] == "right_isValid" and r["domain_states"] == sum(s["predicates"]["right_isValid"] for s in states)
+    assert all(c[0] == ("right_isValid", True) for c in r["hypothesis"].clauses)
+    assert ("right_isBusy", False) in {tuple(l) for c in r["hypothesis"].clauses for l in c}
+    assert r["severe_negatives"] > 0 and r["severe_covered"] == 0
+    assert r["learned_vs_outcome"]["tp"] + r["learned_vs_outcome"]["fn"] == sum(s["labels"]["rlc_isSafe"] for s in states)
+
+
+def test_demonstrations_of_one_direction():
+    """``of_direction`` keeps exactly the states of the vehicles travelling that way, with their
+    features, owners and labels aligned (the per-carriageway held-out figures)."""
+    from sil_sumo.logic.demonstrations import Demonstrations
+
+    dirs = ["l2r", "r2l", "r2l", "l2r", "r2l"]
+    demo = Demonstrations([{"front_isBusy": i % 2 == 0} for i in range(5)], [[float(i)] for i in range(5)],
+                          [f"v{i // 2}" for i in range(5)], {"brake_taken": [i == 2 for i in range(5)]},
+                          {"scenario": "t", "samples": 5, "vehicles": 3}, dirs)
+    r = demo.of_direction("r2l")
+    assert r.features == [[1.0], [2.0], [4.0]] and r.vehicles == ["v0", "v1", "v2"]
+    assert r.labels["brake_taken"] == [False, True, False] and r.directions == ["r2l"] * 3
+    assert r.info["samples"] == 3 and r.info["vehicles"] == 3 and r.info["direction"] == "r2l"
+    assert demo.of_direction("up").samples == []
+
+
+def test_from_outcomes_all_skips_a_head_whose_labels_are_alike(tmp_path, capsys):
+    """``--from-outcomes all`` learns the heads it can and reports a head labelled alike
+    everywhere (e.g. brake_isNeeded with the RSS label) as skipped, exit 0."""
+    import json
+
+    from sil_sumo.cli import main as cli_main
+
+    rng = random.Random(9)
+    lines = [json.dumps({"info": {"scenarios": {"t": {"states": 120}}, "mode": "scripted"}})]
+    for _ in range(120):
+        s = {p: rng.random() < 0.5 for p in PREDICATES}
+        y = s["right_isValid"] and not s["frontRight_isBusy"]
+        lab = {"llc_isSafe": s["left_isValid"] and not s["left_isBusy"], "rlc_isSafe": y, "brake_isNeeded": False}
+        lines.append(json.dumps({"predicates": s, "features": [0.0] * len(FEATURES), "labels": lab, "hand": lab,
+                                 "rollouts": {"lk": {"collided": False}}}))
+    path = tmp_path / "states.jsonl"
+    path.write_text("\n".join(lines) + "\n")
+    assert cli_main(["learn", "--from-outcomes", "all", "--states-file", str(path), "--tasks-dir",
+                     str(tmp_path / "t")]) == 0
+    out = capsys.readouterr().out
+    assert "% brake_isNeeded: skipped (brake_isNeeded: every one of the 120 states is labelled False" in out
+    assert "rlc_isSafe(S) :- right_isValid(S)" in out
+    assert cli_main(["learn", "--from-outcomes", "brake_isNeeded", "--states-file", str(path)]) == 2
