@@ -72,7 +72,8 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
-    from sil_sumo.metrics import PAPER_RESULTS, aggregate  # noqa: PLC0415
+    from sil_sumo.experiments.paper_results import PAPER_RESULTS  # noqa: PLC0415
+    from sil_sumo.metrics import aggregate  # noqa: PLC0415
 
     figures: dict = {"extraction": bench_extraction(args.scenario), "baselines": {}}
     ex = figures["extraction"]

@@ -1,7 +1,9 @@
 """The paper's aggregate metrics computed from episode rows."""
 import math
 
-from sil_sumo.metrics import EpisodeResult, aggregate, cell_metrics, format_table, mean_ci
+from sil_sumo.core.params import SafetyParams
+from sil_sumo.experiments.tables import result_rows, run_table
+from sil_sumo.metrics import EpisodeResult, aggregate, cell_metrics, mean_ci
 
 
 def _row(ep, seed=0, collided=False, dist=2100.0, t=70.0, lc=1, status="ok", direction="l2r"):
@@ -36,7 +38,7 @@ def test_aggregate_over_seeds_with_ci():
     mean, ci = mean_ci(vals)
     assert math.isclose(agg[0]["SR_c"], mean) and math.isclose(agg[0]["SR_c_ci"], ci)
     assert ci > 0
-    table = format_table(agg)
+    table = run_table(rows)
     assert "SR_c" in table and "paper 100.0" in table
 
 
@@ -74,7 +76,7 @@ def test_recording_end_is_counted_apart_not_as_a_failed_mission():
     assert math.isclose(m["SR_c"], 100 * 2 / 3)
     agg = aggregate(rows)
     assert agg[0]["N_data_end"] == 1
-    assert "cut short by the end of the recording (not counted): 1" in format_table(agg)
+    assert "1 cut by the recording's end (not counted)" in run_table(rows)
 
 
 def test_surrogate_safety_measures():
@@ -92,4 +94,10 @@ def test_protocol_is_a_key_and_old_rows_are_strict():
     rows = [old, _r(0, protocol="paper", collided=True)]
     agg = aggregate(rows)
     assert {a["protocol"]: a["SR_c"] for a in agg} == {"strict": 100.0, "paper": 0.0}
-    assert "paper-protocol" in format_table(agg)
+    assert "replay-paper sil" in run_table(rows)
+
+
+def test_threshold_labels_come_from_the_params():
+    labels = {r.metric: r.label for r in result_rows(SafetyParams(critical_ttc_s=2.25, critical_headway_s=0.8))}
+    assert labels["share_TTC_below"] == "episodes with min TTC < 2.25 s (%)"
+    assert labels["share_THW_below"] == "episodes with min THW < 0.8 s (%)"

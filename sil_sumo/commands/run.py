@@ -33,7 +33,8 @@ from sil_sumo.experiments.batch import (
     spec_inputs,
 )
 from sil_sumo.experiments.bench import format_breakdown, run_bench
-from sil_sumo.metrics import EpisodeResult, aggregate, format_table
+from sil_sumo.experiments.tables import run_table
+from sil_sumo.metrics import EpisodeResult
 from sil_sumo.policies import make_policy, policy_names
 from sil_sumo.policies.neural import default_checkpoint
 from sil_sumo.policies.sil import DEFAULT_RULES, read_rules_file
@@ -260,12 +261,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             if (r["policy"], r["mode"], r.get("protocol", "strict")) == (args.policy, args.mode, args.protocol)
             and all(row_inputs(r).get(k) == v for k, v in want.items())]
     store.write_parquet()
-    agg = aggregate(rows)
     header = f"## {scenario.name} — policy {args.policy}, {args.mode} traffic, {args.protocol} protocol"
     if any(r.get("synthetic") for r in rows) or (not rows and synthetic):
         header += " — SYNTHETIC recording (stand-in for the real dataset)"
     print(header)
-    print(format_table(agg))
+    print(run_table(rows))
     keys = {s.key() for s in specs}
     failed = [r for k, r in store.rows.items() if k in keys and r["status"] == "failed"]
     if failed:

@@ -28,7 +28,8 @@ from sil_sumo.core.params import KMH
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.schema import ScenarioFiles
 from sil_sumo.experiments.paper import STEPS_DIR, Manifest  # noqa: E402
-from sil_sumo.metrics import PAPER_RESULTS, section_key  # noqa: E402
+from sil_sumo.experiments.paper_results import PAPER_RESULTS  # noqa: E402
+from sil_sumo.metrics import section_key  # noqa: E402
 
 FIG_DIR = "figures"
 #: (aggregate key, axis label, paper key or None, factor applied to the paper's figure).

@@ -24,50 +24,10 @@ from sil_sumo.core.provenance import UNKNOWN, code_provenance, describe_code
 from sil_sumo.experiments.batch import EPISODES_FILE, ResultStore
 from sil_sumo.experiments.paper import Manifest, config_from_dict
 from sil_sumo.experiments.plots import make_figures
-from sil_sumo.metrics import PAPER_RESULTS, aggregate, section_key
-
-#: (aggregate key, table label, number format, compared with the paper's figure).
-ROWS: tuple[tuple[str, str, str, bool], ...] = (
-    ("N_LC", "N_LC (lane changes per seed)", "{:.0f}", True),
-    ("LC_per_episode", "lane changes / episode", "{:.2f}", False),
-    ("T_s", "T (s)", "{:.2f}", True),
-    ("V_kmh", "V (km/h)", "{:.2f}", True),
-    ("progress", "progress (distance / alone on an empty road)", "{:.3f}", False),
-    ("SR_d", "SR_d (%)", "{:.1f}", True),
-    ("SR_c", "SR_c (%)", "{:.1f}", True),
-    ("collisions", "collisions per seed", "{:.1f}", False),
-    ("at_fault", "at-fault collisions per seed", "{:.1f}", False),
-    ("SR_c_AV", "SR_c,AV (%, at-fault collisions only)", "{:.1f}", False),
-    ("SR_c_free", "SR_c, free-flow starts (%)", "{:.1f}", False),
-    ("SR_c_congested", "SR_c, congested starts (%)", "{:.1f}", False),
-    ("SR_c_AV_free", "SR_c,AV, free-flow starts (%)", "{:.1f}", False),
-    ("SR_c_AV_congested", "SR_c,AV, congested starts (%)", "{:.1f}", False),
-    ("min_TTC_median_s", "min TTC to leader, median (s)", "{:.2f}", False),
-    ("share_TTC_below", "episodes with min TTC < 1.5 s (%)", "{:.1f}", False),
-    ("min_THW_median_s", "min time headway to leader, median (s)", "{:.2f}", False),
-    ("share_THW_below", "episodes with min THW < 0.5 s (%)", "{:.1f}", False),
-)
-#: What the AV does to others (docs/rss.md): shown where any column measured them.
-OTHERS_ROWS: tuple[tuple[str, str, str, bool], ...] = (
-    ("TET_per_km", "TET, time with TTC <= 1.5 s, AV's pairs (s/km)", "{:.2f}", False),
-    ("TET_per_episode", "TET per episode (s)", "{:.2f}", False),
-    ("TIT_per_km", "TIT, time-integrated TTC below 1.5 s (s²/km)", "{:.3f}", False),
-    ("TIT_per_episode", "TIT per episode (s²)", "{:.3f}", False),
-    ("induced_hard_per_km", "braking > 3 m/s² induced in SUMO-driven followers (/km)", "{:.3f}", False),
-    ("induced_hard_per_episode", "... per episode", "{:.3f}", False),
-    ("induced_severe_per_km", "braking > 4.5 m/s² induced (/km)", "{:.3f}", False),
-    ("induced_severe_per_episode", "... per episode", "{:.3f}", False),
-    ("RSS_created_per_km", "RSS-dangerous situations created by the AV (/km)", "{:.3f}", False),
-    ("RSS_created_per_episode", "... per episode", "{:.2f}", False),
-    ("RSS_violations_per_km", "steps outside RSS's proper response (/km)", "{:.2f}", False),
-    ("RSS_violations_per_episode", "... per episode", "{:.2f}", False),
-)
-
-
-def table_rows(cells: Sequence[dict[str, Any]]) -> tuple[tuple[str, str, str, bool], ...]:
-    """The rows of one section's table: ``ROWS``, then the ``OTHERS_ROWS`` some column measured."""
-    return ROWS + tuple(r for r in OTHERS_ROWS if any(r[0] in c and math.isfinite(c[r[0]]) for c in cells))
-
+from sil_sumo.core.params import SafetyParams, SurrogateParams
+from sil_sumo.experiments.paper_results import PAPER_RESULTS
+from sil_sumo.experiments.tables import OTHERS_ROWS, ROWS, metric_table, table_rows
+from sil_sumo.metrics import aggregate, section_key
 
 #: Order of the report's sections (traffic mode, then the paper protocol's variant of it).
 SECTION_ORDER: tuple[str, ...] = ("replay", "replay-paper", "reactive", "reactive-paper", "hybrid", "hybrid-paper")
@@ -152,24 +112,6 @@ def table_data(rows: Sequence[dict[str, Any]], manifest: Manifest | None = None)
     return out
 
 
-def _fmt(v: float | None, fmt: str) -> str:
-    if v == math.inf:
-        return "∞"
-    return fmt.format(v) if v is not None and math.isfinite(v) else "–"
-
-
-def _cell(a: dict[str, Any], metric: str, fmt: str, compare: bool) -> str:
-    v, ci = a.get(metric, math.nan), a.get(metric + "_ci", math.nan)
-    text = _fmt(v, fmt)
-    if a["seeds"] > 1 and ci is not None and math.isfinite(ci) and math.isfinite(v):
-        text += " ± " + fmt.format(ci)
-    if compare:
-        ref = PAPER_RESULTS.get(a["column"].paper_key, {}).get(metric)
-        if ref is not None:
-            text += f" (paper {fmt.format(ref)})"
-    return text
-
-
 def header_lines(rows: Sequence[dict[str, Any]], manifest: Manifest | None) -> list[str]:
     """Data-source lines: which scenarios are SYNTHETIC stand-ins for the real recordings."""
     lines = []
@@ -189,6 +131,7 @@ def header_lines(rows: Sequence[dict[str, Any]], manifest: Manifest | None) -> l
 def footnotes(rows: Sequence[dict[str, Any]], manifest: Manifest | None) -> list[str]:
     """Failed episodes per cell (count, first error), unavailable policies, metric definitions."""
     notes = []
+    sp, su = SafetyParams(), SurrogateParams()
     failed: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
         if r["status"] != "ok":
@@ -216,12 +159,13 @@ def footnotes(rows: Sequence[dict[str, Any]], manifest: Manifest | None) -> list
                  "out of N of every metric and counted in the episodes row. min TTC / min THW: per "
                  "episode the smallest time-to-collision (closing only) and time headway (gap / own "
                  "speed) to the leader; median over episodes (∞ = never closing in) and share below "
-                 "1.5 s / 0.5 s (SafetyParams). Protocols: docs/protocols.md.")
+                 f"{sp.critical_ttc_s:g} s / {sp.critical_headway_s:g} s (SafetyParams). Protocols: docs/protocols.md.")
     if any(r.get("tet_s") is not None or r.get("rss_created") is not None for r in rows):
         notes.append("What the AV does to others (docs/rss.md): TET/TIT (Minderhoud & Bovy 2001, FHWA "
-                     "SSAM) over the AV's pairs with its leader and its follower, TTC* = 1.5 s; induced "
-                     "braking = runs of a SUMO-driven follower's deceleration above 3 / 4.5 m/s² within "
-                     "5 s of an AV lane change or brake; RSS (ad-rss, with --rss) = safe-to-dangerous "
+                     f"SSAM) over the AV's pairs with its leader and its follower, TTC* = {su.ttc_threshold_s:g} s; induced "
+                     f"braking = runs of a SUMO-driven follower's deceleration above {su.induced_decel_mps2:g} / "
+                     f"{su.induced_severe_decel_mps2:g} m/s² within "
+                     f"{su.induced_window_s:g} s of an AV lane change or brake; RSS (ad-rss, with --rss) = safe-to-dangerous "
                      "transitions the AV's own action caused, and steps outside its proper response. "
                      "Per km = the cell's total over its distance.")
     return notes
@@ -235,18 +179,7 @@ def render_table_md(rows: Sequence[dict[str, Any]], manifest: Manifest | None = 
     for mode, cells in data.items():
         out.append(f"## {section_title(mode)}")
         out.append("")
-        head = ["Metric"] + [c["column"].label for c in cells]
-        out.append("| " + " | ".join(head) + " |")
-        out.append("|" + "---|" * len(head))
-        for metric, label, fmt, compare in table_rows(cells):
-            out.append("| " + " | ".join([label] + [_cell(c, metric, fmt, compare) for c in cells]) + " |")
-        n = ["episodes (seeds × N)"] + [f"{c['episodes']} ({c['seeds']} × {c['episodes'] // max(c['seeds'], 1)})"
-                                         + (f"; {c['N_free']} free / {c['N_congested']} congested"
-                                            if c.get("N_free", 0) + c.get("N_congested", 0) else "")
-                                         + (f", {c['failed']} failed" if c["failed"] else "")
-                                         + (f", {c['N_data_end']} cut by the recording's end (not counted)"
-                                            if c.get("N_data_end") else "") for c in cells]
-        out.append("| " + " | ".join(n) + " |")
+        out += metric_table(cells, [c["column"].label for c in cells], lambda c: c["column"].paper_key)
         out.append("")
     out += footnotes(rows, manifest)
     return "\n".join(out) + "\n"
@@ -462,5 +395,5 @@ def incident_lines(rows: Sequence[dict[str, Any]], listed_policy: str = "sil") -
     return lines + [""]
 
 
-__all__ = ["Column", "ROWS", "incident_lines", "columns", "table_data", "render_table_md", "render_table_csv",
+__all__ = ["Column", "ROWS", "OTHERS_ROWS", "table_rows", "incident_lines", "columns", "table_data", "render_table_md", "render_table_csv",
            "render_report", "compact_store", "load_rows", "footnotes", "header_lines", "code_cells", "code_lines"]
