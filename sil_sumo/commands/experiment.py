@@ -13,6 +13,13 @@ from sil_sumo.commands import help_of
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import PAPER_POLICIES, PAPER_R2L_SIGNS, PROTOCOLS, TRAFFIC_MODES
 from sil_sumo.core.paths import results_root
+from sil_sumo.experiments.benchmark_run import (
+    BENCHMARK_POLICIES,
+    BENCHMARK_SPEEDS_KMH,
+    BenchmarkConfig,
+    render_folder,
+    run_benchmark,
+)
 from sil_sumo.experiments.paper import Manifest, PaperConfig, run_experiment
 from sil_sumo.experiments.report import compact_store, render_report
 
@@ -60,9 +67,39 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "standard setting); recorded in the rows' inputs when it differs")
     p.set_defaults(func=cmd_paper)
 
+    b = esub.add_parser("benchmark", help="every policy side by side: reactive HighD and NGSIM at 110 and 130 km/h, "
+                                          "with the critical suite and the ALKS set",
+                        description="Run every policy on reactive HighD and NGSIM traffic at each desired speed "
+                                    "(one resumable store per speed, OUT/reactive_vNNN), then write OUT/benchmark.md "
+                                    "and benchmark.csv: a line per policy, mean ± 95 %% CI over seeds, marks where a "
+                                    "policy and SIL differ beyond them; beside them the benchmark table of a "
+                                    "'suite critical' store (--suite) and the ALKS table of a 'suite alks' store "
+                                    "(--alks). Rerunning the same command resumes; 'report OUT' re-renders.")
+    b.add_argument("--policies", nargs="+", default=list(BENCHMARK_POLICIES), help="policies (default: all seven)")
+    b.add_argument("--speeds-kmh", nargs="+", type=float, default=list(BENCHMARK_SPEEDS_KMH),
+                   help="the AV's desired speeds V_d, one store each (default 110 130)")
+    b.add_argument("--seeds", type=int, default=5, help="seeds 0 .. N-1 (the intervals are over seeds; >= 2)")
+    b.add_argument("--episodes", type=int, default=10, help="episodes per seed and cell")
+    b.add_argument("--highd", default="highd_25", help="HighD scenario (name or .toml path)")
+    b.add_argument("--ngsim", default="ngsim_us101", help="NGSIM scenario (name or .toml path); 'none' = skip")
+    b.add_argument("--directions", nargs="+", default=[], choices=("l2r", "r2l"),
+                   help="only these travel directions (default: each scenario's)")
+    b.add_argument("--suite", type=Path, default=None,
+                   help="a 'suite critical' store to tabulate (default results/suite/critical_v110 if it has rows)")
+    b.add_argument("--alks", type=Path, default=None,
+                   help="a 'suite alks' store to tabulate (default results/suite/alks if it has rows)")
+    b.add_argument("--rss", action="store_true", help="judge every highway step with RSS (ad-rss; several x per step)")
+    b.add_argument("--train", action="store_true", help="train a missing neural checkpoint first (default: leave it out)")
+    b.add_argument("--workers", type=int, default=1, help="worker processes")
+    b.add_argument("--out", type=Path, default=results_root() / "benchmark", help="results folder")
+    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    b.set_defaults(func=cmd_benchmark)
+
     r = sub.add_parser("report", help=help_of("report"),
                        description="Read DIR/episodes.jsonl (and DIR/experiment.json, DIR/steps/) and write "
-                                   "table.md, table.csv, figures/ and report.md; runs no simulation.")
+                                   "table.md, table.csv, figures/ and report.md; runs no simulation. DIR may also "
+                                   "be an 'experiment benchmark' folder (benchmark.md), a 'suite critical' store "
+                                   "(suite_report.md, pass maps) or a 'suite alks' store (alks_table.md).")
     r.add_argument("dir", type=Path, help="experiment results folder")
     r.add_argument("--no-figures", action="store_true", help="table only")
     r.add_argument("--compact", action="store_true",
@@ -125,6 +162,50 @@ def cmd_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _default_store(path: Path | None, default: Path) -> str:
+    """``path`` (resolved), else ``default`` when it holds rows, else ''."""
+    if path is not None:
+        return str(path.resolve())
+    has = (default / "episodes.jsonl").is_file() or (default / "episodes.jsonl.gz").is_file()
+    return str(default.resolve()) if has else ""
+
+
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    if args.workers < 1:
+        raise SilSumoError("--workers must be >= 1")
+    if args.episodes < 1:
+        raise SilSumoError("--episodes must be >= 1")
+    cfg = BenchmarkConfig(policies=tuple(dict.fromkeys(args.policies)), speeds_kmh=tuple(args.speeds_kmh),
+                          highd=args.highd, ngsim="" if args.ngsim.lower() == "none" else args.ngsim,
+                          directions=tuple(args.directions), seeds=args.seeds, episodes=args.episodes, rss=args.rss,
+                          train=args.train,
+                          suite=_default_store(args.suite, results_root() / "suite" / "critical_v110"),
+                          alks=_default_store(args.alks, results_root() / "suite" / "alks"))
+    command = "python -m sil_sumo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
+        if sys.argv[1:2] == ["experiment"] else "python -m sil_sumo experiment benchmark ..."
+    bar = None if args.quiet else tqdm(unit="ep", desc="benchmark", file=sys.stderr)
+
+    def progress(res) -> None:  # noqa: ANN001
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"{res.policy} {res.scenario} {res.direction}: {res.end_reason or res.status}")
+        if res.status == "failed":
+            print(f"episode {res.key()} failed: {res.error}", file=sys.stderr)
+
+    try:
+        got = run_benchmark(cfg, args.out, workers=args.workers, command=command, on_result=progress,
+                            say=lambda m: print(m, file=sys.stderr))
+    finally:
+        if bar is not None:
+            bar.close()
+    print(got["report"].read_text())
+    for run in got["runs"]:
+        print(f"V_d {run['speed_kmh']:g} km/h: {run['episodes_run']} episodes run now ({run['planned']} planned), "
+              f"wall {run['wall_s']:.0f} s, {run['workers']} worker(s)", file=sys.stderr)
+    print(f"report: {got['report']}", file=sys.stderr)
+    return 0
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     if args.compact:
         compact_store(args.dir)
@@ -134,9 +215,10 @@ def cmd_report(args: argparse.Namespace) -> int:
         if cmd not in manifest.renders:
             manifest.renders.append(cmd)
             manifest.write(args.dir)
-    info = render_report(args.dir, figures=not args.no_figures)
-    print((args.dir / "table.md").read_text())
-    print(f"report: {args.dir / 'report.md'} ({info['rows']} rows, {len(info['figures'])} figures)", file=sys.stderr)
+    info = render_folder(args.dir, figures=not args.no_figures)
+    print(Path(info["main"]).read_text())
+    print(f"report: {info.get('report', info['main'])} ({info['rows']} rows, {len(info['figures'])} figures)",
+          file=sys.stderr)
     print("\n".join(line for line in info["code"] if line), file=sys.stderr)
     for w in info["warnings"]:
         print(f"warning: {w}", file=sys.stderr)

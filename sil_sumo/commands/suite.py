@@ -17,6 +17,7 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES
 from sil_sumo.core.paths import results_root
 from sil_sumo.experiments.batch import ResultStore, execute, spec_inputs
+from sil_sumo.experiments.benchmark import suite_section
 from sil_sumo.experiments.suite import REFERENCE_POLICY, classify, render_suite_report, suite_specs, summary_table
 from sil_sumo.metrics import EpisodeResult
 from sil_sumo.policies import make_policy, policy_names
@@ -141,7 +142,8 @@ def cmd_suite(args: argparse.Namespace) -> int:
               f"{cpu:.1f} s, wall {wall:.1f} s, {args.workers} worker(s)")
     rows = store.all_rows()
     store.write_parquet()
-    report = render_suite_report(Path(out), rows, fams, figures=not args.no_figures)
+    report = render_suite_report(Path(out), rows, fams, figures=not args.no_figures,
+                                 benchmark=suite_section(rows))
     print(summary_table([r for r in rows if r["scenario"].startswith("critical/")],
                         classify([r for r in rows if r["scenario"].startswith("critical/")])))
     print(f"report: {report}")

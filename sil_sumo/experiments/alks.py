@@ -34,15 +34,39 @@ JUDGE = "cc"
 #: Neural policies: run only when their checkpoint exists (the ALKS run never trains).
 NEURAL = ("dnnil", "bcmdn", "gail")
 TABLE_FILE = "alks_table.md"
+#: The scenario of an ALKS row is this prefix + the scenario's key, e.g. 'alks/4.4_1'.
+ALKS_PREFIX = "alks/"
 SUMMARY_FILE = "alks_summary.json"
+
+
+@dataclass(frozen=True)
+class ScenarioFacts:
+    """What the ALKS table says of one scenario besides its rows: its grid, the valid and the
+    discarded combinations, the case indices run, and what could not run (count and reasons,
+    by kind and in detail)."""
+
+    key: str
+    name: str
+    grid: int
+    discarded: int
+    valid: int
+    cases: tuple[int, ...]
+    not_runnable: int
+    why: str
+    why_detail: str
+
+    @classmethod
+    def of(cls, sel: Selection) -> "ScenarioFacts":
+        return cls(sel.scenario.key, sel.scenario.name, sel.grid, sel.discarded, sel.valid,
+                   tuple(c.index for c in sel.cases), len(sel.unsupported), _reasons(sel), _reasons(sel, detail=True))
 
 
 @dataclass
 class AlksReport:
-    """What one ALKS run produced: the selections, the policies run (and skipped, with the
+    """What one ALKS run produced: each scenario's facts, the policies run (and skipped, with the
     reason), the rows by (scenario key, case index, policy), and the wall time, s."""
 
-    selections: list[Selection]
+    facts: list[ScenarioFacts]
     policies: list[str]
     skipped: dict[str, str] = field(default_factory=dict)
     rows: dict[tuple[str, int, str], dict[str, Any]] = field(default_factory=dict)
@@ -94,7 +118,7 @@ def run_alks(policies: Sequence[str], out_dir: str | Path, seed: int = 0, full_g
             if keys and sc.key not in keys:
                 continue
             sel = select(sc, seed, full_grid, params)
-            report.selections.append(sel)
+            report.facts.append(ScenarioFacts.of(sel))
             for case in sel.cases:
                 for pol in todo:
                     traces = Path(out_dir).resolve() / "traces" / sc.key / pol
@@ -132,9 +156,8 @@ def _reasons(sel: Selection, detail: bool = False) -> str:
 def summary(report: AlksReport) -> list[dict[str, Any]]:
     """Per scenario and policy: cases run, failed runs, collisions and how cc classes them."""
     out = []
-    for sel in report.selections:
-        key = sel.scenario.key
-        idx = [c.index for c in sel.cases]
+    for sf in report.facts:
+        key, idx = sf.key, sf.cases
         judge = {i: report.rows.get((key, i, JUDGE)) for i in idx}
         preventable = {i for i, r in judge.items() if r and r.get("status") == "ok" and not r.get("collided")}
         unpreventable = {i for i, r in judge.items() if r and r.get("status") == "ok" and r.get("collided")}
@@ -142,11 +165,11 @@ def summary(report: AlksReport) -> list[dict[str, Any]]:
             rows = {i: report.rows.get((key, i, pol)) for i in idx}
             ok = {i: r for i, r in rows.items() if r and r.get("status") == "ok"}
             coll = {i for i, r in ok.items() if r.get("collided")}
-            out.append({"scenario": key, "name": sel.scenario.name, "policy": pol,
-                        "grid": sel.grid, "discarded": sel.discarded, "valid": sel.valid,
+            out.append({"scenario": key, "name": sf.name, "policy": pol,
+                        "grid": sf.grid, "discarded": sf.discarded, "valid": sf.valid,
                         "cases": len(idx), "failed": len(idx) - len(ok),
-                        "not_runnable": len(sel.unsupported), "not_runnable_why": _reasons(sel),
-                        "not_runnable_detail": _reasons(sel, detail=True),
+                        "not_runnable": sf.not_runnable, "not_runnable_why": sf.why,
+                        "not_runnable_detail": sf.why_detail,
                         "preventable_cases": len(preventable), "unpreventable_cases": len(unpreventable),
                         "collisions": len(coll), "collisions_preventable": len(coll & preventable),
                         "collisions_unpreventable": len(coll & unpreventable),
@@ -188,11 +211,11 @@ def alks_table(report: AlksReport) -> str:
             + " | ".join(f"{p}: coll. (prev./unprev.)" for p in pols) + " |")
     lines = [head, "|" + "---|" * (5 + len(pols))]
     by = {(r["scenario"], r["policy"]): r for r in rows}
-    for sel in report.selections:
-        k = sel.scenario.key
-        j = by[(k, JUDGE)]
-        cells = [f"{k} {sel.scenario.name}", f"{sel.grid} ({sel.valid})", str(len(sel.cases)),
-                 f"{len(sel.unsupported)}" + (f": {j['not_runnable_why']}" if sel.unsupported else ""),
+    for sf in report.facts:
+        k = sf.key
+        j = by[(k, JUDGE)] if JUDGE in pols else by[(k, pols[0])]
+        cells = [f"{k} {sf.name}", f"{sf.grid} ({sf.valid})", str(len(sf.cases)),
+                 f"{sf.not_runnable}" + (f": {sf.why}" if sf.not_runnable else ""),
                  f"{j['preventable_cases']} / {j['unpreventable_cases']}"]
         for p in pols:
             r = by[(k, p)]
@@ -211,6 +234,50 @@ def alks_table(report: AlksReport) -> str:
     return "\n".join(lines) + "\n"
 
 
+def is_alks_row(row: dict[str, Any]) -> bool:
+    """A row of the ALKS set (its scenario is 'alks/KEY')."""
+    return str(row.get("scenario", "")).startswith(ALKS_PREFIX)
+
+
+def report_from_rows(rows: Sequence[dict[str, Any]], out_dir: str | Path) -> AlksReport:
+    """The ``AlksReport`` of an ALKS store's rows, without running anything: each scenario's
+    facts (grid, not runnable and why) from the run's ``alks_summary.json``, or, without it,
+    from the scenario files (``select`` with the rows' seed and the default sample)."""
+    rows = [r for r in rows if is_alks_row(r)]
+    if not rows:
+        raise SilSumoError(f"{out_dir}: no ALKS rows (scenario alks/KEY)")
+    seen = {r["policy"] for r in rows}
+    order = [p for p in POLICY_NAMES if p in seen and p != JUDGE] + sorted(seen - set(POLICY_NAMES))
+    report = AlksReport([], order + ([JUDGE] if JUDGE in seen else []))
+    for r in rows:
+        report.rows[(r["scenario"][len(ALKS_PREFIX):], int(r["episode"]), r["policy"])] = r
+    indices: dict[str, list[int]] = {}
+    for key, i, _ in report.rows:
+        indices.setdefault(key, [])
+        if i not in indices[key]:
+            indices[key].append(i)
+    path = Path(out_dir) / SUMMARY_FILE
+    stored: dict[str, dict[str, Any]] = {}
+    if path.is_file():
+        try:
+            for x in json.loads(path.read_text(encoding="utf-8")).get("rows", []):
+                stored.setdefault(x["scenario"], x)
+        except (json.JSONDecodeError, KeyError, AttributeError) as exc:
+            raise SilSumoError(f"{path}: not an ALKS summary ({exc})") from None
+    seed = int(rows[0]["seed"])
+    for sc in catalogue():
+        x = stored.get(sc.key)
+        if x is not None:
+            report.facts.append(ScenarioFacts(sc.key, x["name"], int(x["grid"]), int(x["discarded"]), int(x["valid"]),
+                                              tuple(sorted(indices.get(sc.key, ()))), int(x["not_runnable"]),
+                                              x["not_runnable_why"], x["not_runnable_detail"]))
+        elif sc.key in indices:
+            f = ScenarioFacts.of(select(sc, seed))
+            report.facts.append(ScenarioFacts(f.key, f.name, f.grid, f.discarded, f.valid,
+                                              tuple(sorted(indices[sc.key])), f.not_runnable, f.why, f.why_detail))
+    return report
+
+
 def write_outputs(report: AlksReport, out_dir: str | Path) -> tuple[Path, Path]:
     """The table (markdown) and the summary (JSON) beside the rows, each written to a
     temporary name, then renamed."""
@@ -227,3 +294,13 @@ def write_outputs(report: AlksReport, out_dir: str | Path) -> tuple[Path, Path]:
         tmp.replace(path)
         paths.append(path)
     return paths[0], paths[1]
+
+
+def render_alks_store(out_dir: str | Path, rows: Sequence[dict[str, Any]]) -> tuple[Path, Path]:
+    """Re-render ``alks_table.md`` and ``alks_summary.json`` of an ALKS store from its rows
+    (``report``), keeping the run's recorded wall time."""
+    report = report_from_rows(rows, out_dir)
+    path = Path(out_dir) / SUMMARY_FILE
+    if path.is_file():
+        report.wall_s = float(json.loads(path.read_text(encoding="utf-8")).get("wall_s") or 0.0)
+    return write_outputs(report, out_dir)

@@ -62,6 +62,8 @@ class PaperConfig:
     #: The AV's desired speed V_d, km/h (None: each scenario's own, the paper's 110); recorded in
     #: the rows' inputs when it differs from the scenario's (``episode.protocol.spec_scenario``).
     desired_speed_kmh: float | None = None
+    #: Only these travel directions of each scenario (empty: all of the scenario's).
+    directions: tuple[str, ...] = ()
 
     def episodes_for(self, policy: str) -> int:
         """Episodes per seed and cell of ``policy``."""
@@ -69,10 +71,11 @@ class PaperConfig:
 
     def cells(self) -> list[tuple[str, str, str]]:
         """(scenario, direction, policy) of every column of the table, in table order."""
-        dirs = list(load_scenario(self.highd).episode.directions)
+        dirs = [d for d in load_scenario(self.highd).episode.directions if not self.directions or d in self.directions]
         out = [(self.highd, d, p) for d in dirs for p in self.policies]
         if self.ngsim:
-            nd = list(load_scenario(self.ngsim).episode.directions)
+            nd = [d for d in load_scenario(self.ngsim).episode.directions
+                  if not self.directions or d in self.directions]
             out += [(self.ngsim, d, p) for p in self.ngsim_policies if p in self.policies for d in nd]
         return out
 
@@ -83,9 +86,12 @@ def scenario_label(name: str) -> str:
 
 
 def experiment_plan(cfg: PaperConfig, out: Path, policies: Sequence[str] | None = None,
-                    inputs: Mapping[tuple[str, str], dict[str, Any]] | None = None) -> list[EpisodeSpec]:
+                    inputs: Mapping[tuple[str, str], dict[str, Any]] | None = None,
+                    checkpoints: Mapping[str, str] | None = None) -> list[EpisodeSpec]:
     """Every episode of the experiment (only ``policies`` if given), ordered mode, protocol, seed,
-    cell, episode. ``inputs[(scenario, policy)]`` (``cell_inputs``) is recorded in each row."""
+    cell, episode. ``inputs[(scenario, policy)]`` (``cell_inputs``) is recorded in each row;
+    ``checkpoints[policy]`` (the HighD scenario's, as trained) drives a neural policy on every
+    scenario (NGSIM has no checkpoint of its own)."""
     keep = set(cfg.policies if policies is None else policies)
     data_dir = str(Path(cfg.data_dir).resolve()) if cfg.data_dir else ""
     rules = read_rules_file(DEFAULT_RULES) if "sil" in keep else b""   # read once: every episode uses it
@@ -99,6 +105,8 @@ def experiment_plan(cfg: PaperConfig, out: Path, policies: Sequence[str] | None 
                     options: tuple[tuple[str, Any], ...] = ()
                     if data_dir and policy in NEURAL_POLICIES:
                         options = (("data_dir", data_dir),)
+                    if policy in NEURAL_POLICIES and (checkpoints or {}).get(policy):
+                        options = tuple(sorted((*options, ("checkpoint", str((checkpoints or {})[policy])))))
                     for e in range(cfg.episodes_for(policy)):
                         explain = i == 0 and e < cfg.sample_episodes
                         rec = str((out / RECORDS_DIR / scenario_label(scenario)).resolve()) if explain else ""
@@ -283,7 +291,7 @@ def run_experiment(cfg: PaperConfig, out: str | Path, workers: int = 1, backend:
                 say(f"note: {note}")
     checkpoints: dict[str, str] = {}
     available, missing = check_policies(cfg, say, checkpoints)
-    specs = experiment_plan(cfg, out, available, cell_inputs(cfg, checkpoints))
+    specs = experiment_plan(cfg, out, available, cell_inputs(cfg, checkpoints), checkpoints)
     store.check_inputs(specs)
     todo = [s for s in specs if not store.done(s)]
     old = Manifest.read(out)

@@ -20,12 +20,13 @@ from typing import Any, Sequence
 from sil_sumo.core import safe_io
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import PAPER_POLICIES
+from sil_sumo.core.params import SafetyParams, SurrogateParams
 from sil_sumo.core.provenance import UNKNOWN, code_provenance, describe_code
 from sil_sumo.experiments.batch import EPISODES_FILE, ResultStore
+from sil_sumo.experiments.benchmark import highway_section
 from sil_sumo.experiments.paper import Manifest, config_from_dict
-from sil_sumo.experiments.plots import make_figures
-from sil_sumo.core.params import SafetyParams, SurrogateParams
 from sil_sumo.experiments.paper_results import PAPER_RESULTS
+from sil_sumo.experiments.plots import make_figures
 from sil_sumo.experiments.tables import OTHERS_ROWS, ROWS, metric_table, table_rows
 from sil_sumo.metrics import aggregate, section_key
 
@@ -278,7 +279,7 @@ def render_report(out: str | Path, figures: bool = True) -> dict[str, Any]:
         last = [ln for ln in body.splitlines() if "rerun rows identical" in ln]
         code_md = code_md + [f"Last verification ([verify.md](verify.md)): {last[-1] if last else 'see the file'}.", ""]
     _write(out / "report.md", _report_md(out, rows, manifest, table_md, figs, fig_notes, code_md))
-    return {"rows": len(rows), "figures": [str(p) for _, p in figs], "notes": fig_notes,
+    return {"rows": len(rows), "report": out / "report.md", "figures": [str(p) for _, p in figs], "notes": fig_notes,
             "code": code_md, "warnings": code_warn}
 
 
@@ -340,6 +341,11 @@ def _report_md(out: Path, rows: Sequence[dict[str, Any]], manifest: Manifest | N
                      + ".")
         lines.append("")
     lines += [table_md.replace("# Results: the paper's Table (tabresults) in SUMO", "## Table").strip(), ""]
+    bench = highway_section([r for r in rows if len({x["policy"] for x in rows}) > 1])
+    if bench:
+        lines += ["## Benchmark: the policies side by side", "",
+                  "Per traffic mode and column, a line per policy; the metrics that can separate them "
+                  "(docs/benchmark.md).", "", *bench]
     lines += incident_lines(rows)
     if figs:
         lines += ["## Figures", ""]

@@ -19,6 +19,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from sil_sumo.core.names import NEURAL_POLICIES
+from sil_sumo.core.params import SurrogateParams
 from sil_sumo.core.provenance import code_provenance
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.core.spec import EpisodeSpec
@@ -64,13 +65,14 @@ def suite_specs(fams: Sequence[Family], cases: dict[str, list[Case]], policy: st
 
 
 # --- the report ---------------------------------------------------------------------------------
-def _case_id(row: dict[str, Any]) -> str:
+def case_id(row: dict[str, Any]) -> str:
+    """A suite row's case id, e.g. 'cut_in_left/049' (its family and index in the grid)."""
     return ((row.get("extra") or {}).get("case") or {}).get("id") or f"{row['scenario'].split('/')[-1]}/{row['episode']:03d}"
 
 
 def classify(rows: Sequence[dict[str, Any]]) -> dict[str, bool]:
     """Case id -> preventable (the reference driver has no collision in it)."""
-    return {_case_id(r): not r["collided"] for r in rows
+    return {case_id(r): not r["collided"] for r in rows
             if r["policy"] == REFERENCE_POLICY and r.get("status") == "ok"}
 
 
@@ -79,8 +81,8 @@ def summarise(rows: Sequence[dict[str, Any]], preventable: dict[str, bool]) -> d
     ok = [r for r in rows if r.get("status") == "ok"]
     dist_km = sum(r["distance_m"] for r in ok) / 1000.0
     coll = [r for r in ok if r["collided"]]
-    in_prev = [r for r in coll if preventable.get(_case_id(r)) is True]
-    in_unprev = [r for r in coll if preventable.get(_case_id(r)) is False]
+    in_prev = [r for r in coll if preventable.get(case_id(r)) is True]
+    in_unprev = [r for r in coll if preventable.get(case_id(r)) is False]
     ttc = [r["min_ttc_s"] for r in ok if r.get("min_ttc_s") is not None]
     prog = [(r.get("extra") or {}).get("progress") for r in ok]
     prog = [p for p in prog if p is not None]
@@ -96,8 +98,8 @@ def summarise(rows: Sequence[dict[str, Any]], preventable: dict[str, bool]) -> d
         "cases": len(ok), "failed": len(rows) - len(ok), "km": dist_km, "collisions": len(coll),
         "at_fault": sum(1 for r in coll if r["at_fault"]),
         "collisions_preventable": len(in_prev), "collisions_unpreventable": len(in_unprev),
-        "unclassified": sum(1 for r in ok if _case_id(r) not in preventable),
-        "preventable_missed": sorted(_case_id(r) for r in in_prev),
+        "unclassified": sum(1 for r in ok if case_id(r) not in preventable),
+        "preventable_missed": sorted(case_id(r) for r in in_prev),
         "off_road": sum(1 for r in ok if r["end_reason"] == "off_road"),
         "min_ttc_s": min(ttc) if ttc else math.inf,
         "median_min_ttc_s": float(np.median(ttc)) if ttc else math.inf,
@@ -127,22 +129,28 @@ def _f(v: float, fmt: str) -> str:
     return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else fmt.format(v)
 
 
-SUMMARY_COLUMNS: tuple[tuple[str, str, str], ...] = (
-    ("cases", "cases", "{:d}"),
-    ("collisions_preventable", "collisions in preventable cases", "{:d}"),
-    ("collisions_unpreventable", "collisions in unpreventable cases", "{:d}"),
-    ("at_fault", "at-fault collisions", "{:d}"),
-    ("off_road", "off-road ends", "{:d}"),
-    ("rss_created_per_km", "RSS: dangerous situations the AV created / km", "{:.2f}"),
-    ("rss_violations_per_km", "RSS: proper-response violations / km", "{:.2f}"),
-    ("induced_hard_braking_per_km", "induced braking > 3 m/s2 / km", "{:.2f}"),
-    ("induced_severe_braking_per_km", "induced braking > 4.5 m/s2 / km", "{:.2f}"),
-    ("tet_s_per_case", "TET (TTC < 1.5 s) per case (s)", "{:.2f}"),
-    ("min_ttc_s", "min TTC (s)", "{:.2f}"),
-    ("median_min_ttc_s", "median per-case min TTC (s)", "{:.2f}"),
-    ("progress", "progress (vs alone)", "{:.3f}"),
-    ("V_kmh", "V (km/h)", "{:.1f}"),
-)
+def summary_columns(sur: SurrogateParams | None = None) -> tuple[tuple[str, str, str], ...]:
+    """(summary key, label, format) of the summary table; threshold labels from ``sur``."""
+    sur = sur or SurrogateParams()
+    return (
+        ("cases", "cases", "{:d}"),
+        ("collisions_preventable", "collisions in preventable cases", "{:d}"),
+        ("collisions_unpreventable", "collisions in unpreventable cases", "{:d}"),
+        ("at_fault", "at-fault collisions", "{:d}"),
+        ("off_road", "off-road ends", "{:d}"),
+        ("rss_created_per_km", "RSS: dangerous situations the AV created / km", "{:.2f}"),
+        ("rss_violations_per_km", "RSS: proper-response violations / km", "{:.2f}"),
+        ("induced_hard_braking_per_km", f"induced braking > {sur.induced_decel_mps2:g} m/s2 / km", "{:.2f}"),
+        ("induced_severe_braking_per_km", f"induced braking > {sur.induced_severe_decel_mps2:g} m/s2 / km", "{:.2f}"),
+        ("tet_s_per_case", f"TET (TTC < {sur.ttc_threshold_s:g} s) per case (s)", "{:.2f}"),
+        ("min_ttc_s", "min TTC (s)", "{:.2f}"),
+        ("median_min_ttc_s", "median per-case min TTC (s)", "{:.2f}"),
+        ("progress", "progress (vs alone)", "{:.3f}"),
+        ("V_kmh", "V (km/h)", "{:.1f}"),
+    )
+
+
+SUMMARY_COLUMNS: tuple[tuple[str, str, str], ...] = summary_columns()
 
 
 def summary_table(rows: Sequence[dict[str, Any]], preventable: dict[str, bool]) -> str:
@@ -162,7 +170,7 @@ def family_table(rows: Sequence[dict[str, Any]], preventable: dict[str, bool]) -
              "|" + "---|" * (3 + len(pols))]
     by_fam = _by(rows, "scenario")
     for (scen,), fam_rows in sorted(by_fam.items()):
-        ids = {_case_id(r) for r in fam_rows}
+        ids = {case_id(r) for r in fam_rows}
         n_prev = sum(1 for i in ids if preventable.get(i) is True)
         cells = []
         for pol in pols:
@@ -184,7 +192,7 @@ def pass_map(family: Family, rows: Sequence[dict[str, Any]], policy: str, preven
     others = [k for k in keys if k not in (family.map_x, family.map_y)]
     values = dict(family.grid)
     combos = [()] if not others else list(np.ndindex(*[len(values[k]) for k in others]))
-    mine = {_case_id(r): r for r in rows if r["policy"] == policy}
+    mine = {case_id(r): r for r in rows if r["policy"] == policy}
     n = len(combos)
     cols = min(n, 4)
     fig, axes = plt.subplots((n + cols - 1) // cols, cols, figsize=(3.6 * cols, 3.2 * ((n + cols - 1) // cols)),
@@ -227,7 +235,7 @@ def pass_map(family: Family, rows: Sequence[dict[str, Any]], policy: str, preven
 
 
 def render_suite_report(out: Path, rows: Sequence[dict[str, Any]], fams: Sequence[Family],
-                        figures: bool = True, notes: Sequence[str] = ()) -> Path:
+                        figures: bool = True, notes: Sequence[str] = (), benchmark: Sequence[str] = ()) -> Path:
     """``OUT/suite_report.md`` (summary per policy, per family, the misses), the pass maps in
     ``OUT/figures/`` and ``OUT/suite_summary.csv``; returns the report's path."""
     rows = [r for r in rows if str(r.get("scenario", "")).startswith(SUITE + "/")]
@@ -238,6 +246,7 @@ def render_suite_report(out: Path, rows: Sequence[dict[str, Any]], fams: Sequenc
               f"the ego cruises at its case speed). A case is **preventable** when {REFERENCE_POLICY} "
               f"(UN R157's competent and careful driver, docs/benchmark.md) has no collision in it.", ""]
     lines += ["## Summary per policy", "", summary_table(rows, preventable), ""]
+    lines += list(benchmark)
     lines += ["## Collisions per family: total (in preventable / in unpreventable cases)", "",
               family_table(rows, preventable), ""]
     lines += ["## Collisions in preventable cases", ""]

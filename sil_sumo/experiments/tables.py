@@ -26,8 +26,10 @@ class TableRow(NamedTuple):
     paper: bool = False
 
 
-def result_rows(safety: SafetyParams = SafetyParams()) -> tuple[TableRow, ...]:
-    """The rows every results table has (the paper's metrics and ours), labels from ``safety``."""
+def result_rows(safety: SafetyParams | None = None) -> tuple[TableRow, ...]:
+    """The rows every results table has (the paper's metrics and ours), labels from ``safety``
+    (default ``SafetyParams()``, the thresholds ``metrics.cell_metrics`` uses)."""
+    safety = safety or SafetyParams()
     ttc, thw = f"{safety.critical_ttc_s:g}", f"{safety.critical_headway_s:g}"
     return (
         TableRow("N_LC", "N_LC (lane changes per seed)", "{:.0f}", True),
@@ -51,8 +53,10 @@ def result_rows(safety: SafetyParams = SafetyParams()) -> tuple[TableRow, ...]:
     )
 
 
-def others_rows(sur: SurrogateParams = SurrogateParams()) -> tuple[TableRow, ...]:
-    """What the AV does to others (docs/rss.md), labels from ``sur``: shown where measured."""
+def others_rows(sur: SurrogateParams | None = None) -> tuple[TableRow, ...]:
+    """What the AV does to others (docs/rss.md), labels from ``sur`` (default ``SurrogateParams()``,
+    the observers'): shown where measured."""
+    sur = sur or SurrogateParams()
     ttc, hard, severe = (f"{sur.ttc_threshold_s:g}", f"{sur.induced_decel_mps2:g}",
                          f"{sur.induced_severe_decel_mps2:g}")
     return (
