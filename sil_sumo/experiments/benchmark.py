@@ -284,12 +284,13 @@ def suite_section(rows: Sequence[dict[str, Any]], title: str = "Benchmark: the c
 
 def highway_section(rows: Sequence[dict[str, Any]], label: str = "") -> list[str]:
     """The highway episodes' benchmark section: one table per (scenario, direction, mode,
-    protocol) block of an experiment store's rows."""
+    protocol) block of an experiment store's rows; ``label`` starts each title (e.g. 'V_d 130
+    km/h: '), else the title names the V_d recorded in the rows."""
     est = highway_estimates(rows)
     if not est:
         return []
     speeds = desired_speeds(rows)
-    vd = f", V_d {', '.join(f'{v:g}' for v in speeds)} km/h" if speeds else ""
+    vd = f", V_d {', '.join(f'{v:g}' for v in speeds)} km/h" if speeds and not label else ""
     lines = []
     for (scen, direction, mode, protocol), by in est.items():
         any_pol = next(iter(by.values()))

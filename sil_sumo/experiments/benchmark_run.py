@@ -14,6 +14,7 @@ suite store, an ALKS store or an experiment store, each to its own report.
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -197,8 +198,6 @@ def _rel(base: Path, target: Path) -> str:
     try:
         return target.resolve().relative_to(base.resolve()).as_posix()
     except ValueError:
-        import os  # noqa: PLC0415 - only for a link outside OUT
-
         return os.path.relpath(target.resolve(), base.resolve())
 
 
