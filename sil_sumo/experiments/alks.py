@@ -203,6 +203,11 @@ def totals(report: AlksReport) -> list[dict[str, Any]]:
     return out
 
 
+def _rate(v: float) -> str:
+    """A rate per km, or 'n/a' where RSS did not run (``--no-rss``)."""
+    return f"{v:.2f}" if math.isfinite(v) else "n/a"
+
+
 def alks_table(report: AlksReport) -> str:
     """The ALKS table (markdown): one line per scenario, one column group per policy."""
     rows = summary(report)
@@ -228,7 +233,7 @@ def alks_table(report: AlksReport) -> str:
     for t in totals(report):
         lines.append(f"| {t['policy']} | {t['cases']} | {t['km']:.1f} | {t['collisions']} | "
                      f"{t['collisions_preventable']} | {t['collisions_unpreventable']} | {t['at_fault']} | "
-                     f"{t['rss_created_per_km']:.2f} | {t['rss_violations_per_km']:.2f} |")
+                     f"{_rate(t['rss_created_per_km'])} | {_rate(t['rss_violations_per_km'])} |")
     for p, why in report.skipped.items():
         lines.append(f"\n{p}: not run ({why}).")
     return "\n".join(lines) + "\n"
