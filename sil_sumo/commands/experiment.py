@@ -71,7 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                           "with the critical suite and the ALKS set",
                         description="Run every policy on reactive HighD and NGSIM traffic at each desired speed "
                                     "(one resumable store per speed, OUT/reactive_vNNN), then write OUT/benchmark.md "
-                                    "and benchmark.csv: a line per policy, mean ± 95 %% CI over seeds, marks where a "
+                                    "and benchmark.csv: a line per policy, mean ± 95 % CI over seeds, marks where a "
                                     "policy and SIL differ beyond them; beside them the benchmark table of a "
                                     "'suite critical' store (--suite) and the ALKS table of a 'suite alks' store "
                                     "(--alks). Rerunning the same command resumes; 'report OUT' re-renders.")
