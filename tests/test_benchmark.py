@@ -102,7 +102,7 @@ def test_highway_section_gives_intervals_over_seeds_and_marks() -> None:
 
 
 def test_alks_table_re_renders_from_the_committed_store() -> None:
-    store = ROOT / "results" / "suite" / "alks_norss"
+    store = ROOT / "results" / "suite" / "alks"
     rows = [json.loads(line) for line in gzip.open(store / "episodes.jsonl.gz", "rt")]
     assert alks_table(report_from_rows(rows, store)) == (store / "alks_table.md").read_text()
 
