@@ -111,6 +111,7 @@ def suite_metrics(safety: SafetyParams | None = None, sur: SurrogateParams | Non
     safety, sur = safety or SafetyParams(), sur or SurrogateParams()
     return (
         BenchMetric("coll_prev", "collisions in preventable cases (share of them, %)", "{:.1f}"),
+        BenchMetric("off_road", "off-road ends (share of cases, %)", "{:.1f}"),
         BenchMetric("rss_created", "RSS: dangerous situations the AV created / km", "{:.2f}"),
         BenchMetric("rss_violations", "RSS: proper-response violations / km", "{:.1f}"),
         BenchMetric("induced_hard", f"induced braking > {sur.induced_decel_mps2:g} m/s² / km", "{:.2f}"),
@@ -176,6 +177,7 @@ def suite_estimates(rows: Sequence[dict[str, Any]], safety: SafetyParams | None 
         prog = [float(p) for r in ok if (p := (r.get("extra") or {}).get("progress")) is not None]
         out[pol] = {
             "coll_prev": share_estimate(sum(bool(r["collided"]) for r in prev), len(prev)),
+            "off_road": share_estimate(sum(r.get("end_reason") == "off_road" for r in ok), len(ok)),
             "rss_created": rate("rss_created"), "rss_violations": rate("rss_violations"),
             "induced_hard": rate("induced_hard_brakes"), "induced_severe": rate("induced_severe_brakes"),
             "tet": per_case("tet_s"), "tit": per_case("tit_s2"),
