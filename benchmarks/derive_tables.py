@@ -1,11 +1,12 @@
 """Re-derive the figures that results/*.md and README.md cite, from their result stores.
 
 Each figure is printed with the file and cell it comes from. ``--check`` exits 1 when a figure's
-text is not in the markdown file that cites it (``tests/test_derive_tables.py`` runs the check
-on results/safety.md); README figures are printed for the README's author to compare.
+text is not in the markdown file that cites it: results/safety.md and the tables of
+results/paper/README.md (the README's comparison with the paper; ``**`` emphasis is ignored).
+``tests/test_derive_tables.py`` runs the check.
 
     python benchmarks/derive_tables.py            # every figure, with its source
-    python benchmarks/derive_tables.py --check    # and whether results/safety.md says it
+    python benchmarks/derive_tables.py --check    # and whether the markdown files say it
 """
 from __future__ import annotations
 
@@ -19,12 +20,13 @@ from pathlib import Path
 from typing import Any
 
 from sil_sumo.experiments.batch import ResultStore
-from sil_sumo.metrics import aggregate
+from sil_sumo.metrics import PAPER_RESULTS, aggregate
 
 ROOT = Path(__file__).resolve().parents[1]
 SAFETY_MD = ROOT / "results" / "safety.md"
 SAFETY_DIR = ROOT / "results" / "safety"
 PAPER_DIR = ROOT / "results" / "paper"
+PAPER_MD = PAPER_DIR / "README.md"
 #: The commit whose results/safety.md holds the earlier run of the same commands ("the earlier
 #: run" that results/safety.md compares with); its stores were not committed, its table was.
 EARLIER_RUN_COMMIT = "6933743"
@@ -123,17 +125,78 @@ def safety_figures() -> list[Figure]:
     return figs
 
 
+#: Columns of results/paper/README.md's comparison: (scenario, direction, header, PAPER_RESULTS key).
+PAPER_COLUMNS: tuple[tuple[str, str, str, tuple[str, str]], ...] = (
+    ("highd_25", "l2r", "HighD L2R", ("l2r", "sil")), ("highd_25", "r2l", "HighD R2L", ("r2l", "sil")),
+    ("ngsim_us101", "l2r", "NGSIM", ("ngsim", "sil")))
+#: Rows of that comparison: (label, mode, protocol, what the cells say).
+PAPER_ROWS: tuple[tuple[str, str, str, str], ...] = (
+    ("paper protocol, replay", "replay", "paper", "sr"), ("— SR_c,AV / V̄ / lane changes per episode", "replay", "paper", "detail"),
+    ("strict protocol, replay", "replay", "strict", "sr"), ("— SR_c,AV / V̄ / lane changes per episode", "replay", "strict", "detail"),
+    ("strict, reactive", "reactive", "strict", "all"), ("strict, hybrid", "hybrid", "strict", "all"))
+#: Cells of the baselines' table in results/paper/README.md, in its order: (mode, protocol).
+BASELINE_CELLS: tuple[tuple[str, str], ...] = (("replay", "paper"), ("replay", "strict"), ("reactive", "strict"),
+                                               ("hybrid", "strict"))
+BASELINES: tuple[str, ...] = ("keep", "dnnil", "bcmdn", "gail")
+
+
+def paper_cells() -> dict[tuple[str, str, str, str, str], dict[str, Any]]:
+    """aggregate() of results/paper per (mode, protocol, scenario, direction, policy)."""
+    return {(a["mode"], a.get("protocol", "strict"), a["scenario"], a["direction"], a["policy"]): a
+            for a in aggregate(_rows(PAPER_DIR))}
+
+
+def _size(a: dict[str, Any]) -> str:
+    return f"{a['seeds']} × {a['episodes'] // a['seeds']}"
+
+
 def paper_figures() -> list[Figure]:
-    """The README's comparison cells (SIL, results/paper): SR_c ± CI, SR_c,AV, V̄ and lane changes
-    per episode per mode, protocol and column (the README text is the lead's; printed only)."""
-    rows = _rows(PAPER_DIR)
-    figs = []
-    for a in aggregate([r for r in rows if r["policy"] == "sil"]):
-        col = f"{a['scenario']} {a['direction'].upper()}"
-        src = f"results/paper/episodes.jsonl.gz, cell {a['mode']} {a.get('protocol', 'strict')} {col} sil"
-        figs.append(Figure(f"SR_c {a['SR_c']:.1f} ± {a.get('SR_c_ci', float('nan')):.1f} / SR_c,AV {a['SR_c_AV']:.1f} "
-                           f"/ V̄ {a['V_kmh']:.1f} / {a['LC_per_episode']:.2f} lane changes per episode "
-                           f"({a['episodes']} episodes)", src))
+    """The rows of results/paper/README.md's tables, derived from results/paper (aggregate(): mean
+    ± 95 % CI over seeds; V̄ in km/h). Checked against that file with its ``**`` emphasis removed."""
+    cells = paper_cells()
+    src = "results/paper/episodes.jsonl.gz"
+    figs = [Figure("| SIL | " + " | ".join(c[2] for c in PAPER_COLUMNS) + " |", "header")]
+    ref = [PAPER_RESULTS[c[3]] for c in PAPER_COLUMNS]
+    figs.append(Figure("| paper (real recordings) SR_c / V̄ / lane changes per episode | "
+                       + " | ".join(f"{p['SR_c']:.0f} % / {p['V_kmh']:.1f} km/h / {p['N_LC'] / 100:.2f}" for p in ref)
+                       + " |", "sil_sumo.metrics.PAPER_RESULTS (the paper's Table 'tabresults'; N_LC read per 100 episodes)"))
+    for label, mode, proto, kind in PAPER_ROWS:
+        row = [cells[(mode, proto, scen, d, "sil")] for scen, d, _, _ in PAPER_COLUMNS if (mode, proto, scen, d, "sil") in cells]
+        if len(row) != len(PAPER_COLUMNS):
+            continue
+        if kind == "sr":
+            head, vals = f"{label} ({_size(row[0])}) SR_c", [f"{a['SR_c']:.1f} ± {a['SR_c_ci']:.1f}" for a in row]
+        elif kind == "detail":
+            head, vals = label, [f"{a['SR_c_AV']:.1f} / {a['V_kmh']:.1f} / {a['LC_per_episode']:.2f}" for a in row]
+        else:
+            head = f"{label} ({_size(row[0])}) SR_c / SR_c,AV / V̄ / lane changes per episode"
+            vals = [f"{a['SR_c']:.1f} / {a['SR_c_AV']:.1f} / {a['V_kmh']:.1f} / {a['LC_per_episode']:.2f}" for a in row]
+        figs.append(Figure(f"| {head} | " + " | ".join(vals) + " |", f"{src}, cells {mode} {proto} sil, every column"))
+    # The baselines (HighD only: the paper runs them on HighD).
+    for pol in BASELINES:
+        for mode, proto in BASELINE_CELLS:
+            pair = [cells.get((mode, proto, "highd_25", d, pol)) for d in ("l2r", "r2l")]
+            if None in pair:
+                continue
+            vals = [f"{a['SR_c']:.1f} / {a['SR_c_AV']:.1f} / {a['V_kmh']:.1f} / {a['LC_per_episode']:.2f}" for a in pair]
+            figs.append(Figure(f"| {pol} | {proto}, {mode} ({_size(pair[0])}) | " + " | ".join(vals) + " |",
+                               f"{src}, cells {mode} {proto} highd_25 L2R and R2L {pol}"))
+    # Collisions of SIL by class, per cell.
+    rows = [r for r in _rows(PAPER_DIR) if r["policy"] == "sil" and r["status"] == "ok"]
+    for _label, mode, proto, kind in PAPER_ROWS:
+        if kind == "detail":
+            continue
+        for scen, d, head, _ in PAPER_COLUMNS:
+            rs = [r for r in rows if r["mode"] == mode and r.get("protocol", "strict") == proto
+                  and r["scenario"] == scen and r["direction"] == d]
+            if not rs:
+                continue
+            coll = sum(1 for r in rs if r.get("collided"))
+            fault = sum(1 for r in rs if r.get("collided") and r.get("at_fault"))
+            off = sum(1 for r in rs if r.get("end_reason") == "off_road")
+            figs.append(Figure(f"| {proto}, {mode} | {head} | {len(rs)} | {coll} | {fault}"
+                               + (f" ({_classes(rs, True)})" if fault else "") + f" | {_classes(rs, False)} | {off} |",
+                               f"{src}, cell {mode} {proto} {scen} {d.upper()} sil"))
     return figs
 
 
@@ -141,22 +204,34 @@ def _rel(p: Path) -> str:
     return str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(p)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--check", action="store_true", help="exit 1 when results/safety.md does not say a figure")
-    args = ap.parse_args(argv)
-    text = " ".join(SAFETY_MD.read_text(encoding="utf-8").split())
+def _said(md: Path) -> str:
+    """``md``'s text with whitespace runs as one space and without ``**`` emphasis."""
+    return " ".join(md.read_text(encoding="utf-8").replace("**", "").split())
+
+
+def check(md: Path, figs: list[Figure]) -> int:
+    """Print each figure with ok/MISSING and its source; return how many ``md`` does not say."""
+    text = _said(md)
     missing = 0
-    print(f"## {_rel(SAFETY_MD)}")
-    for f in safety_figures():
-        said = " ".join(f.text.split()) in text
+    print(f"## {_rel(md)}")
+    for f in figs:
+        said = " ".join(f.text.replace("**", "").split()) in text
         missing += not said
         print(f"{'ok ' if said else 'MISSING'} {f.text}\n        from {f.source}")
-    print("\n## README.md (results/paper; printed, not checked)")
-    for f in paper_figures():
-        print(f"{f.text}\n        from {f.source}")
-    if args.check and missing:
-        print(f"\n{missing} figure(s) not in {_rel(SAFETY_MD)}", file=sys.stderr)
+    print()
+    return missing
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true",
+                    help="exit 1 when results/safety.md or results/paper/README.md does not say a figure")
+    args = ap.parse_args(argv)
+    missing = {md: check(md, figs()) for md, figs in ((SAFETY_MD, safety_figures), (PAPER_MD, paper_figures))}
+    if args.check and any(missing.values()):
+        for md, n in missing.items():
+            if n:
+                print(f"{n} figure(s) not in {_rel(md)}", file=sys.stderr)
         return 1
     return 0
 
