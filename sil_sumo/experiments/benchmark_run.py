@@ -129,7 +129,11 @@ def run_benchmark(cfg: BenchmarkConfig, out: str | Path, workers: int = 1, comma
             raise SilSumoError(f"{name} {path}: no {EPISODES_FILE}(.gz) there")
     out.mkdir(parents=True, exist_ok=True)
     old = BenchmarkManifest.read(out)
-    manifest = BenchmarkManifest(asdict(cfg), list(old.commands) if old else [], list(old.runs) if old else [])
+    config = asdict(cfg)
+    for key in ("suite", "alks"):   # kept relative to OUT, so that the folder moves with its stores
+        if config.get(key):
+            config[key] = _rel(out, Path(config[key]))
+    manifest = BenchmarkManifest(config, list(old.commands) if old else [], list(old.runs) if old else [])
     if command and command not in manifest.commands:
         manifest.commands.append(command)
     manifest.write(out)
@@ -157,21 +161,22 @@ def render_benchmark(out: str | Path) -> Path:
     if manifest is None:
         raise SilSumoError(f"{out / MANIFEST_FILE}: no such file (run 'experiment benchmark --out {out}' first)")
     cfg = config_of(manifest.config)
+    suite, alks = (out / p if p else None for p in (cfg.suite, cfg.alks))   # relative to OUT
     lines = ["# Benchmark: every policy side by side", "",
              "Made by (each invocation adds to the same stores):", "", "```", *manifest.commands, "```", ""]
     blocks: list[tuple[str, Any, Any]] = []
-    if cfg.suite and _has_rows(Path(cfg.suite)):
-        rows = [r for r in load_rows(cfg.suite) if str(r.get("scenario", "")).startswith(SUITE + "/")]
-        link = _rel(out, Path(cfg.suite) / SUITE_REPORT_FILE)
-        lines += [f"Critical suite: `{cfg.suite}` ([its report]({link})).", ""]
+    if suite is not None and _has_rows(suite):
+        rows = [r for r in load_rows(suite) if str(r.get("scenario", "")).startswith(SUITE + "/")]
+        link = _rel(out, suite / SUITE_REPORT_FILE)
+        lines += [f"Critical suite: `{_rel(out, suite)}` ([its report]({link})).", ""]
         lines += suite_section(rows, "(a) The critical suite")
         blocks.append(("suite", suite_estimates(rows), suite_metrics()))
-    if cfg.alks and _has_rows(Path(cfg.alks)):
-        rows = load_rows(cfg.alks)
+    if alks is not None and _has_rows(alks):
+        rows = load_rows(alks)
         lines += ["## (a) The ALKS set (UN R157 scenarios, ASAM OpenSCENARIO)", "",
-                  f"Store: `{cfg.alks}`; per scenario the cases run, what cannot run and why, and per policy "
+                  f"Store: `{_rel(out, alks)}`; per scenario the cases run, what cannot run and why, and per policy "
                   "the collisions (in preventable / unpreventable cases, as the cc driver classes them).", "",
-                  alks_table(report_from_rows(rows, cfg.alks)), ""]
+                  alks_table(report_from_rows(rows, alks)), ""]
     lines += ["## (b) Highway episodes, reactive traffic", ""]
     for v in cfg.speeds_kmh:
         d = speed_dir(out, v)
