@@ -450,8 +450,8 @@ class CCParams:
 
 
 @dataclass(frozen=True)
-class Config:
-    """Everything together, as ``default_config()`` returns it."""
+class AllParams:
+    """Every parameter group together, as ``default_config()`` returns it (``Config`` is the same class)."""
 
     perception: PerceptionParams = field(default_factory=PerceptionParams)
     longitudinal: LongitudinalParams = field(default_factory=LongitudinalParams)
@@ -460,15 +460,19 @@ class Config:
     av: AVParams = field(default_factory=AVParams)
 
 
+#: The former name of ``AllParams`` (public: the plug-in docs name it).
+Config = AllParams
+
+
 def default_config() -> dict[str, Any]:
     """The default parameters as a nested dict (units in the key names)."""
-    return asdict(Config())
+    return asdict(AllParams())
 
 
 def describe() -> str:
     """A readable listing of every parameter with its default value."""
     lines = []
-    for group in fields(Config):
+    for group in fields(AllParams):
         obj = group.default_factory()  # type: ignore[misc,operator]
         lines.append(f"[{group.name}]  {(type(obj).__doc__ or '').strip()}")
         for f in fields(obj):

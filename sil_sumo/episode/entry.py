@@ -24,7 +24,7 @@ from sil_sumo.core.scenario import EpisodeParams, Scenario
 from sil_sumo.episode.manoeuvre import AVMotion
 from sil_sumo.sim.road import Carriageway
 from sil_sumo.sim.session import NO_CHECKS_MODE
-from sil_sumo.sim.traffic import Nearby, Traffic, TrafficData
+from sil_sumo.sim.traffic import Traffic, TrafficData, VehiclesAround
 
 #: SUMO vehicle type of the AV (a copy of DEFAULT_VEHTYPE with the AV's size).
 AV_TYPE = "av"
@@ -78,7 +78,7 @@ class Entry:
         self.paper_entry_x = appear + sign * (paper.entry_m if paper is not None else 0.0)
         self.entry_seg = road.segment_at(self.paper_entry_x) if paper is not None else road.segments[0]
 
-    def free_x(self, nearby: Nearby, lane: int, x0: float, speed: float,
+    def free_x(self, nearby: VehiclesAround, lane: int, x0: float, speed: float,
                kinematic: bool = True) -> float | None:
         """First x at or after x0 (driving direction) where the AV fits in ``lane`` at ``speed``.
 

@@ -74,7 +74,7 @@ from sil_sumo.sim.demand import Demand
 from sil_sumo.sim.replay import vehicle_calls
 from sil_sumo.sim.road import Carriageway, Segment, read_carriageways
 from sil_sumo.sim.session import Session
-from sil_sumo.sim.traffic import Nearby, Traffic, TrafficData, make_traffic, thinned
+from sil_sumo.sim.traffic import Traffic, TrafficData, VehiclesAround, make_traffic, thinned
 
 #: How far around the AV neighbours are gathered beyond the radar range, m (vehicle lengths).
 NEARBY_MARGIN_M = 30.0
@@ -453,7 +453,7 @@ class Episode:
         return res
 
     # --- helpers -------------------------------------------------------------------------
-    def _neighbours(self, seg: Segment, lane_now: int, nearby: Nearby, ds: np.ndarray, dy: np.ndarray,
+    def _neighbours(self, seg: Segment, lane_now: int, nearby: VehiclesAround, ds: np.ndarray, dy: np.ndarray,
                     lat: np.ndarray) -> Neighbours:
         """The vehicles of ``nearby`` in the AV's frame (``ds``, ``dy``: their offsets along /
         across its direction, m; ``lat``: their lateral speeds in that frame, m/s) with their lane

@@ -25,7 +25,7 @@ from sil_sumo.core.predicates import FRONT, SECTOR_INDEX
 from sil_sumo.episode.manoeuvre import AVMotion
 from sil_sumo.sim import collision
 from sil_sumo.sim.controllers import heading_deg
-from sil_sumo.sim.traffic import Nearby
+from sil_sumo.sim.traffic import VehiclesAround
 
 #: A leader that cut in (from an adjacent sector) too close (module docstring) within this
 #: time, and is hit, is the other's fault: 'other_cut_in' (the classifier sees only the moment
@@ -84,7 +84,7 @@ class CollisionMonitor:
             return True
         return (av.x - self.window_start_x_m) * self.sign > self.paper.collision_check_from_m
 
-    def hit(self, av: AVMotion, nearby: Nearby, ds: np.ndarray, dy: np.ndarray) -> tuple[int, float]:
+    def hit(self, av: AVMotion, nearby: VehiclesAround, ds: np.ndarray, dy: np.ndarray) -> tuple[int, float]:
         """Index in ``nearby`` of the first vehicle whose box overlaps the AV's (-1: none), and
         the AV's heading, degrees. ``ds``, ``dy``: the vehicles' offsets from the AV along /
         across its direction, m."""
@@ -104,7 +104,8 @@ class CollisionMonitor:
                                  nearby.heading[idx], nearby.length[idx], nearby.width[idx])
         return (int(idx[np.flatnonzero(hit)[0]]) if hit.any() else -1), heading
 
-    def record(self, av: AVMotion, nearby: Nearby, i: int, heading: float, t: float, trace: list) -> CollisionRecord:
+    def record(self, av: AVMotion, nearby: VehiclesAround, i: int, heading: float, t: float,
+               trace: list) -> CollisionRecord:
         """The collision with ``nearby`` vehicle ``i`` at time ``t`` s, classified (with ``trace``)."""
         rec = collision.classify(
             ego=(av.x, av.y, heading, self.av_params.length_m, self.av_params.width_m),

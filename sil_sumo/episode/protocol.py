@@ -19,7 +19,7 @@ from sil_sumo.core.params import KMH, PaperProtocolParams
 from sil_sumo.core.scenario import Scenario
 from sil_sumo.core.spec import EpisodeSpec
 from sil_sumo.sim.road import Segment
-from sil_sumo.sim.traffic import Nearby
+from sil_sumo.sim.traffic import VehiclesAround
 
 
 def protocol_scenario(scenario: Scenario, protocol: str,
@@ -47,7 +47,7 @@ def protocol_scenario(scenario: Scenario, protocol: str,
     return replace(scenario, perception=perception, longitudinal=lon, lateral=lat, av=av, episode=ep)
 
 
-def seen(params: PaperProtocolParams, av_x_m: float, av_y_m: float, nearby: Nearby, seg: Segment) -> np.ndarray:
+def seen(params: PaperProtocolParams, av_x_m: float, av_y_m: float, nearby: VehiclesAround, seg: Segment) -> np.ndarray:
     """Point 3, the authors' sight: which of ``nearby`` the AV sees (bool per vehicle). Seen =
     the Euclidean distance, in the video frame's pixels, from the AV's centre to the vehicle's
     top-left bounding-box corner is below ``neighbour_range_px``, and its centre is in a lane
@@ -58,12 +58,12 @@ def seen(params: PaperProtocolParams, av_x_m: float, av_y_m: float, nearby: Near
     return (np.hypot(dx, dy) < params.neighbour_range_px) & (seg.lanes_of(nearby.y) >= 0)
 
 
-def subset(nearby: Nearby, keep: np.ndarray) -> Nearby:
+def subset(nearby: VehiclesAround, keep: np.ndarray) -> VehiclesAround:
     """The vehicles of ``nearby`` where ``keep`` holds."""
     idx = np.flatnonzero(keep)
-    return Nearby(tuple(nearby.ids[i] for i in idx.tolist()) if nearby.ids else (), nearby.x[idx], nearby.y[idx],
-                  nearby.heading[idx], nearby.speed[idx], nearby.lateral_speed[idx], nearby.length[idx],
-                  nearby.width[idx], nearby.replayed[idx])
+    return VehiclesAround(tuple(nearby.ids[i] for i in idx.tolist()) if nearby.ids else (), nearby.x[idx],
+                          nearby.y[idx], nearby.heading[idx], nearby.speed[idx], nearby.lateral_speed[idx],
+                          nearby.length[idx], nearby.width[idx], nearby.replayed[idx])
 
 
 #: Key of the AV's desired speed in a row's inputs, km/h (set only when it differs from the

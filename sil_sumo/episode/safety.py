@@ -19,7 +19,7 @@ from sil_sumo.episode.observers import StepInput, StepObserver, SurrogateObserve
 from sil_sumo.episode.rss import RSSObserver
 from sil_sumo.metrics import EpisodeResult
 from sil_sumo.sim.road import Segment
-from sil_sumo.sim.traffic import Nearby
+from sil_sumo.sim.traffic import VehiclesAround
 
 #: Traffic modes in which SUMO drives (some of) the traffic: the surrogate measures are on.
 SUMO_DRIVEN_MODES = ("reactive", "hybrid", SCRIPTED_MODE)   # scripted: a suite case (SUMO background)
@@ -62,7 +62,7 @@ class SafetyFeed:
         """The AV was re-placed (treadmill): the next step is not continuous with this one."""
         self._continuous = False
 
-    def feed(self, t: float, seg: Segment, av: AVMotion, nearby: Nearby, changing: bool | None) -> None:
+    def feed(self, t: float, seg: Segment, av: AVMotion, nearby: VehiclesAround, changing: bool | None) -> None:
         """One step: the AV's state ``av`` and its ``nearby`` vehicles at time ``t``, s."""
         dt, sign = self.step_s, self.sign
         acc = (av.speed - self._av_speed) / dt if self._av_speed is not None else math.nan

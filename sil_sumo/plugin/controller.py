@@ -51,11 +51,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sil_sumo.core.decision import BRAKE, LK, LLC, RLC, Decision, EgoState
+from sil_sumo.core.decision import BRAKE, LANE_OFFSET, LK, Decision, EgoState
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.params import LaneEndParams, problems
 from sil_sumo.core.perception import Perception, perceive
-from sil_sumo.core.predicates import SECTORS
+from sil_sumo.core.predicates import FRONT, SECTORS
 from sil_sumo.plugin.params import FORCED_LANE_CHANGE_MODE, LANE_CHANGE_MODE, SPEED_MODE, ControllerParams
 from sil_sumo.plugin.sensing import Sensor, Surroundings
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase, SILPolicy
@@ -68,11 +68,9 @@ __all__ = ["SILController", "ControlStep", "StepEvents", "VehicleLimits", "Vehic
 #: Step statuses: the vehicle is driven; or it is gone (terminal) because it reached the end of
 #: its route, was removed after a collision, was teleported, or left otherwise (e.g. removed).
 DRIVING, ARRIVED, COLLIDED, TELEPORTED, LEFT = "driving", "arrived", "collided", "teleported", "left"
-_DIRECTION = {LK: 0, LLC: 1, RLC: -1}
-_ACTION = {0: LK, 1: LLC, -1: RLC}
+_ACTION = {offset: action for action, offset in LANE_OFFSET.items()}   #: lane offset -> action
 
 
-_FRONT_SECTOR = SECTORS.index("front")
 #: SIL's gap rules (h11 rlcGap_isFatal, h12 llcGap_isFatal): in a queue they do not veto a
 #: route lane change (``PluginParams.route_change_queue_speed_mps``).
 _GAP_RULES = frozenset({"rlcGap_isFatal", "llcGap_isFatal"})
@@ -267,7 +265,7 @@ class SILController:
             else ``VehicleNotFoundError`` naming it.
         rules: a rule-base file or a loaded ``RuleBase`` (default ``rules/sil_rules.pl``).
         params: ``ControllerParams`` (or anything with ``perception`` and ``longitudinal``,
-            e.g. ``sil_sumo.core.params.Config``); distances in m, speeds in m/s. A value out of
+            e.g. ``sil_sumo.core.params.AllParams``); distances in m, speeds in m/s. A value out of
             range is a ``SilSumoError`` naming the field.
     """
 
@@ -402,10 +400,10 @@ class SILController:
     def _policy_view(self, p: Perception) -> Perception:
         """The perception the phase equations see: the front gap beyond SUMO's standstill
         distance (predicates unchanged: they are the paper's)."""
-        if self.standstill_m <= 0.0 or not p.present[_FRONT_SECTOR]:
+        if self.standstill_m <= 0.0 or not p.present[FRONT]:
             return p
         gaps = p.gap_m.copy()
-        gaps[_FRONT_SECTOR] -= self.standstill_m
+        gaps[FRONT] -= self.standstill_m
         return dataclasses.replace(p, gap_m=gaps)
 
     # --- lateral ----------------------------------------------------------------------------
@@ -518,7 +516,7 @@ class SILController:
                 self.route_changes += 1
                 return _ACTION[direction], "route", \
                     f"lane {s.lane_index} continues the route {here.remaining_m:.0f} m only"
-        direction = _DIRECTION[decision.lane_action]
+        direction = LANE_OFFSET[decision.lane_action]
         if direction and (s.ego.left_valid if direction > 0 else s.ego.right_valid):
             self._begin(s, direction, "sil", p)
             return decision.lane_action, "sil", ""
@@ -597,9 +595,9 @@ class SILController:
                     f"> decel {lim.decel_mps2:g}")
         self.lon.p = self._lon_emergency if note else self._lon_normal
         ctx = getattr(decision.explanation, "accel_context", None)
-        front = bool(view.present[_FRONT_SECTOR])
-        gap = float(view.gap_m[_FRONT_SECTOR]) if front else math.inf
-        v_front = float(view.speed_mps[_FRONT_SECTOR]) if front else 0.0
+        front = bool(view.present[FRONT])
+        gap = float(view.gap_m[FRONT]) if front else math.inf
+        v_front = float(view.speed_mps[FRONT]) if front else 0.0
         travelled = 0.0
         n = self.substeps
         h = dt / n
@@ -649,11 +647,11 @@ class SILController:
                 v_cmd = max(safe, floor_emergency)
                 if v_cmd < floor - 1e-9:
                     note = f"emergency: leader {lead_id} {max(lead_gap, 0.0):.0f} m ahead at {lead_v:.1f} m/s"
-        if p.present[_FRONT_SECTOR] and self.params.plugin.keep_min_gap:
+        if p.present[FRONT] and self.params.plugin.keep_min_gap:
             # Standstill guard: the step never ends inside SUMO's collision distance of the
             # leader, even if the leader brakes at its emergency rate meanwhile.
-            v_lead = max(float(p.speed_mps[_FRONT_SECTOR]) - _LEADER_EMERGENCY_DECEL_MPS2 * dt, 0.0)
-            room = float(p.gap_m[_FRONT_SECTOR]) - self.standstill_m - _STANDSTILL_MARGIN_M
+            v_lead = max(float(p.speed_mps[FRONT]) - _LEADER_EMERGENCY_DECEL_MPS2 * dt, 0.0)
+            room = float(p.gap_m[FRONT]) - self.standstill_m - _STANDSTILL_MARGIN_M
             guard = max(room / dt + v_lead, 0.0)
             if v_cmd > guard:
                 v_cmd = max(guard, floor_emergency)

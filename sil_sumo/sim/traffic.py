@@ -43,8 +43,12 @@ NEARBY_LATERAL_M = 20.0
 
 
 @dataclass
-class Nearby:
-    """Vehicles around a point: one array entry per vehicle."""
+class VehiclesAround:
+    """The vehicles SUMO has around a point, in SUMO's frame (m, m/s): one array entry per vehicle.
+
+    Not to be confused with ``core.perception.Neighbours`` (the same vehicles in the AV's frame,
+    with their lanes relative to the AV's, what perception reads) or the plug-in's
+    ``Surroundings`` (one controlled vehicle's whole sensor reading in a SUMO study)."""
 
     ids: Sequence[str]
     x: np.ndarray
@@ -57,9 +61,9 @@ class Nearby:
     replayed: np.ndarray
 
     @staticmethod
-    def empty() -> "Nearby":
+    def empty() -> "VehiclesAround":
         z = np.empty(0)
-        return Nearby((), z, z, z, z, z, z, z, np.empty(0, bool))
+        return VehiclesAround((), z, z, z, z, z, z, z, np.empty(0, bool))
 
 
 @dataclass
@@ -221,12 +225,12 @@ class Traffic:
         except Exception:  # noqa: BLE001 - not in the simulation (yet / any more)
             pass
 
-    def observe(self, conn: SumoConnection, av: Any, road: Any, nearby: Nearby, av_length_m: float) -> None:
+    def observe(self, conn: SumoConnection, av: Any, road: Any, nearby: VehiclesAround, av_length_m: float) -> None:
         """Per-step hook after the AV's surroundings were read (hybrid handovers)."""
 
     # --- neighbours ---------------------------------------------------------------------
     def nearby(self, conn: SumoConnection, x: float, y: float, radius_m: float, road: Any = None,
-               around_av: bool = True) -> Nearby:
+               around_av: bool = True) -> VehiclesAround:
         """Vehicles within radius_m (longitudinally) of (x, y); ``around_av=False`` when (x, y) is
         not where the AV is (the context subscription only covers the AV's surroundings)."""
         rep = self._nearby_replayed(x, y, radius_m)
@@ -237,14 +241,14 @@ class Traffic:
         return self._lateral_speed(_concat(rep, self._nearby_sumo(conn, x, y, radius_m, self.replay.released,
                                                                   around_av)))
 
-    def _nearby_replayed(self, x: float, y: float, radius_m: float) -> Nearby:
+    def _nearby_replayed(self, x: float, y: float, radius_m: float) -> VehiclesAround:
         s = self.data.schedule
         f = self.frame
         if not 0 <= f < self._n_frames:
-            return Nearby.empty()
+            return VehiclesAround.empty()
         a, b = self._offsets[f], self._offsets[f + 1]
         if a == b:
-            return Nearby.empty()
+            return VehiclesAround.empty()
         m = np.abs(self._row_cx[a:b] - x) <= radius_m
         m &= np.abs(self._row_cy[a:b] - y) <= NEARBY_LATERAL_M
         idx = m.nonzero()[0]
@@ -252,14 +256,14 @@ class Traffic:
         if self.replay.masked:
             idx = idx[~self.replay.skip_mask[s.row_vehicle[idx]]]
         if len(idx) == 0:
-            return Nearby.empty()
+            return VehiclesAround.empty()
         row_id = s.row_id
         t = self._rows.take(idx, axis=0).T
-        return Nearby(ids=[row_id[i] for i in idx.tolist()], x=t[0], y=t[1], heading=t[2], speed=t[3],
+        return VehiclesAround(ids=[row_id[i] for i in idx.tolist()], x=t[0], y=t[1], heading=t[2], speed=t[3],
                       lateral_speed=t[4], length=t[5], width=t[6], replayed=self._ones[:idx.shape[0]])
 
     def _nearby_sumo(self, conn: SumoConnection, x: float, y: float, radius_m: float,
-                     among: set[str] | None = None, around_av: bool = True) -> Nearby:
+                     among: set[str] | None = None, around_av: bool = True) -> VehiclesAround:
         """SUMO-driven vehicles near (x, y), read from SUMO (context subscription on the AV)."""
         v = conn.vehicle
         results: dict[str, dict[int, Any]] | None = None
@@ -290,7 +294,7 @@ class Traffic:
                     continue
                 ids.append(vid); xs.append(px); ys.append(py); hs.append(v.getAngle(vid)); sp.append(v.getSpeed(vid))
         if not ids:
-            return Nearby.empty()
+            return VehiclesAround.empty()
         idx = self.data.index
         L = np.array([self.data.length_m[idx[i]] if i in idx else v.getLength(i) for i in ids])
         W = np.array([self.data.width_m[idx[i]] if i in idx else v.getWidth(i) for i in ids])
@@ -300,11 +304,11 @@ class Traffic:
         spd = np.asarray(sp, float)
         m = (np.abs(cx - x) <= radius_m) & (np.abs(cy - y) <= NEARBY_LATERAL_M)
         sel = np.flatnonzero(m)
-        return Nearby(ids=tuple(ids[i] for i in sel.tolist()), x=cx[sel], y=cy[sel], heading=np.degrees(h[sel]),
+        return VehiclesAround(ids=tuple(ids[i] for i in sel.tolist()), x=cx[sel], y=cy[sel], heading=np.degrees(h[sel]),
                       speed=spd[sel], lateral_speed=(spd * np.cos(h))[sel], length=L[sel], width=W[sel],
                       replayed=np.zeros(len(sel), bool))
 
-    def _lateral_speed(self, nb: Nearby) -> Nearby:
+    def _lateral_speed(self, nb: VehiclesAround) -> VehiclesAround:
         """``nb`` with the lateral speed (+y, m/s) of its SUMO-driven vehicles measured from their
         centre's move over the last step where they were seen then (else kept: from the heading).
 
@@ -376,7 +380,7 @@ class ReactiveTraffic(Traffic):
         self.frame = step + 1
 
     def nearby(self, conn: SumoConnection, x: float, y: float, radius_m: float, road: Any = None,
-               around_av: bool = True) -> Nearby:
+               around_av: bool = True) -> VehiclesAround:
         return self._lateral_speed(self._nearby_sumo(conn, x, y, radius_m, None, around_av))
 
 
@@ -396,7 +400,7 @@ class HybridTraffic(Traffic):
     #: handed over too (it would cut in right in front of the AV), m.
     AHEAD_M = 10.0
 
-    def observe(self, conn: SumoConnection, av: Any, road: Any, nearby: Nearby, av_length_m: float) -> None:
+    def observe(self, conn: SumoConnection, av: Any, road: Any, nearby: VehiclesAround, av_length_m: float) -> None:
         if not len(nearby.x):
             return
         sign = road.sign
@@ -444,12 +448,12 @@ class HybridTraffic(Traffic):
         return out
 
 
-def _concat(a: Nearby, b: Nearby) -> Nearby:
+def _concat(a: VehiclesAround, b: VehiclesAround) -> VehiclesAround:
     if not len(b.x):
         return a
     if not len(a.x):
         return b
-    return Nearby(ids=[*a.ids, *b.ids], x=np.concatenate([a.x, b.x]), y=np.concatenate([a.y, b.y]),
+    return VehiclesAround(ids=[*a.ids, *b.ids], x=np.concatenate([a.x, b.x]), y=np.concatenate([a.y, b.y]),
                   heading=np.concatenate([a.heading, b.heading]), speed=np.concatenate([a.speed, b.speed]),
                   lateral_speed=np.concatenate([a.lateral_speed, b.lateral_speed]),
                   length=np.concatenate([a.length, b.length]), width=np.concatenate([a.width, b.width]),

@@ -34,7 +34,7 @@ from sil_sumo.sim.demand import ENTRY_TYPE_SPEED_FACTOR
 from sil_sumo.sim.replay import vehicle_calls
 from sil_sumo.sim.road import Carriageway, read_carriageways
 from sil_sumo.sim.session import Session
-from sil_sumo.sim.traffic import NEARBY_LATERAL_M, Nearby
+from sil_sumo.sim.traffic import NEARBY_LATERAL_M, VehiclesAround
 from sil_sumo.suite.case import (
     Actor,
     Case,
@@ -200,7 +200,7 @@ class ScriptedTraffic:
     def after_first_step(self, conn: Any) -> None:
         """Nothing to do after the first step (the interface of ``Traffic``)."""
 
-    def observe(self, conn: Any, av: AVMotion, road: Any, nearby: Nearby, av_length_m: float) -> None:
+    def observe(self, conn: Any, av: AVMotion, road: Any, nearby: VehiclesAround, av_length_m: float) -> None:
         """Remember the AV's state: the triggers of the next ``advance`` read it."""
         self._av = av
 
@@ -349,7 +349,7 @@ class ScriptedTraffic:
 
     # --- neighbours -------------------------------------------------------------------------
     def nearby(self, conn: Any, x: float, y: float, radius_m: float, road: Any = None,
-               around_av: bool = True) -> Nearby:
+               around_av: bool = True) -> VehiclesAround:
         """Scripted actors from their exact state, SUMO-driven vehicles from SUMO (lateral speed
         from the centre's move over the last step, as ``Traffic._lateral_speed``)."""
         sign = self.road.sign
@@ -383,9 +383,9 @@ class ScriptedTraffic:
             vl.append(lat_v); ln.append(L); wd.append(v.getWidth(vid)); rep.append(False)
         self._prev_y = now
         if not ids:
-            return Nearby.empty()
+            return VehiclesAround.empty()
         f = lambda a: np.asarray(a, float)  # noqa: E731
-        return Nearby(ids=tuple(ids), x=f(xs), y=f(ys), heading=f(hs), speed=f(sp), lateral_speed=f(vl),
+        return VehiclesAround(ids=tuple(ids), x=f(xs), y=f(ys), heading=f(hs), speed=f(sp), lateral_speed=f(vl),
                       length=f(ln), width=f(wd), replayed=np.asarray(rep, bool))
 
     @property

@@ -9,7 +9,7 @@ from sil_sumo.core.params import AVParams, LongitudinalParams, PerceptionParams
 from sil_sumo.core.perception import Ego, Neighbours, perceive
 from sil_sumo.episode.manoeuvre import AVMotion
 from sil_sumo.episode.monitor import CollisionMonitor, unavoidable_gap_m
-from sil_sumo.sim.traffic import Nearby
+from sil_sumo.sim.traffic import VehiclesAround
 
 AV = AVParams()
 LON = LongitudinalParams()
@@ -30,7 +30,7 @@ def _hit_after_a_cut_in(gap_m: float, closing_mps: float) -> str:
         mon.track_front(perceive(ego, nb, perc_p), nb.ids, t)
     av = AVMotion(x=0.0, y=0.0, speed=v, v_lat=0.0, accel=-8.0, lane=1, origin_lane=1, target_lane=1, changing=False)
     cols = (4.4, 0.1, 90.0, v - closing_mps, 0.0, AV.length_m, AV.width_m)   # x, y, heading, speed, ...
-    hit = Nearby(("car",), *(np.array([c], float) for c in cols), np.ones(1, bool))
+    hit = VehiclesAround(("car",), *(np.array([c], float) for c in cols), np.ones(1, bool))
     rec = mon.record(av, hit, 0, 90.0, 1.0, [])
     assert rec.other_id == "car" and rec.detail["class"] == rec.kind and rec.at_fault == (rec.kind != "other_cut_in")
     return rec.kind

@@ -287,7 +287,7 @@ def test_point3_gap_rules_see_only_what_is_in_sight(small_highd):
     from sil_sumo.core.perception import Ego, Neighbours, perceive
     from sil_sumo.core.scenario import load_scenario
     from sil_sumo.episode.protocol import protocol_scenario, seen
-    from sil_sumo.sim.traffic import Nearby
+    from sil_sumo.sim.traffic import VehiclesAround
 
     sc = load_scenario(small_highd)
     road = World.get(str(small_highd)).carriageways["l2r"]
@@ -295,7 +295,7 @@ def test_point3_gap_rules_see_only_what_is_in_sight(small_highd):
     av_x, av_y = 100.0, float(seg.lane_centre_y_m[1])
     # A car 30 m behind in the left lane, 10 m/s faster; one within sight on the other carriageway.
     ys = np.array([float(seg.lane_centre_y_m[2]), float(seg.lane_centre_y_m[1]) + 12.0])
-    nb = Nearby(("fast", "other_side"), np.array([av_x - 30.0, av_x + 5.0]), ys, np.full(2, 90.0),
+    nb = VehiclesAround(("fast", "other_side"), np.array([av_x - 30.0, av_x + 5.0]), ys, np.full(2, 90.0),
                 np.array([40.0, 30.0]), np.zeros(2), np.full(2, 4.5), np.full(2, 1.9), np.ones(2, bool))
     mask = seen(P, av_x, av_y, nb, seg)
     assert not mask.any()       # 30 m behind: 98 px; the other carriageway: not own lanes
@@ -307,7 +307,7 @@ def test_point3_gap_rules_see_only_what_is_in_sight(small_highd):
     seen_only = perceive(ego, Neighbours.empty(), paper)
     assert seen_only["backLeftGap_isSafe"]
     # The same car 15 m behind is in sight (corner 17.25 m = 56 px lateral 4.9 px... < 70 px).
-    near = Nearby(("fast",), np.array([av_x - 15.0]), ys[:1], np.full(1, 90.0), np.array([40.0]),
+    near = VehiclesAround(("fast",), np.array([av_x - 15.0]), ys[:1], np.full(1, 90.0), np.array([40.0]),
                   np.zeros(1), np.full(1, 4.5), np.full(1, 1.9), np.ones(1, bool))
     assert seen(P, av_x, av_y, near, seg).all()
 

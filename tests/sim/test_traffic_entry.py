@@ -154,7 +154,7 @@ def test_the_entry_gap_counts_a_truck_whose_body_reaches_into_the_lane(small_hig
     """A straddling truck (highd_25 R2L s2/e50): a re-entry put the AV 0.08 m behind a truck centred in
     the next lane whose body reached 0.4 m into the AV's lane; that truck now blocks the gap."""
     from sil_sumo.episode.entry import Entry
-    from sil_sumo.sim.traffic import Nearby
+    from sil_sumo.sim.traffic import VehiclesAround
 
     world = World.get(str(small_highd))
     road = world.carriageways["l2r"]
@@ -164,11 +164,11 @@ def test_the_entry_gap_counts_a_truck_whose_body_reaches_into_the_lane(small_hig
     line = float(seg.lane_centre_y_m[0] + seg.lane_width_m[0] / 2)
     speed = 28.0
 
-    def truck(reach_m: float) -> Nearby:
+    def truck(reach_m: float) -> VehiclesAround:
         # Its rear bumper 0.1 m ahead of the AV's front at x0; body 2.5 m wide.
         x = x0 + world.scenario.av.length_m / 2 + 0.1 + 6.0
         cols = (x, line + 1.25 - reach_m, 90.0, speed - 4.4, 0.0, 12.0, 2.5)
-        return Nearby(("truck",), *(np.array([v], float) for v in cols), np.zeros(1, bool))
+        return VehiclesAround(("truck",), *(np.array([v], float) for v in cols), np.zeros(1, bool))
 
     assert entry.free_x(truck(0.1), 0, x0, speed) == pytest.approx(x0)   # on its own side of the line
     placed = entry.free_x(truck(0.4), 0, x0, speed)
