@@ -92,7 +92,7 @@ class OutcomeParams:
     #: head, whose positives are rare in SIL's own closed loop) or 'side' (a vehicle alongside,
     #: left or right, or a follower in the AV's lane closing within ``focus_range_m``: the
     #: states where a change is a side swipe and where lane keeping is pressed, which SIL's
-    #: own loop rarely enters; for the lane-change heads, issue 26).
+    #: own loop rarely enters; for the lane-change heads).
     focus: str = "near"
     focus_ttc_s: float = 8.0
     min_spacing_s: float = 1.0

@@ -66,7 +66,7 @@ SAFE_CLAUSE_PRECISION_LB: dict[str, float] = {}
 #: The precondition of each action head: the label is False wherever it fails (no lane, no
 #: action), so it is part of the label's definition, not knowledge to learn. The head is learned
 #: on the states where it holds (the relevance filter then measures what matters *given* a lane:
-#: over all states, the 69 laneless ones drowned the car alongside, issue 26) and the rule is
+#: over all states, the 69 laneless ones drowned the car alongside) and the rule is
 #: ``head :- precondition, body``.
 DOMAIN: dict[str, str] = {"llc_isSafe": "left_isValid", "rlc_isSafe": "right_isValid"}
 #: The rollout each safety head's label judges: its negatives that are a collision are the
