@@ -92,6 +92,18 @@ class PerceptionParams:
     crossing_margin_m: float = 20.0
     #: The AV stops this far behind a crossing object, m (ours: a person is not a stop line).
     crossing_stop_margin_m: float = 3.0
+    # --- ours: vehicles cutting in (``Perception.cut_in``, read by SIL) -----------------
+    # A vehicle wholly ahead (bumper gap >= 0) in an adjacent lane that moves towards the AV's
+    # lane at |v_lat| >= cut_in_lateral_speed_mps and whose body enters the AV's corridor (the
+    # two half widths + crossing_corridor_margin_m) within cut_in_horizon_s counts in the AV's
+    # lane too in ``Perception.cut_in``: SIL's phase rules brake for it while it drifts in, not
+    # only once its body is body_overlap_m into the lane.
+    #: Lateral speed towards the AV's lane above which a vehicle is moving in, m/s (ours: above
+    #: the lateral jitter of lane keeping, below the lateral speed of a lane change).
+    cut_in_lateral_speed_mps: float = 0.3
+    #: Look-ahead of that lateral motion, s (ours: about the first half of a lane change's
+    #: lateral move, 3-6 s in highD, so a car counts from early in its move).
+    cut_in_horizon_s: float = 3.0
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,14 @@ Ours (thresholds in ``PerceptionParams``):
   (|dy| - w) / |v_lat|, before the AV has passed it, (ds + (L_TV + L_AV)/2) / v_AV; and
   g <= v_AV^2 / (2 crossing_decel_mps2) + v_AV * crossing_time_s + crossing_margin_m.
   ``Perception.crossing_gap_m`` is the smallest such g (+inf: none), for the stop (h21).
+* ``Perception.cut_in`` (ours): a vehicle with ``rel_lane`` +1/-1, bumper gap >= 0 ahead,
+  moving towards the AV (dy * v_lat < 0, |v_lat| >= cut_in_lateral_speed_mps) whose body
+  enters the AV's corridor (|dy| < (W_TV + W_AV)/2 + crossing_corridor_margin_m) within
+  cut_in_horizon_s, (|dy| - corridor) / |v_lat|, is cutting in. When one is, ``cut_in`` is the
+  perception of the same scene in which it is also a vehicle of the AV's lane (a second row
+  with ``rel_lane`` 0, as a car on a lane line is in both lanes): the front sector's leader.
+  None otherwise. SIL decides on it; the other policies (the cc reference driver, lane
+  keeping, the baselines) read the plain perception.
 """
 from __future__ import annotations
 
@@ -308,6 +316,9 @@ class Perception:
     #: and its id ('' without ids).
     crossing_gap_m: float = float("inf")
     crossing_id: str = ""
+    #: The same scene with every vehicle cutting in also in the AV's lane (module docstring);
+    #: None when no vehicle is cutting in.
+    cut_in: "Perception | None" = None
 
     def __getitem__(self, name: str) -> bool:
         """The value of one predicate by name, e.g. ``p["front_isBusy"]``."""
@@ -478,8 +489,40 @@ def _gaps(pred: np.ndarray, nb: "Neighbours", gap: np.ndarray, ego: Ego,
     pred[_GAP0:_GAP0 + 4] = safe
 
 
+def _with_cut_ins(ego: Ego, nb: Neighbours, params: PerceptionParams) -> Neighbours:
+    """``nb`` plus a row in the AV's lane (``rel_lane`` 0) for every vehicle cutting in (module
+    docstring); ``nb`` itself when none is (the common case) or no lateral speed is measured."""
+    lat = nb.lat_speed_mps
+    if lat is None or lat.shape[0] == 0:
+        return nb
+    dy = nb.dy_m
+    moving_in = (np.abs(nb.rel_lane) == 1) & (dy * lat < 0.0) & (np.abs(lat) >= params.cut_in_lateral_speed_mps)
+    if not moving_in.any():
+        return nb
+    ahead = nb.ds_m - 0.5 * (nb.length_m + ego.length_m) >= 0.0
+    outside = np.abs(dy) - (0.5 * (nb.width_m + ego.width_m) + params.crossing_corridor_margin_m)
+    rows = np.flatnonzero(moving_in & ahead & (outside <= params.cut_in_horizon_s * np.abs(lat)))
+    if rows.shape[0] == 0:
+        return nb
+    idx = np.concatenate([np.arange(len(nb)), rows])
+    rel = np.concatenate([nb.rel_lane, np.zeros(rows.shape[0], dtype=nb.rel_lane.dtype)])
+    ids = tuple(nb.ids[i] for i in idx.tolist()) if nb.ids else ()
+    return Neighbours.of_arrays(nb.ds_m.take(idx), dy.take(idx), rel, nb.speed_mps.take(idx),
+                                nb.length_m.take(idx), nb.width_m.take(idx), ids, lat.take(idx))
+
+
 def perceive(ego: Ego, nb: Neighbours, params: PerceptionParams = _DEFAULT_PARAMS) -> Perception:
-    """The AV's ``Perception`` of ``nb`` under the sector rules of the module docstring."""
+    """The AV's ``Perception`` of ``nb`` under the sector rules of the module docstring, with
+    ``cut_in`` set when a vehicle is cutting in."""
+    perc = _perceive(ego, nb, params)
+    with_cut_ins = _with_cut_ins(ego, nb, params)
+    if with_cut_ins is not nb:
+        perc.cut_in = _perceive(ego, with_cut_ins, params)
+    return perc
+
+
+def _perceive(ego: Ego, nb: Neighbours, params: PerceptionParams) -> Perception:
+    """``perceive`` without the cut-in view."""
     ds = nb.ds_m
     n = ds.shape[0]
     gap_bins, vel_bins, sentinel = _bins(params)

@@ -409,6 +409,9 @@ class SILPolicy(Policy):
         return (v_stop - speed_mps) / self.lon.dt_s
 
     def decide(self, perception: Perception, ego: EgoState) -> Decision:
+        if perception.cut_in is not None:
+            # A vehicle cutting in is already the leader (module docstring).
+            perception = perception.cut_in
         p = perception.predicates
         if self.rules.thresholds:
             p = self.rules.vector(perception)

@@ -433,3 +433,33 @@ def test_what_is_not_crossing(ds, dy, lat, speed, why) -> None:
 def test_a_standing_av_sees_an_object_walking_towards_its_path() -> None:
     assert _walker(15.0, -6.0, 1.0, ego_speed=0.0)["crossing_isAhead"]
     assert not _walker(25.0, -6.0, 1.0, ego_speed=0.0)["crossing_isAhead"]   # beyond the 20 m margin
+
+
+# --- vehicles cutting in (Perception.cut_in) ---------------------------------------------------
+def _drifting(dy: float, lat: float | None, ds: float = 20.0 + 4.5, speed: float = 25.0):
+    nb = Neighbours([ds], [dy], [1 if dy > 0 else -1], [speed], [4.5], [1.9], ids=("cut",),
+                    lat_speed_mps=None if lat is None else [lat])
+    return perceive(EGO, nb, PerceptionParams())
+
+
+def test_a_car_drifting_in_ahead_is_the_leader_of_the_cut_in_view() -> None:
+    # 3.5 m left, drifting right at 0.5 m/s: it reaches the corridor (1.9 + 0.5 = 2.4 m) in
+    # 2.2 s <= cut_in_horizon_s: in the cut-in view it is front (the leader) and still frontLeft.
+    p = _drifting(3.5, -0.5)
+    assert not p["front_isBusy"] and p["frontLeft_isBusy"]      # the plain view: unchanged
+    c = p.cut_in
+    assert c is not None and c["front_isBusy"] and c["frontLeft_isBusy"] and c.vehicle_id("front") == "cut"
+    assert c.front_gap_m == pytest.approx(20.0) and c["frontVel_isLower"] and c.cut_in is None
+    assert _drifting(-3.5, 0.5).cut_in is not None               # from the right
+
+
+@pytest.mark.parametrize("dy, lat, ds, why", [
+    (3.5, 0.5, 24.5, "drifting away"),
+    (3.5, -0.2, 24.5, "lateral jitter below cut_in_lateral_speed_mps"),
+    (3.5, None, 24.5, "no lateral speed measured"),
+    (3.5, -0.35, 24.5, "reaches the corridor in 3.1 s > cut_in_horizon_s"),
+    (3.5, -0.5, 2.0, "alongside, not ahead (body_lanes' 0.3 m rule decides)"),
+    (7.0, -1.0, 24.5, "two lanes away"),
+])
+def test_what_is_not_cutting_in(dy, lat, ds, why) -> None:
+    assert _drifting(dy, lat, ds).cut_in is None, why

@@ -7,7 +7,7 @@ from helpers import DATA
 
 from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, LK, LLC, RLC, EgoState
 from sil_sumo.core.params import LongitudinalParams, PerceptionParams
-from sil_sumo.core.perception import Ego, Neighbours, perceive
+from sil_sumo.core.perception import Ego, Neighbours, Perception, perceive
 from sil_sumo.policies.sil import RuleBase, RuleFileError, SILPolicy
 
 PAPER_RULES = DATA / "sil_rules_paper.pl"
@@ -402,11 +402,17 @@ def test_stop_for_an_object_crossing_ahead_whatever_the_sectors_say(policy, ship
     assert p["crossing_isAhead"] and not p["front_isBusy"]
     d = shipped.decide(p, ego(v=v))
     v_stop = math.sqrt(2 * PP.crossing_decel_mps2 * (28.6 - PP.crossing_stop_margin_m))
-    assert d.accel_mps2 == pytest.approx((v_stop - v) / LongitudinalParams().dt_s) and d.accel_mps2 < 0
-    assert d.explanation.limit == "stop: object crossing ahead in 29 m (h21)"
+    # It walks towards the AV's lane, so it is also cutting in (Perception.cut_in): the follow-up
+    # phase (h9) for it as a standing leader brakes harder than the stop profile beneath it.
+    assert p.cut_in is not None and d.phase == "follow-up"
+    assert d.accel_mps2 <= (v_stop - v) / LongitudinalParams().dt_s < 0
     assert "crossing_isStop" in d.explanation.fired
+    plain_view = Perception(**{f: getattr(p, f) for f in p.__slots__ if f != "cut_in"})
+    plain = shipped.decide(plain_view, ego(v=v))
+    assert plain.accel_mps2 == pytest.approx((v_stop - v) / LongitudinalParams().dt_s)
+    assert plain.explanation.limit == "stop: object crossing ahead in 29 m (h21)"
     # The paper's rule base has no h21: it catches up towards the pedestrian's path.
-    assert policy.decide(p, ego(v=v)).accel_mps2 >= 0.0
+    assert policy.decide(plain_view, ego(v=v)).accel_mps2 >= 0.0
     # Walking away from the AV's path: nothing to stop for.
     away = perceive(Ego(v, 4.5, 1.9, True, True),
                     Neighbours(nb.ds_m, nb.dy_m, nb.rel_lane, nb.speed_mps, nb.length_m, nb.width_m, ("ped",),
