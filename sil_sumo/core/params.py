@@ -98,6 +98,9 @@ class PerceptionParams:
     # two half widths + crossing_corridor_margin_m) within cut_in_horizon_s counts in the AV's
     # lane too in ``Perception.cut_in``: SIL's phase rules brake for it while it drifts in, not
     # only once its body is body_overlap_m into the lane.
+    #: Build the cut-in view at all (off by default: on, the suite's preventable cut-in collision
+    #: goes, but the full results/safety rerun had 3 at-fault NGSIM collisions; docs/sil_policy.md).
+    cut_in_view: bool = False
     #: Lateral speed towards the AV's lane above which a vehicle is moving in, m/s (ours: above
     #: the lateral jitter of lane keeping, below the lateral speed of a lane change).
     cut_in_lateral_speed_mps: float = 0.3

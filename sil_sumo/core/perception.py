@@ -513,11 +513,12 @@ def _with_cut_ins(ego: Ego, nb: Neighbours, params: PerceptionParams) -> Neighbo
 
 def perceive(ego: Ego, nb: Neighbours, params: PerceptionParams = _DEFAULT_PARAMS) -> Perception:
     """The AV's ``Perception`` of ``nb`` under the sector rules of the module docstring, with
-    ``cut_in`` set when a vehicle is cutting in."""
+    ``cut_in`` set when a vehicle is cutting in (only with ``params.cut_in_view``)."""
     perc = _perceive(ego, nb, params)
-    with_cut_ins = _with_cut_ins(ego, nb, params)
-    if with_cut_ins is not nb:
-        perc.cut_in = _perceive(ego, with_cut_ins, params)
+    if params.cut_in_view:
+        with_cut_ins = _with_cut_ins(ego, nb, params)
+        if with_cut_ins is not nb:
+            perc.cut_in = _perceive(ego, with_cut_ins, params)
     return perc
 
 

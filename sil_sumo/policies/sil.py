@@ -42,6 +42,9 @@ FATAL = {RLC: "rlc_isFatal", LLC: "llc_isFatal"}
 RISKY = {RLC: "rlc_isRisky", LLC: "llc_isRisky", LK: "lk_isRisky"}
 BETTER = ((LLC, "llc_isBetter"), (RLC, "rlc_isBetter"))
 PHASE_RULES = ((BRAKE, "brake"), (FOLLOW_UP, "reachFrontSpeed"), (CATCH_UP, "reachDesiredSpeed"))
+#: The heads of the longitudinal phase (h8-h10), which read the cut-in view, and their indices.
+PHASE_HEADS = frozenset(h for _, h in PHASE_RULES)
+_PHASE_HEAD_INDEX = frozenset(i for i, h in enumerate(ALL_HEADS) if h in PHASE_HEADS)
 _SECT = SECTOR_INDEX
 #: Target-lane sectors a blocked mandatory change merges behind: (alongside, ahead) per action.
 _MERGE_BEHIND = {LLC: (_SECT["left"], _SECT["frontLeft"]), RLC: (_SECT["right"], _SECT["frontRight"])}
@@ -256,6 +259,8 @@ class Explanation:
     limit: str = ""
     #: What fixed a_x (``SILPolicy.acceleration`` re-evaluates it along a long step).
     accel_context: "AccelContext | None" = field(repr=False, default=None)
+    #: The cut-in view's predicates, which the phase rules (h8-h10) read; None: ``predicates``.
+    phase_predicates: np.ndarray | None = field(repr=False, default=None)
 
     @property
     def fired(self) -> tuple[str, ...]:
@@ -265,7 +270,8 @@ class Explanation:
     def _why(self, head: str) -> str:
         if self.rulebase is None or self.predicates is None:
             return LABEL.get(head, head)
-        conj = self.rulebase.rules[head].fired_clause(self.predicates)
+        p = self.phase_predicates if self.phase_predicates is not None and head in PHASE_HEADS else self.predicates
+        conj = self.rulebase.rules[head].fired_clause(p)
         body = " ∧ ".join(_lit(l) for l in conj) if conj else "true"
         return f"{body} ({LABEL.get(head, head)})"
 
@@ -408,16 +414,23 @@ class SILPolicy(Policy):
         v_stop = math.sqrt(2.0 * decel_mps2 * max(distance_m - margin_m, 0.0))
         return (v_stop - speed_mps) / self.lon.dt_s
 
-    def decide(self, perception: Perception, ego: EgoState) -> Decision:
-        if perception.cut_in is not None:
-            # A vehicle cutting in is already the leader (module docstring).
-            perception = perception.cut_in
+    def _truth(self, perception: Perception) -> tuple[np.ndarray, tuple[bool, ...]]:
+        """The predicate vector the rules read and every head's value on it (ALL_HEADS order)."""
         p = perception.predicates
         if self.rules.thresholds:
             p = self.rules.vector(perception)
-            truth = self.rules.evaluate(p)
-        else:
-            truth = self.rules.evaluate(p.tolist())
+            return p, tuple(self.rules.evaluate(p))
+        return p, tuple(self.rules.evaluate(p.tolist()))
+
+    def decide(self, perception: Perception, ego: EgoState) -> Decision:
+        p, truth = self._truth(perception)
+        view, phase_p = perception, None
+        if perception.cut_in is not None:
+            # A vehicle cutting in is already the leader of the longitudinal phase (h8-h10 and
+            # the a_x law read the cut-in view); the lane-change rules read the plain view.
+            view = perception.cut_in
+            phase_p, cut_truth = self._truth(view)
+            truth = tuple(cut_truth[i] if i in _PHASE_HEAD_INDEX else t for i, t in enumerate(truth))
         (rlc_fatal, llc_fatal, rlc_risky, llc_risky, lk_risky, llc_better, rlc_better,
          catch_up, follow_up, brake, rlc_gap, llc_gap, rlc_end, llc_end, llc_must, rlc_must,
          lk_gap, too_late, signal_stop, rlc_blocked, crossing_stop) = truth
@@ -493,9 +506,10 @@ class SILPolicy(Policy):
             merge_sector = side if perception.present[side] else (ahead if perception.present[ahead] else -1)
         ctx = AccelContext(phase, bool(lk_risky or lk_gap or too_late or self._tailgated(perception)),
                            merge_sector, bool(signal_stop), bool(crossing_stop))
-        a_x, limit = self.acceleration(perception, ego.speed_mps, ctx)
+        a_x, limit = self.acceleration(view, ego.speed_mps, ctx)
         expl = Explanation(chosen=chosen, reason=reason, winner_rule=winner, removed=removed,
                            truth=truth, phase=phase, phase_rule=phase_rule, predicates=p,
-                           rulebase=self.rules, limit=limit, accel_context=ctx)
+                           rulebase=self.rules, limit=limit, accel_context=ctx,
+                           phase_predicates=phase_p)
         return Decision(lane_action=chosen, phase=phase, accel_mps2=a_x, abort=abort, explanation=expl,
                         mandatory=reason == "mandatory")

@@ -439,7 +439,13 @@ def test_a_standing_av_sees_an_object_walking_towards_its_path() -> None:
 def _drifting(dy: float, lat: float | None, ds: float = 20.0 + 4.5, speed: float = 25.0):
     nb = Neighbours([ds], [dy], [1 if dy > 0 else -1], [speed], [4.5], [1.9], ids=("cut",),
                     lat_speed_mps=None if lat is None else [lat])
-    return perceive(EGO, nb, PerceptionParams())
+    return perceive(EGO, nb, PerceptionParams(cut_in_view=True))
+
+
+def test_the_cut_in_view_is_off_by_default() -> None:
+    nb = Neighbours([24.5], [3.5], [1], [25.0], [4.5], [1.9], ids=("cut",), lat_speed_mps=[-0.5])
+    assert perceive(EGO, nb, PerceptionParams()).cut_in is None
+    assert _drifting(3.5, -0.5).cut_in is not None
 
 
 def test_a_car_drifting_in_ahead_is_the_leader_of_the_cut_in_view() -> None:

@@ -7,7 +7,7 @@ from helpers import DATA
 
 from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, LK, LLC, RLC, EgoState
 from sil_sumo.core.params import LongitudinalParams, PerceptionParams
-from sil_sumo.core.perception import Ego, Neighbours, Perception, perceive
+from sil_sumo.core.perception import Ego, Neighbours, perceive
 from sil_sumo.policies.sil import RuleBase, RuleFileError, SILPolicy
 
 PAPER_RULES = DATA / "sil_rules_paper.pl"
@@ -402,19 +402,31 @@ def test_stop_for_an_object_crossing_ahead_whatever_the_sectors_say(policy, ship
     assert p["crossing_isAhead"] and not p["front_isBusy"]
     d = shipped.decide(p, ego(v=v))
     v_stop = math.sqrt(2 * PP.crossing_decel_mps2 * (28.6 - PP.crossing_stop_margin_m))
-    # It walks towards the AV's lane, so it is also cutting in (Perception.cut_in): the follow-up
-    # phase (h9) for it as a standing leader brakes harder than the stop profile beneath it.
-    assert p.cut_in is not None and d.phase == "follow-up"
-    assert d.accel_mps2 <= (v_stop - v) / LongitudinalParams().dt_s < 0
+    assert d.accel_mps2 == pytest.approx((v_stop - v) / LongitudinalParams().dt_s) and d.accel_mps2 < 0
+    assert d.explanation.limit == "stop: object crossing ahead in 29 m (h21)"
     assert "crossing_isStop" in d.explanation.fired
-    plain_view = Perception(**{f: getattr(p, f) for f in p.__slots__ if f != "cut_in"})
-    plain = shipped.decide(plain_view, ego(v=v))
-    assert plain.accel_mps2 == pytest.approx((v_stop - v) / LongitudinalParams().dt_s)
-    assert plain.explanation.limit == "stop: object crossing ahead in 29 m (h21)"
     # The paper's rule base has no h21: it catches up towards the pedestrian's path.
-    assert policy.decide(plain_view, ego(v=v)).accel_mps2 >= 0.0
+    assert policy.decide(p, ego(v=v)).accel_mps2 >= 0.0
     # Walking away from the AV's path: nothing to stop for.
     away = perceive(Ego(v, 4.5, 1.9, True, True),
                     Neighbours(nb.ds_m, nb.dy_m, nb.rel_lane, nb.speed_mps, nb.length_m, nb.width_m, ("ped",),
                                lat_speed_mps=[-1.4]), PP)
     assert not shipped.decide(away, ego(v=v)).explanation.limit
+
+
+def test_with_the_cut_in_view_only_the_longitudinal_phase_reads_it(shipped) -> None:
+    """A slower car 20 m ahead in the left lane drifting right (0.5 m/s, in the AV's corridor
+    within 2.2 s): with ``cut_in_view`` h10 brakes for it as the leader, while the lane-change
+    rules still read the plain view (no h6/h7 change to get away from it)."""
+    ego_p = Ego(V, 4.5, 1.9, True, True)
+    nb = Neighbours([24.5], [3.5], [1], [V - 6.0], [4.5], [1.9], ids=("cut",), lat_speed_mps=[-0.5])
+    plain = shipped.decide(perceive(ego_p, nb, PP), ego())
+    p = perceive(ego_p, nb, PerceptionParams(cut_in_view=True))
+    view = shipped.decide(p, ego())
+    assert p.cut_in is not None and not p["front_isBusy"] and p.cut_in["front_isBusy"]
+    assert plain.phase == CATCH_UP and view.phase in (BRAKE, FOLLOW_UP)
+    assert view.accel_mps2 < 0.0 < plain.accel_mps2
+    assert view.lane_action == plain.lane_action
+    assert {h for h in view.explanation.fired if h not in ("brake", "reachFrontSpeed", "reachDesiredSpeed")} \
+        == {h for h in plain.explanation.fired if h not in ("brake", "reachFrontSpeed", "reachDesiredSpeed")}
+    assert "front_isBusy" in str(view.explanation)       # the phase rule's why, on the cut-in view

@@ -49,16 +49,3 @@ def test_two_cases_run_store_resume_and_report(tmp_path: Path, nets_dir: Path, c
 def test_bad_case_id_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
     assert main(["suite", "critical", "--case", "nope/001", "--out", str(tmp_path)]) == 2
     assert "--case nope/001" in capsys.readouterr().err
-
-
-def test_sil_brakes_for_a_slow_car_drifting_in(tmp_path: Path) -> None:
-    """cut_in_left/049 (TTC 3 s, 0.5 m/s lateral, 20 km/h slower), which the cc driver avoids:
-    SIL took the car as its leader only once its body was 0.3 m into the lane, at a 0.97 m gap;
-    with the cut-in view (Perception.cut_in) it brakes while the car still drifts in."""
-    out = tmp_path / "suite"
-    assert main(["suite", "critical", "--policy", "sil", "--case", "cut_in_left/049", "--out", str(out),
-                 "--quiet", "--no-figures", "--no-rss"]) == 0
-    rows = {r["policy"]: r for r in _rows(out)}
-    assert not rows["cc"]["collided"]                          # a preventable case
-    assert rows["sil"]["status"] == "ok" and not rows["sil"]["collided"], rows["sil"]["end_reason"]
-    assert rows["sil"]["min_gap_m"] > 5.0
