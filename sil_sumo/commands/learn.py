@@ -55,7 +55,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                           "recorded drivers (a scenario name or a sumo_nets/<name> folder)")
     src.add_argument("--from-outcomes", metavar="HEAD",
                      help="label states by simulated outcomes and learn HEAD (llc_isSafe, "
-                          "rlc_isSafe, brake_isNeeded, or all); see --scenario")
+                          "rlc_isSafe, brake_isNeeded, or all of these three; stop_forSignal, "
+                          "overtake_isSafe: from the plug-in's road studies, see --study); see --scenario")
     p.add_argument("--direction", choices=("both", "l2r", "r2l"), default="both",
                    help="with --from-tracks: only the vehicles travelling this way (default both)")
     p.add_argument("--tasks-dir", metavar="DIR",
@@ -68,6 +69,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     oc.add_argument("--families", nargs="+", default=[], metavar="F",
                     help="also sample states from critical-suite families (scenarios/critical/*.toml "
                          "names, e.g. lead_braking tailgater cut_in_left), SIL driving each case")
+    oc.add_argument("--study", nargs="+", default=[], metavar="NAME", choices=("signals", "blocked"),
+                    help="also sample states from the plug-in's road studies, SIL driving their "
+                         "ego, one study run per --seeds value: signals (a netgenerate grid with "
+                         "traffic lights) or blocked (a 3-lane road, a car standing in the ego's "
+                         "lane); default for stop_forSignal / overtake_isSafe: its own study")
     oc.add_argument("--cases", type=int, default=12, metavar="N",
                     help="with --families: cases drawn per family (seeded; default 12)")
     oc.add_argument("--fork-chance", type=float, default=None, metavar="P",
@@ -300,6 +306,8 @@ def _run_outcomes(args: argparse.Namespace) -> int:
     # lazy: the labeller imports libsumo, numpy and the episode loop; learn --task must not
     from sil_sumo.episode.outcomes import OUTCOME_HEADS, OutcomeParams  # noqa: PLC0415  # lazy: libsumo/numpy
     from sil_sumo.experiments.outcome_rules import (  # noqa: PLC0415  # lazy: libsumo/numpy
+        LEARNABLE_HEADS,
+        REPLACES,
         OutcomeLearnParams,
         collect_states,
         disagreements,
@@ -307,15 +315,19 @@ def _run_outcomes(args: argparse.Namespace) -> int:
         read_states,
         write_outcome_rule_base,
     )
+    from sil_sumo.plugin.outcomes import ROAD_OUTCOME_HEADS, RoadOutcomeParams  # noqa: PLC0415  # lazy: libsumo
 
     heads = list(OUTCOME_HEADS) if args.from_outcomes == "all" else [args.from_outcomes]
     for h in heads:
-        if h not in OUTCOME_HEADS:
+        if h not in LEARNABLE_HEADS:
             raise SilSumoError(f"--from-outcomes: unknown head {h!r} (one of "
-                               f"{', '.join(OUTCOME_HEADS)}, or all)")
-    if args.states_file is None and not args.scenario and not args.families:
-        raise SilSumoError("--from-outcomes needs --scenario S [S ...], --families F [F ...] or "
-                           "--states-file FILE")
+                               f"{', '.join(LEARNABLE_HEADS)}, or all)")
+    studies = list(dict.fromkeys(args.study))
+    if args.states_file is None and not args.scenario and not args.families and not studies:
+        studies = [ROAD_OUTCOME_HEADS[h] for h in heads if h in ROAD_OUTCOME_HEADS]
+    if args.states_file is None and not args.scenario and not args.families and not studies:
+        raise SilSumoError("--from-outcomes needs --scenario S [S ...], --families F [F ...], "
+                           "--study NAME [NAME ...] or --states-file FILE")
     if args.cases < 1:
         raise SilSumoError(f"--cases must be >= 1, got {args.cases}")
     if args.states is None:
@@ -341,12 +353,14 @@ def _run_outcomes(args: argparse.Namespace) -> int:
         params = OutcomeParams(focus=args.focus, danger_by=args.danger,
                                **({} if args.horizon is None else {"horizon_s": args.horizon}),
                                **({} if args.fork_chance is None else {"fork_probability": args.fork_chance}))
+        road = RoadOutcomeParams(**({} if args.horizon is None else {"horizon_s": args.horizon}),
+                                 **({} if args.fork_chance is None else {"fork_probability": args.fork_chance}))
         for sc in args.scenario or ():
             _scenario_folder(sc)          # converted on demand, as --from-tracks does
         t0 = time.perf_counter()
         states, info = collect_states(args.scenario or (), args.mode, args.seeds, args.episodes,
                                       args.states, params, root / "states.jsonl", args.families,
-                                      args.cases)
+                                      args.cases, studies, road)
         label_s = time.perf_counter() - t0
     if not states:
         raise SilSumoError("no state could be forked (more episodes, or a longer recording)")
@@ -368,8 +382,9 @@ def _run_outcomes(args: argparse.Namespace) -> int:
     report = {"info": info, "labelling_s": round(label_s, 1), "states_file": states_src,
               "results": [{k: v for k, v in r.items() if k != "hypothesis"} for r in results.values()],
               "skipped": skipped}
-    if args.rules_out:
-        write_outcome_rule_base(results, default_rules(), Path(args.rules_out))
+    if args.rules_out:   # the heads a SIL rule base drives with (a road head's rule is reported)
+        write_outcome_rule_base({h: r for h, r in results.items() if h in REPLACES}, default_rules(),
+                                Path(args.rules_out))
         report["disagreements"] = disagreements(states, default_rules(), Path(args.rules_out))
     if args.json:
         print(json.dumps(report, indent=2))

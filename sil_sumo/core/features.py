@@ -12,7 +12,10 @@ Features, per sector of ``SECTORS`` (an empty sector takes the value an empty ro
 ``<sector>Gap_m`` bumper gap (``empty_distance_m`` if empty), ``<sector>Dv_mps`` = v_TV - v_AV
 (0 if empty), ``<sector>Ttc_s`` time until the gap closes at the current speeds (vehicles ahead:
 gap / (v_AV - v_TV), behind: gap / (v_TV - v_AV); ``TTC_CAP_S`` when not closing or empty);
-and ``ego_speed_mps``.
+``ego_speed_mps``; and the next signal's stop line on the route (ours, the plug-in's studies;
+``SIGNAL``): ``signalDist_m`` from the front bumper (``SIGNAL_EMPTY_M`` without one, like an empty
+sector) and ``signalTime_s`` = that distance / the AV's speed (``TTC_CAP_S`` at standstill or
+without one), so a learned signal rule can say how near a stop line is in metres or seconds.
 """
 from __future__ import annotations
 
@@ -24,12 +27,15 @@ from sil_sumo.core.predicates import SECTORS
 
 #: Time to collision reported when the gap does not close (or the sector is empty), s.
 TTC_CAP_S: float = 99.0
+#: ``signalDist_m`` without a signal ahead (no stop line within any perception range), m.
+SIGNAL_EMPTY_M: float = 250.0
 #: Sectors whose vehicle is ahead of the AV (closing when the AV is faster).
 AHEAD_SECTORS: frozenset[str] = frozenset({"front", "frontRight", "frontLeft"})
 
 #: Every numeric feature, in the order of ``feature_vector``.
 FEATURES: tuple[str, ...] = tuple(
-    f"{s}{kind}" for s in SECTORS for kind in ("Gap_m", "Dv_mps", "Ttc_s")) + ("ego_speed_mps",)
+    f"{s}{kind}" for s in SECTORS for kind in ("Gap_m", "Dv_mps", "Ttc_s")) + ("ego_speed_mps", "signalDist_m",
+                                                                      "signalTime_s")
 FEATURE_INDEX: dict[str, int] = {f: i for i, f in enumerate(FEATURES)}
 #: Unit of each feature, for reports ("m", "m/s", "s").
 UNIT: dict[str, str] = {f: ("m" if f.endswith("_m") else "m/s" if f.endswith("_mps") else "s")
@@ -50,7 +56,9 @@ def feature_vector(perception: Any, ego_speed_mps: float | None = None) -> list[
         ttc = gap / closing if present[k] and closing > 0.0 and gap > 0.0 else \
             (0.0 if present[k] and gap <= 0.0 else TTC_CAP_S)
         out.extend((gap, dv, min(ttc, TTC_CAP_S)))
-    out.append(float(perception.ego_speed_mps if ego_speed_mps is None else ego_speed_mps))
+    v = float(perception.ego_speed_mps if ego_speed_mps is None else ego_speed_mps)
+    d = min(float(perception.signal_distance_m), SIGNAL_EMPTY_M)
+    out.extend((v, d, min(d / v, TTC_CAP_S) if v > 0.0 else TTC_CAP_S))
     return out
 
 

@@ -140,6 +140,15 @@ class Rollout:
     #: RSS-dangerous situations the AV created during the rollout (None: RSS not judged).
     rss_created: int | None = None
     censored: str = ""
+    #: Road rollouts (``sil_sumo.plugin.outcomes``): the light's state for the AV's link at the
+    #: fork and as it passed the stop line ('r', 'y', 'g'; '' = none / not passed), whether a
+    #: comfortable signal stop was still possible when it turned yellow (None: it did not), the
+    #: hardest deceleration the stop needed and the AV's own hardest, m/s^2.
+    signal_state: str = ""
+    signal_crossed: str = ""
+    stoppable_at_yellow: bool | None = None
+    ego_decel_needed_mps2: float = 0.0
+    ego_min_accel_mps2: float = 0.0
 
 
 @dataclass

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator, Sequence
 
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.core.features import FEATURE_INDEX
+from sil_sumo.core.features import FEATURE_INDEX, FEATURES, SIGNAL_EMPTY_M, TTC_CAP_S
 from sil_sumo.core.params import PerceptionParams
 from sil_sumo.core.predicates import ALL_HEADS, BLOCKED, PREDICATES, SIGNAL
 from sil_sumo.episode.episode import Episode
@@ -31,6 +31,7 @@ from sil_sumo.logic.prolog import Literal, parse_program
 from sil_sumo.logic.result import Hypothesis
 from sil_sumo.logic.task import load_task
 from sil_sumo.logic.thresholds import FScoreParams, ThresholdParams, build_task, holds_on, learn_fscore, scores
+from sil_sumo.plugin.outcomes import ROAD_OUTCOME_HEADS, RoadOutcomeParams, RoadSampler
 from sil_sumo.policies import make_policy
 from sil_sumo.policies.sil import RuleBase
 from sil_sumo.suite.critical import case_of, find_family
@@ -57,7 +58,14 @@ NEVER = {"llc_isRisky": "left_isBusy", "rlc_isRisky": "right_isBusy",
 #: (Measured on the 802 states of results/outcomes: beta 2 bought recall with a clause that
 #: brakes on an empty road above 105 km/h, precision 0.33; beta 1 gives frontTtc_s < 5.2 s,
 #: precision 0.87.)
-DEFAULT_BETA: dict[str, float] = {"llc_isSafe": 0.25, "rlc_isSafe": 0.25, "brake_isNeeded": 1.0}
+DEFAULT_BETA: dict[str, float] = {"llc_isSafe": 0.25, "rlc_isSafe": 0.25, "brake_isNeeded": 1.0,
+                                  # the road heads (``sil_sumo.plugin.outcomes``): a missed
+                                  # signal stop runs a light, a needless one costs progress and
+                                  # brakes the follower - both errors cost, beta 1; a pass called
+                                  # safe that is not is the costly error, as for a lane change.
+                                  "stop_forSignal": 1.0, "overtake_isSafe": 0.25}
+#: Every head ``learn_head`` labels: the highway heads and the road heads.
+LEARNABLE_HEADS: tuple[str, ...] = OUTCOME_HEADS + tuple(ROAD_OUTCOME_HEADS)
 #: Optionally, per head, each clause must also be right with confidence: the Wilson 95 % lower
 #: bound of its training precision at least this (``FScoreParams.min_precision_lb``). Off by
 #: default: on the 276 states of results/outcomes no clause of llc_isSafe reaches 0.7, none of
@@ -68,7 +76,8 @@ SAFE_CLAUSE_PRECISION_LB: dict[str, float] = {}
 #: on the states where it holds (the relevance filter then measures what matters *given* a lane:
 #: over all states, the 69 laneless ones drowned the car alongside) and the rule is
 #: ``head :- precondition, body``.
-DOMAIN: dict[str, str] = {"llc_isSafe": "left_isValid", "rlc_isSafe": "right_isValid"}
+DOMAIN: dict[str, str] = {"llc_isSafe": "left_isValid", "rlc_isSafe": "right_isValid",
+                          "overtake_isSafe": "front_isStopped"}
 #: The rollout each safety head's label judges: its negatives that are a collision are the
 #: severe ones (calling that action 'safe' is the costly error). brake_isNeeded has none: its
 #: costly error is a missed brake, a false negative, which its beta of 2 already weighs.
@@ -114,19 +123,25 @@ def case_episodes(family: str, cases: int, seed: int) -> Iterator[Episode]:
 
 def collect_states(scenarios: Sequence[str], mode: str, seeds: list[int], episodes: int,
                    max_states: int, params: OutcomeParams, out: Path, families: Sequence[str] = (),
-                   cases: int = 12) -> tuple[list[dict], dict]:
-    """Fork and label up to ``max_states`` states per scenario and per critical-suite family
-    (``cases`` of its cases, ``case_episodes``); write them to ``out`` (a temporary file
-    renamed into place); (states, info with timings)."""
+                   cases: int = 12, studies: Sequence[str] = (),
+                   road: RoadOutcomeParams | None = None) -> tuple[list[dict], dict]:
+    """Fork and label up to ``max_states`` states per scenario, per critical-suite family
+    (``cases`` of its cases, ``case_episodes``) and per road study (``studies``, one run per
+    seed, ``sil_sumo.plugin.outcomes``); write them to ``out`` (a temporary file renamed into
+    place); (states, info with timings)."""
     states: list[dict] = []
     info: dict[str, Any] = {"params": asdict(params),
-                            "mode": "+".join([mode] * bool(scenarios) + ["scripted"] * bool(families)),
+                            "mode": "+".join([mode] * bool(scenarios) + ["scripted"] * bool(families)
+                                             + ["plugin"] * bool(studies)),
                             "seeds": seeds,
                             "episodes": episodes, "scenarios": {}, "families": list(families),
-                            "cases_per_family": cases if families else 0}
+                            "cases_per_family": cases if families else 0, "studies": list(studies)}
+    road = road or RoadOutcomeParams()
+    if studies:
+        info["road_params"] = asdict(road)
     out.parent.mkdir(parents=True, exist_ok=True)
     part = out.with_name(out.name + ".part")   # states as they come (inspectable while running)
-    sources: list[tuple[str, Sampler, Iterator[LabelledState]]] = []
+    sources: list[tuple[str, Sampler | RoadSampler, Iterator[LabelledState]]] = []
     for sc in scenarios:
         sampler = Sampler(sc, mode, params)
         sources.append((sc, sampler, sampler.states(seeds, episodes, ("l2r", "r2l"), max_states)))
@@ -134,6 +149,9 @@ def collect_states(scenarios: Sequence[str], mode: str, seeds: list[int], episod
         sampler = Sampler(f"critical/{fam}", "scripted", params)
         sources.append((f"critical/{fam}", sampler,
                         sampler.states_of(case_episodes(fam, cases, params.seed), max_states)))
+    for study in studies:
+        road_sampler = RoadSampler(study, road)
+        sources.append((f"study/{study}", road_sampler, road_sampler.states(seeds, max_states)))
     with part.open("w", encoding="utf-8") as fh:
         for sc, sampler, it in sources:
             t0 = time.perf_counter()
@@ -194,6 +212,11 @@ def read_states(path: Path) -> tuple[list[dict], dict]:
                 v = obj["features"][FEATURE_INDEX["ego_speed_mps"]] + obj["features"][FEATURE_INDEX["frontDv_mps"]]
                 obj["predicates"]["front_isStopped"] = v < PerceptionParams().stopped_speed_mps
             info.setdefault("predicates_taken_false", sorted(missing))
+        if len(obj["features"]) == len(FEATURES) - 2:   # written before the signal features: none
+            obj["features"] = list(obj["features"]) + [SIGNAL_EMPTY_M, TTC_CAP_S]
+        if len(obj["features"]) != len(FEATURES):
+            raise SilSumoError(f"{path}:{no}: field 'features' has {len(obj['features'])} values, "
+                               f"expected {len(FEATURES)}")
         states.append(obj)
     return states, info
 
@@ -223,9 +246,10 @@ def _counts(pred: Iterable[bool], truth: Iterable[bool]) -> dict[str, float]:
 def learn_head(head: str, states: list[dict], folder: Path, p: OutcomeLearnParams = OutcomeLearnParams()
                ) -> dict[str, Any]:
     """Build the task of ``head`` from the states, learn it, compare with the hand rule."""
-    if head not in OUTCOME_HEADS:
-        raise SilSumoError(f"unknown outcome head {head!r}; expected one of {', '.join(OUTCOME_HEADS)}")
+    if head not in LEARNABLE_HEADS:
+        raise SilSumoError(f"unknown outcome head {head!r}; expected one of {', '.join(LEARNABLE_HEADS)}")
     t0 = time.perf_counter()
+    states = [s for s in states if head in s["labels"]]   # a road head: its own study's states
     pre = DOMAIN.get(head) if p.restrict_domain else None
     dom = [s for s in states if pre is None or s["predicates"][pre]]
     samples = [s["predicates"] for s in dom]

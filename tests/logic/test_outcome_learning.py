@@ -298,3 +298,22 @@ def test_from_outcomes_all_skips_a_head_whose_labels_are_alike(tmp_path, capsys)
     assert "% brake_isNeeded: skipped (brake_isNeeded: every one of the 120 states is labelled False" in out
     assert "rlc_isSafe(S) :- right_isValid(S)" in out
     assert cli_main(["learn", "--from-outcomes", "brake_isNeeded", "--states-file", str(path)]) == 2
+
+
+def test_old_states_files_read_with_the_signal_features_empty(tmp_path):
+    import json
+
+    from sil_sumo.core.errors import SilSumoError
+    from sil_sumo.core.features import SIGNAL_EMPTY_M, TTC_CAP_S
+    from sil_sumo.experiments.outcome_rules import read_states
+
+    row = {"predicates": {p: False for p in PREDICATES}, "features": [1.0] * (len(FEATURES) - 2),
+           "labels": {"brake_isNeeded": False}, "hand": {"brake_isNeeded": False}, "rollouts": {}}
+    path = tmp_path / "old.jsonl"
+    path.write_text(json.dumps({"info": {}}) + "\n" + json.dumps(row) + "\n")
+    states, _ = read_states(path)
+    assert states[0]["features"][-2:] == [SIGNAL_EMPTY_M, TTC_CAP_S]
+    row["features"] = [1.0] * 5
+    path.write_text(json.dumps({"info": {}}) + "\n" + json.dumps(row) + "\n")
+    with pytest.raises(SilSumoError, match=r"old.jsonl:2: field 'features' has 5 values"):
+        read_states(path)
