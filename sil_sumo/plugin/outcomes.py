@@ -97,6 +97,10 @@ class RoadOutcomeParams:
     moving_mps: float = 1.0
     #: A blocked state: a stopped leader (``front_isStopped``) this near, m.
     blocked_range_m: float = 120.0
+    #: At most this many states per blocked run: a run is one situation (one standing car, one
+    #: traffic flow), and an ego waiting behind it would otherwise fill the set from a few runs
+    #: (measured: 3 of 40 runs gave 105 of 120 states). A signal run passes ~12 lights: no cap.
+    blocked_states_per_run: int = 12
     #: A neighbour braking harder than this was braked hard, m/s^2 (as ``OutcomeParams``).
     hard_brake_mps2: float = 3.0
     #: A leader or follower closer than this in time to collision is a dangerous situation, s.
@@ -109,7 +113,7 @@ class RoadOutcomeParams:
 
     def __post_init__(self) -> None:
         for name in ("horizon_s", "signal_range_m", "blocked_range_m", "hard_brake_mps2", "ttc_danger_s",
-                     "watch_range_m"):
+                     "watch_range_m", "blocked_states_per_run"):
             if not getattr(self, name) > 0:
                 raise SilSumoError(f"RoadOutcomeParams.{name} must be > 0, got {getattr(self, name)}")
         if not 0 < self.green_factor <= 1:
@@ -388,6 +392,7 @@ class RoadSampler:
             wait_for_departure(conn, study.vehicle_id, None)
             ctl = SILController(conn, study.vehicle_id)
             last = -math.inf
+            forked = 0
             step = ctl.step()
             end = float(conn.simulation.getEndTime())
             while step.status == DRIVING and float(conn.simulation.getTime()) < end - p.horizon_s:
@@ -397,6 +402,9 @@ class RoadSampler:
                     self.timing["episodes"] += time.perf_counter() - t0
                     yield self._label(conn, ctl, step, state_file, seed)
                     t0 = time.perf_counter()
+                    forked += 1
+                    if self.study == "blocked" and forked >= p.blocked_states_per_run:
+                        break
                 conn.simulationStep()
                 step = ctl.step()
             self.end_status = f"{step.status} at t={float(conn.simulation.getTime()):g} s"
