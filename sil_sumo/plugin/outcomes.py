@@ -53,6 +53,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
+from sumolib import checkBinary
+
 from sil_sumo.core.decision import LK
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.features import feature_vector
@@ -140,7 +142,7 @@ def blocked_study(folder: str | Path, seed: int = 1, step_length_s: float = 0.1,
         nodes, edges = folder / "blocked.nod.xml", folder / "blocked.edg.xml"
         _write(nodes, '<nodes>\n  <node id="a" x="0" y="0"/>\n  <node id="b" x="1200" y="0"/>\n</nodes>\n')
         _write(edges, '<edges>\n  <edge id="road" from="a" to="b" numLanes="3" speed="25" width="3.5"/>\n</edges>\n')
-        _run(["netconvert", "-n", str(nodes), "-e", str(edges), "--no-turnarounds", "true",
+        _run([checkBinary("netconvert"), "-n", str(nodes), "-e", str(edges), "--no-turnarounds", "true",
               "--precision", "3", "-o", str(net)])
     routes = folder / f"blocked_{seed}.rou.xml"
     flows = "\n".join(
