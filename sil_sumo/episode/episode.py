@@ -527,12 +527,15 @@ class Episode:
     def _push(self, conn: Any, av: AVMotion) -> None:
         """Put the AV at its new state in SUMO (front bumper, heading, speed); after a jump it is
         inserted again first (``reinsert_av``)."""
-        sign = self.road.sign
-        heading = heading_deg(sign, av.speed, av.v_lat)
+        road = self.road
+        heading = heading_deg(road.sign, av.speed, av.v_lat)
+        x, y = av.x, av.y
+        if road.frame is not None:   # a curved road: along its lanes (sil_sumo.sim.road)
+            x, y, heading = road.to_world(x, y, heading)
         h = math.radians(heading)
         half = self.av_params.length_m / 2
-        fx, fy = av.x + half * math.sin(h), av.y + half * math.cos(h)
-        seg = self.road.segment_at(av.x)
+        fx, fy = x + half * math.sin(h), y + half * math.cos(h)
+        seg = road.segment_at(av.x)
         if self._jumped:
             self._jumped = False
             reinsert_av(conn, self.road, av, self.av_params, False, self.traffic)
@@ -547,6 +550,8 @@ class Episode:
         h = math.radians(conn.vehicle.getAngle(AV_ID))
         half = self.av_params.length_m / 2
         av.x, av.y = fx - half * math.sin(h), fy - half * math.cos(h)
+        if self.road.frame is not None:
+            av.x, av.y, _ = self.road.from_world(av.x, av.y, math.degrees(h))
         av.speed = conn.vehicle.getSpeed(AV_ID)
         av.v_lat = conn.vehicle.getLateralSpeed(AV_ID) if hasattr(conn.vehicle, "getLateralSpeed") else 0.0
 

@@ -5,9 +5,10 @@ read by ``converters.openscenario`` (scenariogeneration); this module maps one r
 onto the case model (``sil_sumo.suite.case``), or says why it cannot (:class:`Unsupported`):
 
 - road: the OpenDRIVE file through ``netconvert --opendrive-files``; OpenDRIVE lane ids map to
-  SUMO lanes through their ``origId``. The runtime's carriageways are straight lanes along x
-  (``sil_sumo.sim.road``): a curved road is unsupported; so is a positive lane id on these
-  right-hand-traffic roads (the files' own comment: that needs the road changed to rule="LHT");
+  SUMO lanes through their ``origId``. A curved road is one SUMO edge per direction, a
+  carriageway in its Frenet frame (``sil_sumo.sim.road``: s along the lanes' centre line, d
+  across it); a positive lane id on these right-hand-traffic roads is unsupported (the files'
+  own comment: that needs the road changed to rule="LHT");
 - entities: the object whose ``ObjectController`` is the ALKS controller is the ego, which our
   policy drives (its ``ActivateControllerAction`` is dropped: the policy drives from the start);
   the others are scripted actors with their catalog entry's bounding box (rotated by the start
@@ -136,7 +137,7 @@ def road_net(xodr: Path) -> tuple[Path, dict[tuple[str, int], tuple[str, int]], 
         if not net.is_file():
             osc.import_road(xodr, net)
         write_vtypes(folder)
-        _ROADS[xodr] = (net, osc.opendrive_lanes(net), read_carriageways(net))
+        _ROADS[xodr] = (net, osc.opendrive_lanes(net), read_carriageways(net, curved=True))
     return _ROADS[xodr]
 
 
@@ -298,8 +299,8 @@ def to_case(sc: AlksScenario, assignment: dict[str, str], index: int, seed: int,
         edge, idx = got
         d = next((k for k, cw in carriageways.items() if any(g.edge_id == edge for g in cw.segments)), None)
         if d is None:
-            raise Unsupported(f"curved road: {xodr.name} (the runtime's carriageways are straight lanes "
-                              f"along x, sil_sumo.sim.road)")
+            raise Unsupported(f"curved road of several edges: {xodr.name} (a curved carriageway is one "
+                              f"SUMO edge in its Frenet frame, sil_sumo.sim.road)")
         direction = direction or d
         return idx
 

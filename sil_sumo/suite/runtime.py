@@ -259,7 +259,9 @@ class ScriptedTraffic:
         k = self.kin.get(who)
         if k is not None:
             return k.s, k.speed
-        fx, _ = self.conn.vehicle.getPosition(who)
+        fx, fy = self.conn.vehicle.getPosition(who)
+        if self.road.frame is not None:
+            fx, _, _ = self.road.from_world(fx, fy, self.conn.vehicle.getAngle(who))
         return self.s_of(fx) - self.actors[who].length_m / 2, self.conn.vehicle.getSpeed(who)
 
     def _holds(self, a: Actor, tr: Trigger, t: float) -> bool:
@@ -340,10 +342,12 @@ class ScriptedTraffic:
         sign = self.road.sign
         x, y = self.x_of(k.s), sign * k.lat
         h = heading_deg(sign, k.speed, k.v_lat)
-        hr = math.radians(h)
-        fx, fy = x + a.length_m / 2 * math.sin(hr), y + a.length_m / 2 * math.cos(hr)
         seg = self.road.segment_at(x)
         lane = seg.lane_at(y)
+        if self.road.frame is not None:   # a curved road: along its lanes (sil_sumo.sim.road)
+            x, y, h = self.road.to_world(x, y, h)
+        hr = math.radians(h)
+        fx, fy = x + a.length_m / 2 * math.sin(hr), y + a.length_m / 2 * math.cos(hr)
         self.conn.vehicle.moveToXY(a.id, seg.edge_id, max(lane, 0), fx, fy, h, 2)
         self.conn.vehicle.setSpeed(a.id, k.speed)
 
@@ -373,6 +377,9 @@ class ScriptedTraffic:
             h = math.radians(v.getAngle(vid))
             L = v.getLength(vid)
             cx, cy = fx - 0.5 * L * math.sin(h), fy - 0.5 * L * math.cos(h)
+            if self.road.frame is not None:
+                cx, cy, hd = self.road.from_world(cx, cy, math.degrees(h))
+                h = math.radians(hd)
             now[vid] = cy
             if abs(cx - x) > radius_m or abs(cy - y) > NEARBY_LATERAL_M:
                 continue
@@ -408,7 +415,7 @@ class CaseWorld:
     @classmethod
     def road(cls, net_file: str) -> dict[str, Carriageway]:
         if net_file not in cls._roads:
-            cls._roads[net_file] = read_carriageways(net_file)
+            cls._roads[net_file] = read_carriageways(net_file, curved=True)
         return cls._roads[net_file]
 
     @classmethod
