@@ -331,3 +331,58 @@ def opendrive_lanes(net_file: str | Path) -> dict[tuple[str, int], tuple[str, in
                 road, _, lane_id = orig.rpartition("_")
                 out[(road, int(lane_id))] = (edge.get("id"), int(lane.get("index")))
     return out
+
+
+@dataclass(frozen=True)
+class PlanView:
+    """The reference line of one OpenDRIVE road as its curvature along s: where it starts
+    (x, y, m, in the file's frame) and, per geometry piece, its start s, length and the
+    curvature at both ends (1/m, + = left; a line 0, an arc constant, a spiral linear)."""
+
+    x0_m: float
+    y0_m: float
+    s_m: tuple[float, ...]
+    length_m: tuple[float, ...]
+    curv_start_per_m: tuple[float, ...]
+    curv_end_per_m: tuple[float, ...]
+
+    def turned_rad(self, s: float) -> float:
+        """How far the reference line has turned from s = 0 to ``s`` (the integral of its
+        curvature), rad; constant beyond its last piece."""
+        total = 0.0
+        for s0, L, k0, k1 in zip(self.s_m, self.length_m, self.curv_start_per_m, self.curv_end_per_m,
+                                 strict=True):
+            u = min(max(s - s0, 0.0), L)
+            total += k0 * u + (k1 - k0) * u * u / (2.0 * L) if L > 0 else 0.0
+        return total
+
+
+def read_planview(xodr: str | Path, road_id: str) -> PlanView:
+    """The ``PlanView`` of road ``road_id`` of an OpenDRIVE file (line, arc and spiral pieces;
+    a paramPoly3 or poly3 piece raises DatasetError: no ALKS road has one)."""
+    path = Path(xodr)
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise DatasetError(f"not a readable OpenDRIVE file: {exc}", file=path) from exc
+    road = next((r for r in root.iter("road") if r.get("id") == str(road_id)), None)
+    if road is None:
+        raise DatasetError(f"no road {road_id}", file=path)
+    pieces = []
+    for g in road.iter("geometry"):
+        kind = g[0] if len(g) else None
+        tag = kind.tag if kind is not None else ""
+        if tag == "line":
+            k0 = k1 = 0.0
+        elif tag == "arc":
+            k0 = k1 = float(kind.get("curvature"))
+        elif tag == "spiral":
+            k0, k1 = float(kind.get("curvStart")), float(kind.get("curvEnd"))
+        else:
+            raise DatasetError(f"road {road_id}: geometry <{tag}> at s = {g.get('s')} (read: line, arc, "
+                               f"spiral)", file=path)
+        pieces.append((float(g.get("s")), float(g.get("length")), k0, k1, float(g.get("x")), float(g.get("y"))))
+    if not pieces:
+        raise DatasetError(f"road {road_id} has no geometry", file=path)
+    pieces.sort()
+    return PlanView(pieces[0][4], pieces[0][5], *(tuple(p[i] for p in pieces) for i in range(4)))

@@ -32,8 +32,9 @@ import random
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
+import sumolib
 from scenariogeneration import xosc
 
 from converters import openscenario as osc
@@ -141,6 +142,29 @@ def road_net(xodr: Path) -> tuple[Path, dict[tuple[str, int], tuple[str, int]], 
     return _ROADS[xodr]
 
 
+def station_map(xodr: Path, net: Path, carriageways: dict) -> Callable[[str, float], float]:
+    """OpenDRIVE (road id, s) -> station s of the road's curved carriageway (its Frenet frame,
+    ``sil_sumo.sim.road``; the identity on a straight one). The frame's reference line is the
+    driving lanes' centre line, at lateral offset t_ref of OpenDRIVE's reference line; a line
+    offset by t has arc length s - t * (how far the reference line has turned by s): exact for
+    lines, arcs and spirals (``converters.openscenario.PlanView``)."""
+    cw = carriageways.get("l2r")
+    frame = cw.frame if cw is not None else None
+    if frame is None:
+        return lambda road, s: s
+    ox, oy = sumolib.net.readNet(str(net), withInternal=False).getLocationOffset()
+    views: dict[str, tuple[osc.PlanView, float]] = {}
+
+    def station(road: str, s: float) -> float:
+        if road not in views:
+            pv = osc.read_planview(xodr, road)
+            # OpenDRIVE's reference line at s = 0, in the frame: t_ref = minus its offset d.
+            views[road] = (pv, -frame.of_xy(pv.x0_m + ox, pv.y0_m + oy)[1])
+        pv, t_ref = views[road]
+        return s - t_ref * pv.turned_rad(s)
+    return station
+
+
 # --- entities --------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Box:
@@ -196,6 +220,8 @@ class _Placed:
     length: float = 0.0
     width: float = 0.0
     centre_dy: float = 0.0   #: lateral shift from the reference point to the box centre, m
+    road: str = ""           #: the OpenDRIVE road of the position, and its s there, m
+    s_file: float = 0.0
 
 
 def _condition(cond: Any, actor: str, names: dict[str, str]) -> Trigger:
@@ -277,6 +303,7 @@ def to_case(sc: AlksScenario, assignment: dict[str, str], index: int, seed: int,
     base = sc.template.parent
     xodr = (base / s.roadnetwork.road_file).resolve()
     net, lanes, carriageways = road_net(xodr)
+    station = station_map(xodr, net, carriageways)
     objs = {o.name: o for o in s.entities.scenario_objects}
     boxes = {n: _box(s, o, base) for n, o in objs.items()}
     egos = [n for n, b in boxes.items() if b.controller == ALKS_CONTROLLER]
@@ -320,16 +347,19 @@ def to_case(sc: AlksScenario, assignment: dict[str, str], index: int, seed: int,
                 cx, cy = box.centre_x_m * math.cos(h), box.centre_x_m * math.sin(h)
                 if isinstance(pos, xosc.LanePosition):
                     p = _Placed(lane_index(pos.road_id, int(pos.lane_id)), float(pos.offset or 0.0) + cy, 0.0,
-                                s=float(pos.s) + cx, length=length, width=width, centre_dy=cy)
+                                s=station(str(pos.road_id), float(pos.s)) + cx, length=length, width=width,
+                                centre_dy=cy, road=str(pos.road_id), s_file=float(pos.s))
                 elif isinstance(pos, xosc.RelativeLanePosition):
                     refp = placed.get(pos.entity)
                     if refp is None or pos.entity != ego:
                         raise Unsupported(f"{name}: placed relative to {pos.entity}, not the ego")
                     if pos.dsLane is not None:
                         raise Unsupported(f"{name}: RelativeLanePosition by dsLane")
+                    # ds along the file's road, as a difference of stations (the same on a straight road)
+                    ds = station(refp.road, refp.s_file + float(pos.ds)) - station(refp.road, refp.s_file)
                     p = _Placed(refp.lane + int(pos.lane_id), float(pos.offset or 0.0) + cy, 0.0,
-                                ds=float(pos.ds) + cx - boxes[ego].centre_x_m, length=length, width=width,
-                                centre_dy=cy)
+                                ds=ds + cx - boxes[ego].centre_x_m, length=length, width=width,
+                                centre_dy=cy, road=refp.road, s_file=refp.s_file + float(pos.ds))
                 else:
                     raise Unsupported(f"{name}: position {type(pos).__name__}")
             elif isinstance(a, xosc.AbsoluteSpeedAction):
