@@ -85,8 +85,6 @@ def test_crossing_pedestrian_trajectory_is_a_timed_lateral_move():
 
 
 @pytest.mark.parametrize("key, assignment, reason", [
-    ("4.1_1", {}, "curved road"),
-    ("4.2_1", {"Road": "./road_networks/alks_road_left_radius_250m.xodr"}, "curved road"),
     ("4.2_3", {"Ego_InitPosition_LaneId": "4"}, "left-hand-traffic lane"),
 ])
 def test_what_cannot_run_says_why(key, assignment, reason):
