@@ -26,6 +26,7 @@ onto the case model (``sil_sumo.suite.case``), or says why it cannot (:class:`Un
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import random
@@ -142,6 +143,13 @@ def road_net(xodr: Path) -> tuple[Path, dict[tuple[str, int], tuple[str, int]], 
     return _ROADS[xodr]
 
 
+@functools.lru_cache(maxsize=16)
+def _net_offset(net: Path) -> tuple[float, float]:
+    """netconvert's offset of a network from its input's frame (``location/netOffset``), m."""
+    ox, oy = sumolib.net.readNet(str(net), withInternal=False).getLocationOffset()
+    return float(ox), float(oy)
+
+
 def station_map(xodr: Path, net: Path, carriageways: dict) -> Callable[[str, float], float]:
     """OpenDRIVE (road id, s) -> station s of the road's curved carriageway (its Frenet frame,
     ``sil_sumo.sim.road``; the identity on a straight one). The frame's reference line is the
@@ -152,7 +160,7 @@ def station_map(xodr: Path, net: Path, carriageways: dict) -> Callable[[str, flo
     frame = cw.frame if cw is not None else None
     if frame is None:
         return lambda road, s: s
-    ox, oy = sumolib.net.readNet(str(net), withInternal=False).getLocationOffset()
+    ox, oy = _net_offset(net)
     views: dict[str, tuple[osc.PlanView, float]] = {}
 
     def station(road: str, s: float) -> float:

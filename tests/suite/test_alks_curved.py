@@ -103,7 +103,7 @@ def test_e2e_gap_along_the_curve_is_sumos_leader_distance(road):
     after = seen[int(round(1.0 / case.step_s)):]
     pairs = [(s["leader"][1], s["front"]) for s in after if s["leader"] and s["leader"][0] and s["front"] is not None]
     assert len(pairs) > 0.9 * len(after)
-    err = np.abs(np.subtract(*zip(*pairs)))
+    err = np.abs(np.array([a - b for a, b in pairs]))
     assert err.max() < 0.1, err.max()
     assert {s["lane"] for s in seen} == {"-0_1"}         # the ego lane -4 all along
 
