@@ -83,8 +83,9 @@ def _run(key: str, assignment: dict, policy: str, duration_s: float | None = Non
         v = conn.vehicle
         obs = getattr(e, "_obs", None)
         perc = obs.perception if obs is not None else None
-        others = {a.id: (v.getLaneID(a.id), v.getLanePosition(a.id)) for a in case.actors}
-        seen.append(dict(lane=v.getLaneID(AV_ID), lat=v.getLateralLanePosition(AV_ID), pos=v.getLanePosition(AV_ID),
+        others = {a.id: (v.getLaneID(a.id), v.getLanePosition(a.id), v.getPosition(a.id)) for a in case.actors}
+        seen.append(dict(xy=v.getPosition(AV_ID), angle=v.getAngle(AV_ID),
+                         lane=v.getLaneID(AV_ID), lat=v.getLateralLanePosition(AV_ID), pos=v.getLanePosition(AV_ID),
                          leader=v.getLeader(AV_ID, 250.0),
                          front=perc.front_gap_m if perc is not None and perc["front_isBusy"] else None,
                          others=others))
@@ -126,5 +127,9 @@ def test_e2e_side_vehicle_stays_beside_the_ego_on_the_curve():
     side = case.actors[0].id
     lanes = {s["others"][side][0] for s in seen[10:]}
     assert lanes == {"-0_2"}                       # the lane left of the ego's
-    ds = [s["others"][side][1] - s["pos"] for s in seen[10:]]
-    assert max(ds) - min(ds) < 3.0                 # beside it all along (SUMO's lane positions)
+    # Beside it all along: the front bumpers' offset along the AV's heading in the SUMO frame
+    # (SUMO's lane positions are no measure here: it stretches every lane to the edge's mean
+    # length, so on the S-curve lane -0_2's positions drift by t * the turn, about 4 m).
+    ds = [(s["others"][side][2][0] - s["xy"][0]) * math.sin(math.radians(s["angle"]))
+          + (s["others"][side][2][1] - s["xy"][1]) * math.cos(math.radians(s["angle"])) for s in seen[10:]]
+    assert max(ds) - min(ds) < 0.5
