@@ -5,9 +5,10 @@ read by ``converters.openscenario`` (scenariogeneration); this module maps one r
 onto the case model (``sil_sumo.suite.case``), or says why it cannot (:class:`Unsupported`):
 
 - road: the OpenDRIVE file through ``netconvert --opendrive-files``; OpenDRIVE lane ids map to
-  SUMO lanes through their ``origId``. The runtime's carriageways are straight lanes along x
-  (``sil_sumo.sim.road``): a curved road is unsupported; so is a positive lane id on these
-  right-hand-traffic roads (the files' own comment: that needs the road changed to rule="LHT");
+  SUMO lanes through their ``origId``. A curved road is one SUMO edge per direction, a
+  carriageway in its Frenet frame (``sil_sumo.sim.road``: s along the lanes' centre line, d
+  across it); a positive lane id on these right-hand-traffic roads is unsupported (the files'
+  own comment: that needs the road changed to rule="LHT");
 - entities: the object whose ``ObjectController`` is the ALKS controller is the ego, which our
   policy drives (its ``ActivateControllerAction`` is dropped: the policy drives from the start);
   the others are scripted actors with their catalog entry's bounding box (rotated by the start
@@ -25,14 +26,16 @@ onto the case model (``sil_sumo.suite.case``), or says why it cannot (:class:`Un
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import random
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
+import sumolib
 from scenariogeneration import xosc
 
 from converters import openscenario as osc
@@ -136,8 +139,38 @@ def road_net(xodr: Path) -> tuple[Path, dict[tuple[str, int], tuple[str, int]], 
         if not net.is_file():
             osc.import_road(xodr, net)
         write_vtypes(folder)
-        _ROADS[xodr] = (net, osc.opendrive_lanes(net), read_carriageways(net))
+        _ROADS[xodr] = (net, osc.opendrive_lanes(net), read_carriageways(net, curved=True))
     return _ROADS[xodr]
+
+
+@functools.lru_cache(maxsize=16)
+def _net_offset(net: Path) -> tuple[float, float]:
+    """netconvert's offset of a network from its input's frame (``location/netOffset``), m."""
+    ox, oy = sumolib.net.readNet(str(net), withInternal=False).getLocationOffset()
+    return float(ox), float(oy)
+
+
+def station_map(xodr: Path, net: Path, carriageways: dict) -> Callable[[str, float], float]:
+    """OpenDRIVE (road id, s) -> station s of the road's curved carriageway (its Frenet frame,
+    ``sil_sumo.sim.road``; the identity on a straight one). The frame's reference line is the
+    driving lanes' centre line, at lateral offset t_ref of OpenDRIVE's reference line; a line
+    offset by t has arc length s - t * (how far the reference line has turned by s): exact for
+    lines, arcs and spirals (``converters.openscenario.PlanView``)."""
+    cw = carriageways.get("l2r")
+    frame = cw.frame if cw is not None else None
+    if frame is None:
+        return lambda road, s: s
+    ox, oy = _net_offset(net)
+    views: dict[str, tuple[osc.PlanView, float]] = {}
+
+    def station(road: str, s: float) -> float:
+        if road not in views:
+            pv = osc.read_planview(xodr, road)
+            # OpenDRIVE's reference line at s = 0, in the frame: t_ref = minus its offset d.
+            views[road] = (pv, -frame.of_xy(pv.x0_m + ox, pv.y0_m + oy)[1])
+        pv, t_ref = views[road]
+        return s - t_ref * pv.turned_rad(s)
+    return station
 
 
 # --- entities --------------------------------------------------------------------------------
@@ -195,6 +228,8 @@ class _Placed:
     length: float = 0.0
     width: float = 0.0
     centre_dy: float = 0.0   #: lateral shift from the reference point to the box centre, m
+    road: str = ""           #: the OpenDRIVE road of the position, and its s there, m
+    s_file: float = 0.0
 
 
 def _condition(cond: Any, actor: str, names: dict[str, str]) -> Trigger:
@@ -276,6 +311,7 @@ def to_case(sc: AlksScenario, assignment: dict[str, str], index: int, seed: int,
     base = sc.template.parent
     xodr = (base / s.roadnetwork.road_file).resolve()
     net, lanes, carriageways = road_net(xodr)
+    station = station_map(xodr, net, carriageways)
     objs = {o.name: o for o in s.entities.scenario_objects}
     boxes = {n: _box(s, o, base) for n, o in objs.items()}
     egos = [n for n, b in boxes.items() if b.controller == ALKS_CONTROLLER]
@@ -298,8 +334,8 @@ def to_case(sc: AlksScenario, assignment: dict[str, str], index: int, seed: int,
         edge, idx = got
         d = next((k for k, cw in carriageways.items() if any(g.edge_id == edge for g in cw.segments)), None)
         if d is None:
-            raise Unsupported(f"curved road: {xodr.name} (the runtime's carriageways are straight lanes "
-                              f"along x, sil_sumo.sim.road)")
+            raise Unsupported(f"curved road of several edges: {xodr.name} (a curved carriageway is one "
+                              f"SUMO edge in its Frenet frame, sil_sumo.sim.road)")
         direction = direction or d
         return idx
 
@@ -319,16 +355,19 @@ def to_case(sc: AlksScenario, assignment: dict[str, str], index: int, seed: int,
                 cx, cy = box.centre_x_m * math.cos(h), box.centre_x_m * math.sin(h)
                 if isinstance(pos, xosc.LanePosition):
                     p = _Placed(lane_index(pos.road_id, int(pos.lane_id)), float(pos.offset or 0.0) + cy, 0.0,
-                                s=float(pos.s) + cx, length=length, width=width, centre_dy=cy)
+                                s=station(str(pos.road_id), float(pos.s)) + cx, length=length, width=width,
+                                centre_dy=cy, road=str(pos.road_id), s_file=float(pos.s))
                 elif isinstance(pos, xosc.RelativeLanePosition):
                     refp = placed.get(pos.entity)
                     if refp is None or pos.entity != ego:
                         raise Unsupported(f"{name}: placed relative to {pos.entity}, not the ego")
                     if pos.dsLane is not None:
                         raise Unsupported(f"{name}: RelativeLanePosition by dsLane")
+                    # ds along the file's road, as a difference of stations (the same on a straight road)
+                    ds = station(refp.road, refp.s_file + float(pos.ds)) - station(refp.road, refp.s_file)
                     p = _Placed(refp.lane + int(pos.lane_id), float(pos.offset or 0.0) + cy, 0.0,
-                                ds=float(pos.ds) + cx - boxes[ego].centre_x_m, length=length, width=width,
-                                centre_dy=cy)
+                                ds=ds + cx - boxes[ego].centre_x_m, length=length, width=width,
+                                centre_dy=cy, road=refp.road, s_file=refp.s_file + float(pos.ds))
                 else:
                     raise Unsupported(f"{name}: position {type(pos).__name__}")
             elif isinstance(a, xosc.AbsoluteSpeedAction):
