@@ -56,6 +56,7 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.params import LaneEndParams, problems
 from sil_sumo.core.perception import Perception, perceive
 from sil_sumo.core.predicates import FRONT, SECTORS
+from sil_sumo.plugin.insertion import InsertionWatch
 from sil_sumo.plugin.params import FORCED_LANE_CHANGE_MODE, LANE_CHANGE_MODE, SPEED_MODE, ControllerParams
 from sil_sumo.plugin.sensing import Sensor, Surroundings
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase, SILPolicy
@@ -133,6 +134,15 @@ class StepEvents:
         if vehicle_id in self.arrived:
             return ARRIVED
         return None
+
+
+def _lane_change_duration_s(conn: Any) -> float:
+    """SUMO's --lanechange.duration of the running simulation, s (0: instantaneous changes;
+    0 when unreadable)."""
+    try:
+        return float(conn.simulation.getOption("lanechange.duration"))
+    except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
+        return 0.0
 
 
 def _collision_action(conn: Any) -> str:
@@ -315,6 +325,9 @@ class SILController:
             self._sublane = float(conn.simulation.getOption("lateral-resolution")) > 0.0
         except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
             self._sublane = False
+        #: The vehicle SUMO may insert behind on a source edge, seen under continuous lane changing.
+        self.insertions = InsertionWatch(conn, pp.insertion_speed_factor, params.perception.gap_range_m) \
+            if pp.watch_insertions and (self._sublane or _lane_change_duration_s(conn) > 0.0) else None
         #: Unexecuted route lane-change requests in a row (``route_change_retries``).
         self._route_misses = 0
         self._lon_by_speed: dict[tuple[float, float], Any] = {}
@@ -375,7 +388,9 @@ class SILController:
             return self._gone(events)
         self.steps += 1
         critical = self._critical_m(s.speed_mps)
-        perception = perceive(s.ego, s.neighbours, self._perception_params(critical[0]))
+        nb = s.neighbours if self.insertions is None else \
+            self.insertions.neighbours(s, self.sensor.length_m, self.sensor.width_m)
+        perception = perceive(s.ego, nb, self._perception_params(critical[0]))
         self._update_lane_change(s, perception)
         lc = self.lane_change
         if lc is None and self._sublane and not s.internal and abs(s.lateral_offset_m) > _STRADDLE_M:

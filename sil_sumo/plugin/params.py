@@ -100,6 +100,13 @@ class PluginParams:
     #: (beyond SUMO's standstill distance, which the phase equations already keep).
     critical_headway_s: float | None = 1.0
     critical_min_m: float = 2.0
+    #: Continuous lane changing (sublane model, --lanechange.duration): SIL's rules see the
+    #: vehicle SUMO may insert at the start of an adjacent lane of a source edge
+    #: (``sil_sumo.plugin.insertion``), at that lane's speed limit x ``insertion_speed_factor``
+    #: (departSpeed="max" is the limit x the vehicle's speedFactor; SUMO's default speedDev 0.1
+    #: is cut at 2 deviations: <= 1.2).
+    watch_insertions: bool = True
+    insertion_speed_factor: float = 1.2
 
 
 @dataclass(frozen=True)

@@ -288,3 +288,33 @@ def test_a_merge_foe_with_right_of_way_is_yielded_to(tmp_path: Path) -> None:
     before = [r["speed_mps"] for r in steps if r.get("vehicle") == first["vehicle"]
               and r["status"] == DRIVING and r["t"] < first["t"]]
     assert min(r["speed_mps"] for r in said if r["vehicle"] == first["vehicle"]) < before[-1]
+
+
+def test_a_car_sumo_may_insert_behind_is_judged_before_a_sublane_change(tmp_path: Path) -> None:
+    # The wheel's ramp study at 0.5 s with the sublane model, 15 % SIL (the matrix cell): SIL
+    # car highway1.53, inserted at 8.8 m/s at the start of gneE2 (a source edge), began a left
+    # change at once (nobody behind: nobody existed yet); straddling both lanes 1.5 s later it
+    # was not seen by SUMO's insertion, which put highway1.54 at 28 m/s 12 m behind it in lane
+    # 1: a rear-end collision and a teleport at 79.5 s. The rules now see the car SUMO may
+    # insert at the start of the adjacent lane (``sil_sumo.plugin.insertion``) and name it.
+    from sil_sumo.plugin.insertion import PHANTOM_PREFIX
+
+    cfg = _wheel_study(tmp_path, "ramp")
+    conn = import_libsumo()
+    conn.start(["sumo", "-c", str(cfg), "--no-step-log", "true", "--step-length", "0.5", "--end", "300",
+                "--lateral-resolution", "0.3"])
+    teleported: list[str] = []
+    named = 0
+    try:
+        fleet = SILFleet(conn, FleetSelection(fraction=0.15, seed=1))
+        while conn.simulation.getTime() < 100.0:
+            conn.simulationStep()
+            teleported += conn.simulation.getStartingTeleportIDList()
+            for st in fleet.step():
+                scene = st.as_dict().get("scene", {})
+                named += any(str(v["id"]).startswith(PHANTOM_PREFIX) for v in scene.values())
+        ends = {vid: st.status for vid, st in fleet.finished.items()}
+    finally:
+        conn.close()
+    assert teleported == [] and "collided" not in ends.values()
+    assert named > 0
