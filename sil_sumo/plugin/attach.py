@@ -16,6 +16,7 @@ import numpy as np
 
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.plugin.controller import DRIVING, ControlStep, SILController
+from sil_sumo.plugin.insertion import PHANTOM_PREFIX
 from sil_sumo.sim.collision import Box, overlaps
 from sil_sumo.sim.session import sumo_errors
 
@@ -131,7 +132,10 @@ def _overlaps(conn: Any, vid: str, step: ControlStep) -> list[dict[str, Any]]:
             if present and g < OVERLAP_CHECK_GAP_M]
     if not gaps:
         return []
-    ids = sorted({p.ids[i] for i, _ in gaps})
+    # Only vehicles SUMO knows (not the insertion watch's virtual ones, ``PHANTOM_PREFIX``).
+    ids = sorted({p.ids[i] for i, _ in gaps if p.ids[i] and not p.ids[i].startswith(PHANTOM_PREFIX)})
+    if not ids:
+        return []
     others = [_box(conn, o) for o in ids]
     boxes = Box(np.concatenate([b.x_m for b in others]), np.concatenate([b.y_m for b in others]),
                 np.concatenate([b.heading_deg for b in others]), np.concatenate([b.length_m for b in others]),
