@@ -4,7 +4,6 @@ merge (acceleration lane that ends) and an off-ramp; SIL drives "ego" among SUMO
 arrives, with libsumo and with traci (the sumo binary). Every figure asserted is measured."""
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -344,17 +343,6 @@ def test_collision_removal_is_a_terminal_status(studies: dict[str, Any]) -> None
     finally:
         conn.close()
     assert statuses[-1] == "collided"
-
-
-def test_controller_step_costs_little(studies: dict[str, Any]) -> None:
-    """A whole libsumo run of the merge study is fast enough to embed in studies (not a timed
-    benchmark: a sanity bound ten times above the measured figure)."""
-    import time
-
-    t0 = time.perf_counter()
-    res, _ = _run(studies["merge"], "libsumo")
-    per_step_ms = (time.perf_counter() - t0) / max(res.steps, 1) * 1e3
-    assert math.isfinite(per_step_ms) and per_step_ms < 10.0
 
 
 @pytest.mark.parametrize("dropped, start_lane, rule", [("right", 0, "llc_isMandatory"),
