@@ -5,6 +5,7 @@ import argparse
 import shlex
 import sys
 from pathlib import Path
+from typing import Any, Callable
 
 from tqdm import tqdm
 
@@ -127,41 +128,40 @@ def cmd_paper(args: argparse.Namespace) -> int:
                       ngsim="" if args.ngsim.lower() == "none" else args.ngsim,
                       data_dir=args.data_dir or "", sample_episodes=args.samples, train=not args.no_train,
                       rss=args.rss, desired_speed_kmh=args.desired_speed_kmh)
-    command = "python -m sil_sumo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["experiment"] \
-        else "python -m sil_sumo experiment paper ..."
-    bar = None
-
-    def progress(res) -> None:  # noqa: ANN001
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix_str(f"{res.policy} {res.direction} {res.mode}: {res.end_reason or res.status}")
-        if res.status == "failed":
-            print(f"episode {res.key()} failed: {res.error}", file=sys.stderr)
-
-    if not args.quiet:
-        class _LazyBar:
-            def __init__(self) -> None:
-                self.bar = tqdm(unit="ep", desc="paper experiment", file=sys.stderr)
-
-            def update(self, n: int) -> None:
-                self.bar.update(n)
-
-            def set_postfix_str(self, s: str) -> None:
-                self.bar.set_postfix_str(s)
-
-        bar = _LazyBar()
+    command = _command_line("paper")
+    bar = None if args.quiet else tqdm(unit="ep", desc="paper experiment", file=sys.stderr)
+    progress = _progress(bar, lambda res: f"{res.policy} {res.direction} {res.mode}")
     try:
         summary = run_experiment(cfg, args.out, workers=args.workers, backend=args.backend,
                                  ray_address=args.address, command=command, on_result=progress)
     finally:
         if bar is not None:
-            bar.bar.close()
+            bar.close()
     print(f"{summary['run']} episodes run now ({summary['planned']} planned) in {summary['wall_s']:.0f} s",
           file=sys.stderr)
     info = render_report(args.out, figures=not args.no_figures)
     print((args.out / "table.md").read_text())
     print(f"report: {args.out / 'report.md'} ({len(info['figures'])} figures)", file=sys.stderr)
     return 0
+
+
+def _command_line(experiment: str) -> str:
+    """The command as typed, for the run's manifest (its name when called from Python)."""
+    if sys.argv[1:2] == ["experiment"]:
+        return "python -m sil_sumo " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    return f"python -m sil_sumo experiment {experiment} ..."
+
+
+def _progress(bar: tqdm | None, describe: Callable[[Any], str]) -> Callable[[Any], None]:
+    """The per-episode callback: advance ``bar`` with ``describe(result)`` and its end, and say
+    a failed episode on stderr (the batch goes on)."""
+    def progress(res: Any) -> None:
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"{describe(res)}: {res.end_reason or res.status}")
+        if res.status == "failed":
+            print(f"episode {res.key()} failed: {res.error}", file=sys.stderr)
+    return progress
 
 
 def _default_store(path: Path | None, default: Path) -> str:
@@ -183,16 +183,9 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
                           train=args.train,
                           suite=_default_store(args.suite, results_root() / "suite" / "critical_v110"),
                           alks=_default_store(args.alks, results_root() / "suite" / "alks"))
-    command = "python -m sil_sumo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
-        if sys.argv[1:2] == ["experiment"] else "python -m sil_sumo experiment benchmark ..."
+    command = _command_line("benchmark")
     bar = None if args.quiet else tqdm(unit="ep", desc="benchmark", file=sys.stderr)
-
-    def progress(res) -> None:  # noqa: ANN001
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix_str(f"{res.policy} {res.scenario} {res.direction}: {res.end_reason or res.status}")
-        if res.status == "failed":
-            print(f"episode {res.key()} failed: {res.error}", file=sys.stderr)
+    progress = _progress(bar, lambda res: f"{res.policy} {res.scenario} {res.direction}")
 
     try:
         got = run_benchmark(cfg, args.out, workers=args.workers, command=command, on_result=progress,
