@@ -61,7 +61,7 @@ from sil_sumo.plugin.params import FORCED_LANE_CHANGE_MODE, LANE_CHANGE_MODE, SP
 from sil_sumo.plugin.sensing import Sensor, Surroundings
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase, SILPolicy
 from sil_sumo.sim.controllers import LongitudinalController
-from sil_sumo.sim.session import DEFAULT_LANE_CHANGE_MODE, DEFAULT_SPEED_MODE, traci_errors
+from sil_sumo.sim.session import DEFAULT_LANE_CHANGE_MODE, DEFAULT_SPEED_MODE, sumo_option, traci_errors
 
 __all__ = ["SILController", "ControlStep", "StepEvents", "VehicleLimits", "VehicleNotFoundError",
            "stop_speed_mps", "DRIVING", "ARRIVED", "COLLIDED", "TELEPORTED", "LEFT"]
@@ -93,10 +93,7 @@ def _mingap_factor(conn: Any) -> float:
     """SUMO's --collision.mingap-factor of the running simulation; negative (the default) means
     the car-following model's collisionMinGapFactor, 1 for SUMO's models, so 1 is used then and
     when the option cannot be read."""
-    try:
-        factor = float(conn.simulation.getOption("collision.mingap-factor"))
-    except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
-        return 1.0
+    factor = float(sumo_option(conn, "collision.mingap-factor", "1"))
     return factor if factor >= 0.0 else 1.0
 
 
@@ -118,7 +115,7 @@ class StepEvents:
     def read(cls, conn: Any, collision_ends: bool | None = None) -> "StepEvents":
         sim = conn.simulation
         if collision_ends is None:
-            collision_ends = _collision_action(conn) in ("remove", "teleport")
+            collision_ends = collision_ends_vehicles(conn)
         return cls(float(sim.getTime()), frozenset(sim.getCollidingVehiclesIDList()),
                    frozenset(sim.getStartingTeleportIDList()), frozenset(sim.getArrivedIDList()),
                    collision_ends)
@@ -136,21 +133,10 @@ class StepEvents:
         return None
 
 
-def _lane_change_duration_s(conn: Any) -> float:
-    """SUMO's --lanechange.duration of the running simulation, s (0: instantaneous changes;
-    0 when unreadable)."""
-    try:
-        return float(conn.simulation.getOption("lanechange.duration"))
-    except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
-        return 0.0
-
-
-def _collision_action(conn: Any) -> str:
-    """SUMO's --collision.action of the running simulation ('teleport' when unreadable)."""
-    try:
-        return str(conn.simulation.getOption("collision.action"))
-    except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
-        return "teleport"
+def collision_ends_vehicles(conn: Any) -> bool:
+    """A collision takes the vehicles out of the run: SUMO's --collision.action is 'remove' or
+    'teleport' (its default, also when the option cannot be read)."""
+    return sumo_option(conn, "collision.action", "teleport") in ("remove", "teleport")
 
 
 class VehicleNotFoundError(SilSumoError):
@@ -320,14 +306,11 @@ class SILController:
                                                   max_decel_mps2=self.limits.emergency_decel_mps2)
         self.lon = LongitudinalController(self._lon_normal)
         self.lon.reset(float(conn.vehicle.getSpeed(self.vehicle_id)))
-        self._collision_ends = _collision_action(conn) in ("remove", "teleport")
-        try:
-            self._sublane = float(conn.simulation.getOption("lateral-resolution")) > 0.0
-        except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
-            self._sublane = False
+        self._collision_ends = collision_ends_vehicles(conn)
+        self._sublane = float(sumo_option(conn, "lateral-resolution", "0")) > 0.0
         #: The vehicle SUMO may insert behind on a source edge, seen under continuous lane changing.
         self.insertions = InsertionWatch(conn, pp.insertion_speed_factor, params.perception.gap_range_m) \
-            if pp.watch_insertions and (self._sublane or _lane_change_duration_s(conn) > 0.0) else None
+            if pp.watch_insertions and (self._sublane or float(sumo_option(conn, "lanechange.duration", "0")) > 0.0) else None
         #: Unexecuted route lane-change requests in a row (``route_change_retries``).
         self._route_misses = 0
         self._lon_by_speed: dict[tuple[float, float], Any] = {}

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.plugin.controller import DRIVING, ControlStep, SILController, StepEvents, _collision_action
+from sil_sumo.plugin.controller import DRIVING, ControlStep, SILController, StepEvents, collision_ends_vehicles
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase
 from sil_sumo.sim.session import traci_errors
 
@@ -78,7 +78,7 @@ class SILFleet:
     def __post_init__(self) -> None:
         if not isinstance(self.rules, RuleBase):
             self.rules = RuleBase.load(self.rules or DEFAULT_RULES)
-        self._collision_ends = _collision_action(self.conn) in ("remove", "teleport")
+        self._collision_ends = collision_ends_vehicles(self.conn)
         # Vehicles already in the network when the fleet starts are candidates too.
         self._adopt(self.conn.vehicle.getIDList())
 

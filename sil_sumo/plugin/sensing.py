@@ -22,6 +22,7 @@ import numpy as np
 
 from sil_sumo.core.perception import Ego, Neighbours
 from sil_sumo.plugin.params import ControllerParams
+from sil_sumo.sim.session import sumo_option
 
 __all__ = ["LaneInfo", "MergeFoe", "Surroundings", "Sensor"]
 
@@ -144,10 +145,7 @@ class Sensor:
         self.now_s = 0.0
         #: SUMO runs the sublane model (``--lateral-resolution``): vehicles of the adjacent
         #: lanes may reach into this one (``read`` then counts them in it too).
-        try:
-            self.sublane = float(conn.simulation.getOption("lateral-resolution")) > 0.0
-        except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
-            self.sublane = False
+        self.sublane = float(sumo_option(conn, "lateral-resolution", "0")) > 0.0
         #: TraCI's constants (libsumo and traci both carry them), and whether ``conn`` is
         #: libsumo (its subscription parameters are plain values, traci's typed tuples).
         self._tc = getattr(conn, "constants", None)

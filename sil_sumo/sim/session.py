@@ -85,6 +85,15 @@ class SumoConnection(Protocol):
     def close(self) -> Any: ...
 
 
+def sumo_option(conn: Any, name: str, default: str) -> str:
+    """The running simulation's option ``name`` (e.g. 'lateral-resolution'), as SUMO prints it;
+    ``default`` when it cannot be read (an older SUMO without ``simulation.getOption``)."""
+    try:
+        return str(conn.simulation.getOption(name))
+    except Exception:  # noqa: BLE001 - older SUMO without simulation.getOption
+        return default
+
+
 def traci_errors(conn: SumoConnection) -> tuple[type[BaseException], ...]:
     """The exception classes a TraCI error can arrive as on ``conn``.
 
