@@ -6,7 +6,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from test_highd_data import write_small
+from highd_small import write_small
 
 from converters.scenario_files import read_tracks, write_tracks
 from sil_sumo import cli

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sumolib
+from highd_small import LOWER, UPPER, write_small
 from lxml import etree
-from test_highd_data import LOWER, UPPER, write_small
 
 from converters import highd, netbuild
 from converters.errors import DatasetError

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_highd_data import LANE_Y, vehicles, write_small
+from highd_small import LANE_Y, vehicles, write_small
 
 from converters import highd
 from converters.errors import DatasetError

@@ -5,7 +5,7 @@ import json
 from pathlib import Path
 
 import pytest
-from test_ngsim_data import small_rows, write_raw
+from ngsim_small import small_rows, write_raw
 
 from sil_sumo.cli import main
 

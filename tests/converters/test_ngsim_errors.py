@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from test_ngsim_data import small_rows, vehicle_rows, write_combined, write_raw
+from ngsim_small import small_rows, vehicle_rows, write_combined, write_raw
 
 from converters import ngsim
 from converters.errors import DatasetError

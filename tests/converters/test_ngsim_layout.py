@@ -8,7 +8,7 @@ import logging
 from pathlib import Path
 
 import pytest
-from test_ngsim_data import small_rows, vehicle_rows, write_raw
+from ngsim_small import small_rows, vehicle_rows, write_raw
 
 from converters import ngsim, us101
 from converters.errors import DatasetError

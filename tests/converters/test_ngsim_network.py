@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_ngsim_data import LANE_X_FT, small_rows, vehicle_rows, write_raw
+from ngsim_small import LANE_X_FT, small_rows, vehicle_rows, write_raw
 
 from converters import netbuild, ngsim, us101
 from converters.scenario_files import lane_centre_check

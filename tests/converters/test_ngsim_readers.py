@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_ngsim_data import LANE_X_FT, T0805_MS, small_rows, vehicle_rows, write_combined, write_raw
+from ngsim_small import LANE_X_FT, T0805_MS, small_rows, vehicle_rows, write_combined, write_raw
 
 from converters import ngsim, us101
 from sil_sumo.core.schema import TRACK_COLUMN_NAMES

@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from helpers import ROOT
-from test_highd_data import write_small
+from highd_small import write_small
 
 from converters.scenario_files import MARKER_FILE
 from sil_sumo import cli
@@ -170,7 +170,7 @@ def test_highd_frame_rate_that_does_not_fit_the_duration(tmp_path: Path, capsys:
 # ------------------------------------------------------------------ point 6: NGSIM units and periods
 
 def test_ngsim_in_metres_refused(tmp_path: Path) -> None:
-    from test_ngsim_data import small_rows, write_raw
+    from ngsim_small import small_rows, write_raw
 
     from converters import ngsim
     from converters.errors import DatasetError
@@ -186,7 +186,7 @@ def test_ngsim_in_metres_refused(tmp_path: Path) -> None:
 
 
 def test_ngsim_two_periods_in_one_raw_file_refused(tmp_path: Path) -> None:
-    from test_ngsim_data import T0750_MS, small_rows, vehicle_rows, write_raw
+    from ngsim_small import T0750_MS, small_rows, vehicle_rows, write_raw
 
     from converters import ngsim
     from converters.errors import DatasetError
@@ -200,7 +200,7 @@ def test_ngsim_two_periods_in_one_raw_file_refused(tmp_path: Path) -> None:
 
 
 def test_ngsim_inf_refused(tmp_path: Path) -> None:
-    from test_ngsim_data import small_rows, write_raw
+    from ngsim_small import small_rows, write_raw
 
     from converters import ngsim
     from converters.errors import DatasetError
@@ -300,7 +300,7 @@ def _first_vehicle(rows: list[dict], **change) -> None:
     (lambda rows: _first_vehicle(rows, Local_Y=lambda r: 2000.0 - r["Local_Y"]), "drives backwards"),
 ])
 def test_ngsim_implausible_tracks_are_refused(tmp_path: Path, edit, message: str) -> None:
-    from test_ngsim_data import small_rows, write_raw
+    from ngsim_small import small_rows, write_raw
 
     from converters import ngsim
     from converters.errors import DatasetError

@@ -157,7 +157,7 @@ def test_a_scenario_folder_is_never_written_through_a_link(tmp_path: Path, capsy
     import sys
 
     sys.path.insert(0, str(ROOT / "tests"))
-    from test_highd_data import write_small
+    from highd_small import write_small
 
     data = tmp_path / "data"
     write_small(data, n=3, frames=20)

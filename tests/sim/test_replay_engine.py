@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_highd_data import write_small
+from highd_small import write_small
 
 from converters import highd
 from converters.scenario_files import read_step_length, read_tracks

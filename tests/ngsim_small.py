@@ -1,4 +1,4 @@
-"""Small hand-made NGSIM US-101 files in the real formats (helpers for tests/converters/test_ngsim*.py; no tests here).
+"""Small hand-made NGSIM US-101 files in the real formats (helpers for the NGSIM converter and fault tests).
 
 Vehicles drive straight at constant speed along their lane, so unit conversion, front -> centre
 and smoothing can be checked against closed-form values.

@@ -1,4 +1,4 @@
-"""Small hand-made HighD recordings in the real file format (helpers for the test_highd*/test_replay* tests; no tests here).
+"""Small hand-made HighD recordings in the real file format (helpers for the converter, replay and fault tests).
 
 Vehicles drive at constant speed with a small sinusoidal lateral wander, so coordinate
 transforms, lane indices and exact lateral replay can be checked against closed-form values.
