@@ -63,7 +63,7 @@ from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase, SILPolicy
 from sil_sumo.sim.controllers import LongitudinalController
 from sil_sumo.sim.session import DEFAULT_LANE_CHANGE_MODE, DEFAULT_SPEED_MODE, sumo_option, traci_errors
 
-__all__ = ["SILController", "ControlStep", "StepEvents", "VehicleLimits", "VehicleNotFoundError",
+__all__ = ["SILController", "ControlStep", "PendingStep", "SubSteps", "StepEvents", "VehicleLimits", "VehicleNotFoundError",
            "stop_speed_mps", "DRIVING", "ARRIVED", "COLLIDED", "TELEPORTED", "LEFT"]
 
 #: Step statuses: the vehicle is driven; or it is gone (terminal) because it reached the end of
@@ -252,6 +252,41 @@ class ControlStep:
         return d
 
 
+@dataclass
+class SubSteps:
+    """Where one step's PI sub-steps start (``SILController._speed_begin``): the policy's view,
+    the decision's ``AccelContext`` (None: a_x stays the decision's), whether a leader is in
+    front, its bumper gap (m; +inf without one) and speed (m/s; 0 without one), the number of
+    sub-steps (0: a cap already set the speed) and their length (s), the speed (m/s), the
+    decision's a_x (m/s^2) and the emergency note of the brake phase ('' if none)."""
+
+    view: Perception
+    ctx: Any
+    front: bool
+    gap_m: float
+    v_front_mps: float
+    n: int
+    h_s: float
+    v_mps: float
+    a_x_mps2: float
+    note: str
+
+
+@dataclass
+class PendingStep:
+    """A step decided and its lane action taken, its speed not yet integrated and commanded
+    (``SILController.begin_step``; ``finish_step`` completes it)."""
+
+    surroundings: Surroundings
+    decision: Decision
+    perception: Perception
+    view: Perception
+    action: str
+    reason: str
+    note: str
+    substeps: SubSteps
+
+
 class SILController:
     """SIL drives ``vehicle_id`` of the running simulation ``conn`` (libsumo or a traci connection).
 
@@ -286,7 +321,7 @@ class SILController:
         self.params: ControllerParams = params
         rulebase = rules if isinstance(rules, RuleBase) else RuleBase.load(rules or DEFAULT_RULES)
         # One lane-end profile: SIL's lane-end fallback uses the plug-in's decel and margin, so
-        # its a_x cap and the hard speed cap below (``_speed``) agree.
+        # its a_x cap and the hard speed cap below (``_speed_end``) agree.
         lane_end = LaneEndParams(decel_mps2=params.plugin.lane_end_decel_mps2,
                                  stop_margin_m=params.plugin.lane_end_margin_m)
         self.policy = SILPolicy(rulebase, params.perception, params.longitudinal, lane_end)
@@ -352,6 +387,17 @@ class SILController:
     def step(self, events: "StepEvents | None" = None, state: dict | None = None,
              context: dict | None = None) -> ControlStep:
         """Sense, decide and act once; returns what was done (a terminal status once gone).
+        ``begin_step``, the PI sub-steps (``_substeps``) and ``finish_step`` in a row; a
+        ``SILFleet`` with ``vectorised`` runs the sub-steps of all its vehicles at once."""
+        begun = self.begin_step(events, state, context)
+        if isinstance(begun, ControlStep):
+            return begun
+        return self.finish_step(begun, self._substeps(begun.substeps))
+
+    def begin_step(self, events: "StepEvents | None" = None, state: dict | None = None,
+                   context: dict | None = None) -> "ControlStep | PendingStep":
+        """Sense, perceive, decide and act on the lane: the ``PendingStep`` whose speed is still
+        to integrate, or a terminal ``ControlStep`` once gone (first half of ``step``).
 
         ``events``: SUMO's teleport/arrival/collision lists of the last step (read here when
         not given; ``SILFleet`` reads them once for all its vehicles). A vehicle in one of them
@@ -389,11 +435,18 @@ class SILController:
         view = self._policy_view(perception)
         decision = self.policy.decide(view, ego)
         action, reason, note = self._lane(s, decision, perception)
-        v_cmd, limit = self._speed(s, decision, perception, view)
+        return PendingStep(s, decision, perception, view, action, reason, note,
+                           self._speed_begin(s, decision, view))
+
+    def finish_step(self, pending: "PendingStep", v_mps: float) -> ControlStep:
+        """Apply the speed caps to ``v_mps`` (m/s, the sub-steps' end speed of ``pending``),
+        command the result and return the step's ``ControlStep`` (second half of ``step``)."""
+        s = pending.surroundings
+        v_cmd, limit = self._speed_end(s, pending.perception, pending.view, pending.substeps, v_mps)
         lc = self.lane_change
-        return ControlStep(DRIVING, s.time_s, decision, action, reason, note, s.speed_mps,
-                           v_cmd, s.edge_id, s.lane_index, lc.target if lc else s.lane_index,
-                           perception, self.vehicle_id, s.allowed_speed_mps, limit)
+        return ControlStep(DRIVING, s.time_s, pending.decision, pending.action, pending.reason, pending.note,
+                           s.speed_mps, v_cmd, s.edge_id, s.lane_index, lc.target if lc else s.lane_index,
+                           pending.perception, self.vehicle_id, s.allowed_speed_mps, limit)
 
     def _policy_view(self, p: Perception) -> Perception:
         """The perception the phase equations see: the front gap beyond SUMO's standstill
@@ -573,11 +626,9 @@ class SILController:
                                                                 critical_distance_m=critical_distance_m)
         self.policy.lon = lon
 
-    def _speed(self, s: Surroundings, decision: Decision, p: Perception,
-               view: Perception) -> tuple[float, str]:
-        """The speed commanded for the end of this step, m/s, and the cap or emergency that set
-        it ('' if none). The paper's PI runs at ``substep_s`` along the step on the speed it
-        commands itself (SUMO applies a commanded speed exactly), re-evaluating the decision's
+    def _speed_begin(self, s: Surroundings, decision: Decision, view: Perception) -> "SubSteps":
+        """What the sub-steps of this step start from (``SubSteps``). The paper's PI runs at
+        ``substep_s`` along the step on the speed it commands itself (SUMO applies a commanded speed exactly), re-evaluating the decision's
         a_x at the predicted speed, front gap and lane-end distance (the leader at constant
         speed); the caps then hold within the vehicle's decel, or its emergencyDecel in an
         emergency they name."""
@@ -596,7 +647,6 @@ class SILController:
         front = bool(view.present[FRONT])
         gap = float(view.gap_m[FRONT]) if front else math.inf
         v_front = float(view.speed_mps[FRONT]) if front else 0.0
-        travelled = 0.0
         n = self.substeps
         h = dt / n
         v = s.speed_mps
@@ -613,6 +663,14 @@ class SILController:
         if a_x > 0.0 and held <= v + lim.accel_mps2 * h:
             n = 0                        # held at a stop line / lane end: the cap sets the speed
             v = min(v + lim.accel_mps2 * dt, held)
+        return SubSteps(view, ctx, front, gap, v_front, n, h, v, a_x, note)
+
+    def _substeps(self, sub: "SubSteps") -> float:
+        """The speed at the end of the step, m/s: ``sub.n`` steps of the PI at ``sub.h_s``
+        (the reference of ``sil_sumo.plugin.substeps.integrate``, which does the same over arrays)."""
+        view, ctx, front, gap, v_front = sub.view, sub.ctx, sub.front, sub.gap_m, sub.v_front_mps
+        n, h, v, a_x, dt = sub.n, sub.h_s, sub.v_mps, sub.a_x_mps2, self.dt_s
+        travelled = 0.0
         for k in range(n):
             if k and ctx is not None:
                 a_x = self.policy.acceleration(view, v, ctx, gap if front else None, travelled)[0]
@@ -626,6 +684,18 @@ class SILController:
             v = max(v + a * h, 0.0)
             gap += (v_front - v) * h
             travelled += v * h
+        return v
+
+    def _speed_end(self, s: Surroundings, p: Perception, view: Perception, sub: "SubSteps",
+                   v: float) -> tuple[float, str]:
+        """The caps on the sub-steps' end speed ``v`` (m/s): the commanded speed, m/s (sent to
+        SUMO here), and the cap or emergency that set it ('' if none)."""
+        lim = self.limits
+        dt = self.dt_s
+        note = sub.note
+        ctx = sub.ctx
+        pp = self.params.plugin
+        here = s.here
         v_cmd = v
         floor = max(s.speed_mps - lim.decel_mps2 * dt, 0.0)
         floor_emergency = max(s.speed_mps - lim.emergency_decel_mps2 * dt, 0.0)

@@ -16,16 +16,28 @@ measured in ``results/plugin.md``.
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.plugin.controller import DRIVING, ControlStep, SILController, StepEvents, collision_ends_vehicles
+from sil_sumo.plugin.controller import (
+    DRIVING,
+    ControlStep,
+    PendingStep,
+    SILController,
+    StepEvents,
+    collision_ends_vehicles,
+)
+from sil_sumo.plugin.substeps import integrate
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase
 from sil_sumo.sim.session import traci_errors
 
 __all__ = ["SILFleet", "FleetSelection"]
+
+#: Placeholder of a vehicle whose step ``SILFleet.step`` completes after the sub-steps.
+_NOT_YET = ControlStep(DRIVING, math.nan)
 
 
 @dataclass(frozen=True)
@@ -74,6 +86,9 @@ class SILFleet:
     subscriptions: bool = True
     #: Read the neighbours' speeds and lateral positions through context subscriptions.
     context: bool = False
+    #: Integrate the PI sub-steps of all vehicles in one pass over arrays
+    #: (``sil_sumo.plugin.substeps``; the same speeds), else each vehicle's own ``step``.
+    vectorised: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.rules, RuleBase):
@@ -100,14 +115,27 @@ class SILFleet:
         v = self.conn.vehicle
         states = v.getAllSubscriptionResults() if self.subscriptions else {}
         contexts = v.getAllContextSubscriptionResults() if self.subscriptions and self.context else {}
-        out = []
+        out: list[ControlStep] = []
+        pending: list[tuple[int, SILController, PendingStep]] = []
         for vid in list(self.controllers):
             ctl = self.controllers[vid]
-            st = ctl.step(events, states.get(vid), contexts.get(vid))
+            if not self.vectorised:
+                st = ctl.step(events, states.get(vid), contexts.get(vid))
+            else:
+                begun = ctl.begin_step(events, states.get(vid), contexts.get(vid))
+                if isinstance(begun, PendingStep):
+                    pending.append((len(out), ctl, begun))
+                    out.append(_NOT_YET)
+                    continue
+                st = begun
             out.append(st)
             if st.terminal:
                 self.finished[vid] = st
                 self.retired[vid] = self.controllers.pop(vid)
+        if pending:
+            speeds = integrate([(ctl, begun.substeps) for _, ctl, begun in pending])
+            for (slot, ctl, begun), v_mps in zip(pending, speeds, strict=True):
+                out[slot] = ctl.finish_step(begun, v_mps)
         return out
 
     def release(self) -> None:
