@@ -47,152 +47,232 @@ def _sq(x: np.ndarray) -> np.ndarray:
     return np.float_power(x, 2.0)
 
 
+#: The columns of ``_row``, in order: the sub-steps' start (``SubSteps``), the view's values
+#: the a_x re-evaluation reads, the decision's ``AccelContext``, the policy's parameters of this
+#: step (``SILPolicy.lon``, ``.pp``, ``.lane_end``), the PI's parameters and state
+#: (``LongitudinalController``).
+_COLUMNS = ("n", "h", "dt", "v", "a_x", "front", "gap", "v_front", "has_ctx", "g_view", "v_tv", "lane_rem",
+            "sig_d", "cross_gap", "phase", "rear", "merge", "v_merge", "sig_stop", "cross_stop",
+            "v_d", "dt_pol", "crit", "t_rec", "gap_min", "gap_hw", "v_thr", "sig_margin", "sig_decel",
+            "cross_margin", "cross_decel", "le_decel", "le_margin",
+            "max_accel", "max_decel", "kp", "ki", "kd", "i_lim", "jerk",
+            "v_ref", "integral", "prev_error", "accel")
+#: Columns read as flags.
+_FLAGS = ("front", "has_ctx", "rear", "merge", "sig_stop", "cross_stop")
+
+
+def _row(ctl: Any, s: Any) -> tuple[float, ...]:
+    """One vehicle's values in ``_COLUMNS`` order (floats; flags 0/1, the phase as its code)."""
+    view, ctx, lon, pol = s.view, s.ctx, ctl.lon, ctl.policy
+    pl, pp, le, pi = pol.lon, pol.pp, pol.lane_end, lon.p
+    k = ctx.merge_sector if ctx is not None else -1
+    return (s.n, s.h_s, ctl.dt_s, s.v_mps, s.a_x_mps2, s.front, s.gap_m, s.v_front_mps, ctx is not None,
+            view.gap_m[FRONT], view.speed_mps[FRONT], view.lane_remaining_m, view.signal_distance_m,
+            view.crossing_gap_m, _PHASE[ctx.phase] if ctx is not None else 0,
+            ctx is not None and ctx.rear_threat, k >= 0, view.speed_mps[k] if k >= 0 else 0.0,
+            ctx is not None and ctx.signal_stop, ctx is not None and ctx.crossing_stop,
+            pl.desired_speed_mps, pl.dt_s, pl.critical_distance_m, pl.gap_recovery_time_s,
+            pp.gap_min_m, pp.gap_headway_s, pp.velocity_threshold_mps, pp.signal_stop_margin_m,
+            pp.signal_decel_mps2, pp.crossing_stop_margin_m, pp.crossing_decel_mps2,
+            le.decel_mps2, le.stop_margin_m,
+            pi.max_accel_mps2, pi.max_decel_mps2, pi.kp, pi.ki, pi.kd, pi.integral_limit_mps, pi.max_jerk_mps3,
+            lon.v_ref, lon.integral, lon.prev_error, lon.accel)
+
+
 class _Fleet:
-    """The arrays of the vehicles whose step has sub-steps (one entry per vehicle)."""
+    """One array per column of ``_COLUMNS`` over the vehicles still integrating, with the
+    sub-steps' running values (``gap``, ``travelled``, ``a_x``) and ``idx``, each row's position
+    in the vehicles ``integrate`` was given."""
 
-    def __init__(self, items: Sequence[tuple[Any, Any]]) -> None:
-        def col(get: Any, dtype: Any = float) -> np.ndarray:
-            return np.array([get(c, s) for c, s in items], dtype=dtype)
+    n: np.ndarray
+    h: np.ndarray
+    dt: np.ndarray
+    v: np.ndarray
+    a_x: np.ndarray
+    front: np.ndarray
+    gap: np.ndarray
+    v_front: np.ndarray
+    has_ctx: np.ndarray
+    g_view: np.ndarray
+    v_tv: np.ndarray
+    lane_rem: np.ndarray
+    sig_d: np.ndarray
+    cross_gap: np.ndarray
+    phase: np.ndarray
+    rear: np.ndarray
+    merge: np.ndarray
+    v_merge: np.ndarray
+    sig_stop: np.ndarray
+    cross_stop: np.ndarray
+    v_d: np.ndarray
+    dt_pol: np.ndarray
+    crit: np.ndarray
+    t_rec: np.ndarray
+    gap_min: np.ndarray
+    gap_hw: np.ndarray
+    v_thr: np.ndarray
+    sig_margin: np.ndarray
+    sig_decel: np.ndarray
+    cross_margin: np.ndarray
+    cross_decel: np.ndarray
+    le_decel: np.ndarray
+    le_margin: np.ndarray
+    max_accel: np.ndarray
+    max_decel: np.ndarray
+    kp: np.ndarray
+    ki: np.ndarray
+    kd: np.ndarray
+    i_lim: np.ndarray
+    jerk: np.ndarray
+    v_ref: np.ndarray
+    integral: np.ndarray
+    prev_error: np.ndarray
+    accel: np.ndarray
+    travelled: np.ndarray
+    idx: np.ndarray
 
-        self.n = col(lambda c, s: s.n, np.intp)
-        self.h = col(lambda c, s: s.h_s)
-        self.dt = col(lambda c, s: c.dt_s)
-        self.v = col(lambda c, s: s.v_mps)
-        self.a_x = col(lambda c, s: s.a_x_mps2)
-        self.front = col(lambda c, s: s.front, bool)
-        self.gap = col(lambda c, s: s.gap_m)
-        self.v_front = col(lambda c, s: s.v_front_mps)
-        self.has_ctx = col(lambda c, s: s.ctx is not None, bool)
-        # The view's values the a_x re-evaluation reads.
-        self.g_view = col(lambda c, s: s.view.gap_m[FRONT])
-        self.v_tv = col(lambda c, s: s.view.speed_mps[FRONT])
-        self.lane_rem = col(lambda c, s: s.view.lane_remaining_m)
-        self.sig_d = col(lambda c, s: s.view.signal_distance_m)
-        self.cross_gap = col(lambda c, s: s.view.crossing_gap_m)
-        phase = [_PHASE[s.ctx.phase] if s.ctx is not None else 0 for _, s in items]
-        self.phase = np.array(phase, dtype=np.intp)
-        self.rear = col(lambda c, s: s.ctx is not None and s.ctx.rear_threat, bool)
-        merge = [s.ctx.merge_sector if s.ctx is not None else -1 for _, s in items]
-        self.merge = np.array(merge, dtype=np.intp) >= 0
-        self.v_merge = np.array([float(s.view.speed_mps[k]) if k >= 0 else 0.0
-                                 for (_, s), k in zip(items, merge, strict=True)])
-        self.sig_stop = col(lambda c, s: s.ctx is not None and s.ctx.signal_stop, bool)
-        self.cross_stop = col(lambda c, s: s.ctx is not None and s.ctx.crossing_stop, bool)
-        # The policy's parameters of this step (``SILPolicy.lon``, ``.pp``, ``.lane_end``).
-        self.v_d = col(lambda c, s: c.policy.lon.desired_speed_mps)
-        self.dt_pol = col(lambda c, s: c.policy.lon.dt_s)
-        self.crit = col(lambda c, s: c.policy.lon.critical_distance_m)
-        self.t_rec = col(lambda c, s: c.policy.lon.gap_recovery_time_s)
-        self.gap_min = col(lambda c, s: c.policy.pp.gap_min_m)
-        self.gap_hw = col(lambda c, s: c.policy.pp.gap_headway_s)
-        self.v_thr = col(lambda c, s: c.policy.pp.velocity_threshold_mps)
-        self.sig_margin = col(lambda c, s: c.policy.pp.signal_stop_margin_m)
-        self.sig_decel = col(lambda c, s: c.policy.pp.signal_decel_mps2)
-        self.cross_margin = col(lambda c, s: c.policy.pp.crossing_stop_margin_m)
-        self.cross_decel = col(lambda c, s: c.policy.pp.crossing_decel_mps2)
-        self.le_decel = col(lambda c, s: c.policy.lane_end.decel_mps2)
-        self.le_margin = col(lambda c, s: c.policy.lane_end.stop_margin_m)
-        # The PI's parameters (``LongitudinalController.p``) and state.
-        self.max_accel = col(lambda c, s: c.lon.p.max_accel_mps2)
-        self.max_decel = col(lambda c, s: c.lon.p.max_decel_mps2)
-        self.kp = col(lambda c, s: c.lon.p.kp)
-        self.ki = col(lambda c, s: c.lon.p.ki)
-        self.kd = col(lambda c, s: c.lon.p.kd)
-        self.i_lim = col(lambda c, s: c.lon.p.integral_limit_mps)
-        self.jerk = col(lambda c, s: c.lon.p.max_jerk_mps3)
-        self.v_ref = col(lambda c, s: c.lon.v_ref)
-        self.integral = col(lambda c, s: c.lon.integral)
-        self.prev_error = col(lambda c, s: c.lon.prev_error)
-        self.accel = col(lambda c, s: c.lon.accel)
+    @classmethod
+    def of(cls, items: Sequence[tuple[Any, Any]]) -> "_Fleet":
+        """The arrays of ``items`` ((controller, SubSteps) pairs)."""
+        table = np.array([_row(c, s) for c, s in items], dtype=float).T
+        f = cls()
+        for name, col in zip(_COLUMNS, table, strict=True):
+            setattr(f, name, np.ascontiguousarray(col))
+        for name in _FLAGS:
+            setattr(f, name, getattr(f, name) != 0.0)
+        f.n = f.n.astype(np.intp)
+        f.phase = f.phase.astype(np.intp)
+        f.travelled = np.zeros(len(items))
+        f.idx = np.arange(len(items))
+        f._branches()
+        return f
+
+    def take(self, keep: np.ndarray) -> "_Fleet":
+        """The rows where ``keep`` holds."""
+        f = _Fleet()
+        for name, value in vars(self).items():
+            if isinstance(value, np.ndarray):
+                setattr(f, name, value[keep])
+        f._branches()
+        return f
+
+    def _branches(self) -> None:
+        """Which phases and fallbacks occur among the rows (the others are not computed)."""
+        self.phases = tuple(int(p) for p in np.unique(self.phase))
+        self.any_rear, self.any_merge = bool(self.rear.any()), bool(self.merge.any())
+        self.any_sig, self.any_cross = bool(self.sig_stop.any()), bool(self.cross_stop.any())
+        self.any_lane_end = bool((self.lane_rem != math.inf).any())
 
     def acceleration(self, v: np.ndarray, gap: np.ndarray, travelled: np.ndarray) -> np.ndarray:
-        """``SILPolicy.acceleration(view, v, ctx, gap, travelled)[0]`` per vehicle, m/s^2."""
+        """``SILPolicy.acceleration(view, v, ctx, gap, travelled)[0]`` per row, m/s^2."""
         g, v_tv, crit, dt = gap, self.v_tv, self.crit, self.dt_pol
-        sq_tv, sq_v = _sq(v_tv), _sq(v)
         catch = (self.v_d - v) / dt
-        finite = np.isfinite(v_tv)
-        follow = np.where(finite, (sq_tv - sq_v) / (2.0 * _pymax(g - crit, MIN_DISTANCE_M)), 0.0)
-        brake = -sq_v / (2.0 * _pymax(g, MIN_DISTANCE_M))
-        t = self.t_rec
-        recover = (2.0 * (v_tv - v) - (crit - g) / t) / t
-        near = _pymin((sq_tv - sq_v) / (2.0 * _pymax(g, MIN_DISTANCE_M)), recover)
-        match = np.where(~finite, catch, np.where(g > crit, (sq_tv - sq_v) / (2.0 * (g - crit)), near))
-        a_x = np.choose(self.phase, (catch, follow, brake, match))
-        # Rear-threat fallback (``SILPolicy._escape_acceleration``).
-        room = g - (self.gap_min + self.gap_hw * v)
-        esc = np.where(~self.front, catch,
-                       np.where(room <= 0.0, -math.inf,
-                                np.where(v <= v_tv, catch, -_sq(v - v_tv) / (2.0 * room))))
-        a_x = np.where(self.rear & (esc > a_x), esc, a_x)
-        remaining = self.lane_rem - travelled
-        v_end = np.sqrt(2.0 * self.le_decel * _pymax(remaining - self.le_margin, 0.0))
-        a_end = (v_end - v) / dt
-        a_x = np.where((remaining != math.inf) & (a_end < a_x), a_end, a_x)
-        a_merge = (_pymax(self.v_merge - self.v_thr, 0.0) - v) / dt
-        a_x = np.where(self.merge & (a_merge < a_x), a_merge, a_x)
-        a_sig = (np.sqrt(2.0 * self.sig_decel * _pymax(self.sig_d - travelled - self.sig_margin, 0.0)) - v) / dt
-        a_x = np.where(self.sig_stop & (a_sig < a_x), a_sig, a_x)
-        a_cross = (np.sqrt(2.0 * self.cross_decel * _pymax(self.cross_gap - travelled - self.cross_margin, 0.0))
-                   - v) / dt
-        return np.where(self.cross_stop & (a_cross < a_x), a_cross, a_x)
+        by_phase = {}
+        if 0 in self.phases:
+            by_phase[0] = catch
+        if len(self.phases) > len(by_phase):
+            sq_tv, sq_v = _sq(v_tv), _sq(v)
+            finite = np.isfinite(v_tv)
+            if 1 in self.phases:
+                by_phase[1] = np.where(finite, (sq_tv - sq_v) / (2.0 * _pymax(g - crit, MIN_DISTANCE_M)), 0.0)
+            if 2 in self.phases:
+                by_phase[2] = -sq_v / (2.0 * _pymax(g, MIN_DISTANCE_M))
+            if 3 in self.phases:
+                t = self.t_rec
+                recover = (2.0 * (v_tv - v) - (crit - g) / t) / t
+                near = _pymin((sq_tv - sq_v) / (2.0 * _pymax(g, MIN_DISTANCE_M)), recover)
+                by_phase[3] = np.where(~finite, catch,
+                                       np.where(g > crit, (sq_tv - sq_v) / (2.0 * (g - crit)), near))
+        a_x = by_phase[self.phases[0]] if len(self.phases) == 1 else \
+            np.choose(self.phase, [by_phase.get(p, catch) for p in range(4)])
+        if self.any_rear:
+            # Rear-threat fallback (``SILPolicy._escape_acceleration``).
+            room = g - (self.gap_min + self.gap_hw * v)
+            esc = np.where(~self.front, catch,
+                           np.where(room <= 0.0, -math.inf,
+                                    np.where(v <= v_tv, catch, -_sq(v - v_tv) / (2.0 * room))))
+            a_x = np.where(self.rear & (esc > a_x), esc, a_x)
+        if self.any_lane_end:
+            remaining = self.lane_rem - travelled
+            v_end = np.sqrt(2.0 * self.le_decel * _pymax(remaining - self.le_margin, 0.0))
+            a_end = (v_end - v) / dt
+            a_x = np.where((remaining != math.inf) & (a_end < a_x), a_end, a_x)
+        if self.any_merge:
+            a_merge = (_pymax(self.v_merge - self.v_thr, 0.0) - v) / dt
+            a_x = np.where(self.merge & (a_merge < a_x), a_merge, a_x)
+        if self.any_sig:
+            a_sig = (np.sqrt(2.0 * self.sig_decel * _pymax(self.sig_d - travelled - self.sig_margin, 0.0)) - v) / dt
+            a_x = np.where(self.sig_stop & (a_sig < a_x), a_sig, a_x)
+        if self.any_cross:
+            a_cross = (np.sqrt(2.0 * self.cross_decel
+                               * _pymax(self.cross_gap - travelled - self.cross_margin, 0.0)) - v) / dt
+            a_x = np.where(self.cross_stop & (a_cross < a_x), a_cross, a_x)
+        return a_x
 
-    def pi_step(self, a_x: np.ndarray, v: np.ndarray, live: np.ndarray) -> np.ndarray:
-        """``LongitudinalController.step(a_x, v, h)`` per vehicle, m/s^2; the state changes
-        where ``live`` only."""
-        h, md, ma = self.h, self.max_decel, self.max_accel
+    def pi_step(self, a_x: np.ndarray) -> np.ndarray:
+        """``LongitudinalController.step(a_x, v, h)`` per row, m/s^2 (the PI state updated)."""
+        h, md, ma, v = self.h, self.max_decel, self.max_accel, self.v
         a_ff = _pymin(_pymax(a_x, -md), ma)
         reach = _pymax(ma, md) / self.kp
         v_ref = self.v_ref + a_ff * h
-        v_ref = _pymax(_pymin(_pymax(v_ref, v - reach), v + reach), 0.0)
-        error = v_ref - v
-        integral = _pymin(_pymax(self.integral + error * h, -self.i_lim), self.i_lim)
+        self.v_ref = _pymax(_pymin(_pymax(v_ref, v - reach), v + reach), 0.0)
+        error = self.v_ref - v
+        self.integral = _pymin(_pymax(self.integral + error * h, -self.i_lim), self.i_lim)
         derivative = (error - self.prev_error) / h
-        u = a_ff + self.kp * error + self.ki * integral + self.kd * derivative
+        self.prev_error = error
+        u = a_ff + self.kp * error + self.ki * self.integral + self.kd * derivative
         u = _pymin(_pymax(u, -md), ma)
         jerk = self.jerk * h
-        u = _pymin(_pymax(u, self.accel - jerk), self.accel + jerk)
-        self.v_ref = np.where(live, v_ref, self.v_ref)
-        self.integral = np.where(live, integral, self.integral)
-        self.prev_error = np.where(live, error, self.prev_error)
-        self.accel = np.where(live, u, self.accel)
-        return u
+        self.accel = _pymin(_pymax(u, self.accel - jerk), self.accel + jerk)
+        return self.accel
+
+    def store(self, out: dict[str, np.ndarray]) -> None:
+        """Write the rows' speed and PI state into ``out`` (arrays over all vehicles) at ``idx``."""
+        for name in ("v", "v_ref", "integral", "prev_error", "accel"):
+            out[name][self.idx] = getattr(self, name)
 
 
 def integrate(items: Sequence[tuple[Any, Any]]) -> list[float]:
     """The speed at the end of the step, m/s, of each (``SILController``, ``SubSteps``) pair:
     ``SILController._substeps`` for all at once; each controller's PI state (``lon``) is left
-    as its own loop leaves it."""
+    as its own loop leaves it. Rows leave the arrays as their sub-steps end (the equilibrium
+    exit of the first sub-step), and only the phases and fallbacks present are computed."""
     out = [float(s.v_mps) for _, s in items]
     rows = [i for i, (_, s) in enumerate(items) if s.n > 0]
     if not rows:
         return out
     sel = [items[i] for i in rows]
-    f = _Fleet(sel)
-    v, gap, travelled = f.v.copy(), f.gap.copy(), np.zeros(len(sel))
-    a_x = f.a_x.copy()
-    live = np.ones(len(sel), dtype=bool)
+    f = _Fleet.of(sel)
+    res = {name: getattr(f, name).copy() for name in ("v", "v_ref", "integral", "prev_error", "accel")}
+    k = 0
     with np.errstate(all="ignore"):
-        for k in range(int(f.n.max())):
-            live &= k < f.n
-            if not live.any():
-                break
+        while len(f.idx):
             if k:
-                a_new = f.acceleration(v, np.where(f.front, gap, f.g_view), travelled)
-                a_x = np.where(live & f.has_ctx, a_new, a_x)
-            a = f.pi_step(a_x, v, live)
-            moving = live
+                ending = f.n <= k
+                if ending.any():
+                    f.store(res)
+                    f = f.take(~ending)
+                    if not len(f.idx):
+                        break
+                a_x = f.acceleration(f.v, np.where(f.front, f.gap, f.g_view), f.travelled)
+                f.a_x = np.where(f.has_ctx, a_x, f.a_x)
+            a = f.pi_step(f.a_x)
             if k == 0:
-                steady = live & (f.n > 1) & (((np.abs(a) < _STEADY_MPS2) & (np.abs(a_x) < _STEADY_MPS2))
-                                             | ((v <= 0.0) & (a <= 0.0) & (a_x <= 0.0)))
-                v = np.where(steady, _pymax(v + a * f.dt, 0.0), v)
-                live = live & ~steady
-                moving = live
-            v = np.where(moving, _pymax(v + a * f.h, 0.0), v)
-            gap = np.where(moving, gap + (f.v_front - v) * f.h, gap)
-            travelled = np.where(moving, travelled + v * f.h, travelled)
+                # At equilibrium (``SILController._substeps``): one step of the PI's output.
+                steady = (f.n > 1) & (((np.abs(a) < _STEADY_MPS2) & (np.abs(f.a_x) < _STEADY_MPS2))
+                                      | ((f.v <= 0.0) & (a <= 0.0) & (f.a_x <= 0.0)))
+                if steady.any():
+                    f.v = np.where(steady, _pymax(f.v + a * f.dt, 0.0), f.v)
+                    f.store(res)
+                    f, a = f.take(~steady), a[~steady]
+            f.v = _pymax(f.v + a * f.h, 0.0)
+            f.gap = f.gap + (f.v_front - f.v) * f.h
+            f.travelled = f.travelled + f.v * f.h
+            k += 1
+    f.store(res)
     for j, (ctl, _) in enumerate(sel):
         lon = ctl.lon
-        lon.v_ref, lon.integral = float(f.v_ref[j]), float(f.integral[j])
-        lon.prev_error, lon.accel = float(f.prev_error[j]), float(f.accel[j])
-        out[rows[j]] = float(v[j])
+        lon.v_ref, lon.integral = float(res["v_ref"][j]), float(res["integral"][j])
+        lon.prev_error, lon.accel = float(res["prev_error"][j]), float(res["accel"][j])
+        out[rows[j]] = float(res["v"][j])
     return out
