@@ -139,7 +139,9 @@ class Sensor:
         #: Route facts of the current edge / lane (getBestLanes, getNextLinks), re-read on a new
         #: edge or lane and every ``route_refresh_s`` (rerouting can change them): key, time, value.
         self._best: tuple[str, float, dict[int, tuple[float, int, float]]] | None = None
+        self._lane_rows: list = []
         self._links: tuple[str, float, list] | None = None
+        self._ahead: tuple[tuple[float, float], ...] = ()
         #: Internal lane -> the lane it leads into (merge conflicts), cached.
         self._lane_to: dict[str, str] = {}
         self.now_s = 0.0
@@ -194,14 +196,23 @@ class Sensor:
         b = self.params.plugin.anticipation_decel_mps2
         d = max(self._length(lane_id) - lane_pos_m, 0.0)
         cap = math.inf
-        for link in self._next_links(lane_id):
+        self._next_links(lane_id)
+        for v_sq, advance in self._ahead:
+            cap = min(cap, math.sqrt(v_sq + 2.0 * b * d))
+            d += advance
+        return cap
+
+    def _ahead_terms(self, links: list) -> tuple[tuple[float, float], ...]:
+        """Per limit ahead (junction lane, next lane) of ``links``: its (limit x speedFactor)^2,
+        m^2/s^2, and the length to add beyond it, m (``speed_ahead_mps``, computed per read of
+        the links)."""
+        out = []
+        for link in links:
             via, to = str(link[4]), str(link[0])
             if via:
-                cap = min(cap, math.sqrt((self._vmax(via) * self.speed_factor) ** 2 + 2.0 * b * d))
-                d += float(link[7])
-            cap = min(cap, math.sqrt((self._vmax(to) * self.speed_factor) ** 2 + 2.0 * b * d))
-            d += self._length(to)
-        return cap
+                out.append(((self._vmax(via) * self.speed_factor) ** 2, float(link[7])))
+            out.append(((self._vmax(to) * self.speed_factor) ** 2, self._length(to)))
+        return tuple(out)
 
     def _next_links(self, lane_id: str) -> list:
         """The next two links on the route (``getNextLinks``), re-read on a new lane and every
@@ -209,6 +220,7 @@ class Sensor:
         if self._links is None or self._links[0] != lane_id \
                 or self.now_s - self._links[1] >= self.params.plugin.route_refresh_s:
             self._links = (lane_id, self.now_s, list(self.conn.vehicle.getNextLinks(self.vid)[:2]))
+            self._ahead = self._ahead_terms(self._links[2])
         return self._links[2]
 
     def _leads_to(self, internal_lane: str) -> str:
@@ -279,16 +291,26 @@ class Sensor:
                         own = sum(self._length(x) for x in seq)
                     by_index[int(idx)] = (length, offset, own)
             best = self._best = (edge_id, self.now_s, by_index)
-        by_index = best[2]
-        out = []
+            self._lane_rows = self._rows_of(edge_id, n, by_index)
+        return tuple(LaneInfo(i, lane_id, (reach if reach is not None else lane_pos_m) - lane_pos_m,
+                              offset, allowed, ends)
+                     for i, lane_id, reach, offset, allowed, ends in self._lane_rows)
+
+    def _rows_of(self, edge_id: str, n: int, by_index: dict[int, tuple[float, int, float]]) -> list:
+        """Per lane of ``edge_id``: (index, id, how far the route can go on from it along the
+        edge, m (None: not one of the route's lanes, which then reaches no further than the
+        vehicle), offset, allowed, ends) from one read of ``getBestLanes`` (``lanes``)."""
+        rows = []
         for i in range(n):
             lane_id = f"{edge_id}_{i}"
-            length, offset, own = by_index.get(i, (lane_pos_m, 0, math.inf))
-            remaining = min(length, own) - lane_pos_m
-            allowed = i in by_index and self._class_ok(lane_id)
-            out.append(LaneInfo(i, lane_id, remaining, offset, allowed,
-                                ends=offset != 0 or own != math.inf))
-        return tuple(out)
+            hit = by_index.get(i)
+            if hit is None:
+                rows.append((i, lane_id, None, 0, False, False))
+                continue
+            length, offset, own = hit
+            rows.append((i, lane_id, min(length, own), offset, self._class_ok(lane_id),
+                         offset != 0 or own != math.inf))
+        return rows
 
     def _route_end(self) -> str:
         """The last edge of the vehicle's route ('' when unknown)."""
@@ -469,8 +491,8 @@ class Sensor:
         speeds = [speed_of(i) for i in ids]
         lengths = [self._body_of(i)[0] for i in ids]
         widths = [self._body_of(i)[1] for i in ids]
-        nb = Neighbours(np.array(ds), np.array(dy), np.array(rel, dtype=np.intp), np.array(speeds),
-                        np.array(lengths), np.array(widths), tuple(ids)) if ids else Neighbours.empty()
+        nb = Neighbours.of_arrays(np.array(ds), np.array(dy), np.array(rel, dtype=np.intp), np.array(speeds),
+                                  np.array(lengths), np.array(widths), tuple(ids)) if ids else Neighbours.empty()
         foes = self.merge_foes(lane_id, pos, internal, max(rng, lead_range_m)) if lane_id else ()
         return Surroundings(time_s=self.now_s, edge_id=edge_id, lane_id=lane_id,
                             lane_index=index, internal=internal, lanes=lanes, lane_pos_m=pos,
