@@ -89,6 +89,26 @@ _STEADY_MPS2 = 1e-2
 _LEADER_EMERGENCY_DECEL_MPS2 = 9.0
 
 
+#: Parameter copies of this step's V_d and C (``_replaced``), shared by every controller of
+#: the process: (id of the base, changes) -> (base, copy); at most _REPLACED_MAX entries.
+_REPLACED: dict[tuple[int, tuple[tuple[str, float], ...]], tuple[Any, Any]] = {}
+_REPLACED_MAX = 4096
+
+
+def _replaced(base: Any, **changes: float) -> Any:
+    """``dataclasses.replace(base, **changes)``, one copy per base object and values for the whole
+    process (a fleet's controllers share them, and so ``perceive``'s per-params tables)."""
+    key = (id(base), tuple(changes.items()))
+    hit = _REPLACED.get(key)
+    if hit is not None and hit[0] is base:
+        return hit[1]
+    if len(_REPLACED) >= _REPLACED_MAX:
+        _REPLACED.clear()
+    copy = dataclasses.replace(base, **changes)
+    _REPLACED[key] = (base, copy)
+    return copy
+
+
 def _mingap_factor(conn: Any) -> float:
     """SUMO's --collision.mingap-factor of the running simulation; negative (the default) means
     the car-following model's collisionMinGapFactor, 1 for SUMO's models, so 1 is used then and
@@ -348,8 +368,6 @@ class SILController:
             if pp.watch_insertions and (self._sublane or float(sumo_option(conn, "lanechange.duration", "0")) > 0.0) else None
         #: Unexecuted route lane-change requests in a row (``route_change_retries``).
         self._route_misses = 0
-        self._lon_by_speed: dict[tuple[float, float], Any] = {}
-        self._perception_by_c: dict[float, Any] = {}
         self.lane_change: LaneChange | None = None
         #: Counters over the controlled run.
         self.lane_changes = 0
@@ -602,10 +620,7 @@ class SILController:
         pe = self.params.perception
         if safe_distance_m == pe.safe_distance_m:
             return pe
-        hit = self._perception_by_c.get(safe_distance_m)
-        if hit is None:
-            hit = self._perception_by_c[safe_distance_m] = dataclasses.replace(pe, safe_distance_m=safe_distance_m)
-        return hit
+        return _replaced(pe, safe_distance_m=safe_distance_m)
 
     def _set_desired_speed(self, allowed_speed_mps: float, critical_distance_m: float) -> None:
         """V_d = the vehicle's own desired speed in SUMO (lane limit x speedFactor, maxSpeed,
@@ -617,14 +632,7 @@ class SILController:
         if pp.respect_speed_limit:
             v_d = round(allowed_speed_mps if pp.vehicle_desired_speed
                         else min(base.desired_speed_mps, allowed_speed_mps), 3)
-        key = (v_d, critical_distance_m)
-        lon = self._lon_by_speed.get(key)
-        if lon is None:
-            if len(self._lon_by_speed) > 256:
-                self._lon_by_speed.clear()
-            lon = self._lon_by_speed[key] = dataclasses.replace(base, desired_speed_mps=v_d,
-                                                                critical_distance_m=critical_distance_m)
-        self.policy.lon = lon
+        self.policy.lon = _replaced(base, desired_speed_mps=v_d, critical_distance_m=critical_distance_m)
 
     def _speed_begin(self, s: Surroundings, decision: Decision, view: Perception) -> "SubSteps":
         """What the sub-steps of this step start from (``SubSteps``). The paper's PI runs at

@@ -30,6 +30,7 @@ from sil_sumo.plugin.controller import (
     StepEvents,
     collision_ends_vehicles,
 )
+from sil_sumo.plugin.params import ControllerParams
 from sil_sumo.plugin.substeps import integrate
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase
 from sil_sumo.sim.session import traci_errors
@@ -93,6 +94,9 @@ class SILFleet:
     def __post_init__(self) -> None:
         if not isinstance(self.rules, RuleBase):
             self.rules = RuleBase.load(self.rules or DEFAULT_RULES)
+        if self.params is None:
+            # One parameter object for every controller: their per-step copies are shared.
+            self.params = ControllerParams()
         self._collision_ends = collision_ends_vehicles(self.conn)
         # Vehicles already in the network when the fleet starts are candidates too.
         self._adopt(self.conn.vehicle.getIDList())
