@@ -9,7 +9,8 @@ The study: a netgenerate grid (--grid x --grid junctions, 250 m blocks, 2 lanes 
 traffic lights) with randomTrips demand every --period seconds. After --warmup s (both runs
 the same), CPU time (``time.process_time``: SUMO runs in-process through libsumo) is taken
 over the rest of the run; reported: SUMO's own ms per step, the SIL run's, the SIL
-vehicle-steps, the mean number of SIL vehicles, and the extra ms per SIL vehicle per step, for
+vehicle-steps, the mean number of SIL vehicles, the extra ms per SIL vehicle per step and the
+part of it spent in ``SILFleet.step`` itself (``fleet_step_ms_per_sil_vehicle_step``), for
 each way of reading SUMO (--reads): ``subscriptions`` (the fleet's default: variable
 subscriptions of each vehicle's own values), ``getters`` (libsumo getters only), ``context``
 (variable plus context subscriptions of the neighbours), and each way of running the fleet
@@ -47,19 +48,24 @@ def run(cfg: Path, sel: FleetSelection | None, warmup_s: float, until_s: float,
         steps = driven = 0
         vehicles = 0
         t0 = None
+        fleet_cpu = 0.0
+        clock = time.process_time
         while sim.getTime() < until_s:
             if t0 is None and sim.getTime() >= warmup_s:
-                t0 = time.process_time()
+                t0 = clock()
             conn.simulationStep()
+            t_fleet = clock()
             n = len(fleet.step()) if fleet is not None else 0
             if t0 is not None:
+                fleet_cpu += clock() - t_fleet
                 steps += 1
                 driven += n
                 vehicles += sim.getMinExpectedNumber()
-        cpu = time.process_time() - (t0 or time.process_time())
+        cpu = clock() - (t0 or clock())
     finally:
         conn.close()
-    return {"cpu_s": cpu, "steps": steps, "sil_vehicle_steps": driven, "mean_vehicles": vehicles / max(steps, 1)}
+    return {"cpu_s": cpu, "fleet_cpu_s": fleet_cpu, "steps": steps, "sil_vehicle_steps": driven,
+            "mean_vehicles": vehicles / max(steps, 1)}
 
 
 def main() -> int:
@@ -96,7 +102,9 @@ def main() -> int:
                "mean_vehicles": round(sil["mean_vehicles"], 1), "mean_sil_vehicles": round(mean_sil, 1),
                "sumo_ms_per_step": round(per_step_sumo, 3), "sil_run_ms_per_step": round(per_step_sil, 3),
                "ratio": round(per_step_sil / per_step_sumo, 2) if per_step_sumo else None,
-               "extra_ms_per_sil_vehicle_step": round((per_step_sil - per_step_sumo) / max(mean_sil, 1e-9), 4)}
+               "extra_ms_per_sil_vehicle_step": round((per_step_sil - per_step_sumo) / max(mean_sil, 1e-9), 4),
+               "fleet_step_ms_per_sil_vehicle_step":
+                   round(1000.0 * sil["fleet_cpu_s"] / max(sil["sil_vehicle_steps"], 1), 4)}
         print(json.dumps(out), flush=True)
     return 0
 
