@@ -12,10 +12,16 @@ and ``SILPolicy.decide``; the PI sub-steps (``substeps.integrate`` for all vehic
 ``SILController.finish_step`` (the caps and ``setSpeed``). The counters
 (``time.process_time`` around each call, about a microsecond each) add their own cost: the
 shares, not the absolute figures, are what it is for.
+
+``--compare-substeps`` measures the sub-steps alone, both ways on the same inputs in the same
+steps (robust to the machine's load, which moves whole runs by 10-30 %): each step the fleet's
+pending steps are integrated by each controller's ``_substeps`` and by ``integrate``,
+alternately first, from the same PI states; the speeds and states must agree exactly.
 """
 from __future__ import annotations
 
 import argparse
+import copy
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -63,6 +69,38 @@ def instrument() -> None:
     fleet_module.integrate = _timed(fleet_module.integrate, "substeps")  # type: ignore[assignment]
 
 
+class SubstepsComparison:
+    """``--compare-substeps``: CPU seconds of the per-vehicle and the vectorised sub-steps on the
+    same pending steps (``SILFleet.step``'s ``integrate`` replaced by ``__call__``)."""
+
+    def __init__(self, integrate: Callable[..., Any]) -> None:
+        self.integrate = integrate
+        self.spent = {"per-vehicle": 0.0, "vectorised": 0.0}
+        self.calls = 0
+
+    def __call__(self, items: list) -> list[float]:
+        clock = time.process_time
+        start = [copy.copy(ctl.lon) for ctl, _ in items]
+
+        def per_vehicle() -> list[float]:
+            return [ctl._substeps(sub) for ctl, sub in items]
+
+        results = {}
+        order = (("per-vehicle", per_vehicle), ("vectorised", lambda: self.integrate(items)))
+        for name, fn in order if self.calls % 2 == 0 else order[::-1]:
+            for (ctl, _), lon in zip(items, start, strict=True):
+                ctl.lon = copy.copy(lon)
+            t0 = clock()
+            speeds = fn()
+            if ON[0]:
+                self.spent[name] += clock() - t0
+            results[name] = (speeds, [(c.lon.v_ref, c.lon.integral, c.lon.prev_error, c.lon.accel) for c, _ in items])
+        self.calls += 1
+        if results["per-vehicle"] != results["vectorised"]:
+            raise SystemExit("the vectorised sub-steps differ from the per-vehicle ones")
+        return results["vectorised"][0]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--grid", type=int, default=10)
@@ -73,11 +111,18 @@ def main() -> int:
     ap.add_argument("--from", dest="start", type=float, default=200.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--path", choices=("vectorised", "per-vehicle"), default="vectorised")
+    ap.add_argument("--compare-substeps", action="store_true")
     ap.add_argument("--work", type=Path, default=Path("/tmp/profile_plugin_fleet"))
     a = ap.parse_args()
     st = grid_study(a.work, seed=a.seed, step_length_s=a.step, trips_period_s=a.period, end_s=a.until,
                     grid_number=a.grid)
-    instrument()
+    comparison = None
+    if a.compare_substeps:
+        comparison = SubstepsComparison(fleet_module.integrate)
+        fleet_module.integrate = comparison  # type: ignore[assignment]
+        a.path = "vectorised"
+    else:
+        instrument()
     conn = import_libsumo()
     conn.start(["sumo", "-c", str(st.sumocfg), "--no-step-log", "true"])
     driven, total = 0, 0.0
@@ -94,6 +139,11 @@ def main() -> int:
     finally:
         conn.close()
     n = max(driven, 1)
+    if comparison is not None:
+        pv, vec = comparison.spent["per-vehicle"], comparison.spent["vectorised"]
+        print(f"sub-steps of {driven} SIL vehicle-steps, identical results: per-vehicle {1e6 * pv / n:.1f} us, "
+              f"vectorised {1e6 * vec / n:.1f} us per vehicle-step (ratio {vec / max(pv, 1e-12):.2f})")
+        return 0
     print(f"path {a.path}; SIL vehicle-steps {driven}; SILFleet.step {1e6 * total / n:.1f} us per vehicle-step")
     for label, spent in sorted(SPENT.items()):
         print(f"{label:24s} {1e6 * spent / n:8.1f} us  {100.0 * spent / max(total, 1e-12):5.1f} %")
