@@ -1,7 +1,7 @@
 """``SILFleet(vectorised=True)`` (the PI sub-steps of all vehicles in one pass over arrays,
 ``sil_sumo.plugin.substeps``) drives exactly as each controller's own ``step``: in real SUMO
-studies at 0.5 s (13 sub-steps a step), every ``ControlStep`` record, the commanded speed and
-a_x unrounded, step by step."""
+studies at 0.5 s (13 sub-steps a step; and 1 s, 25), every ``ControlStep`` record, the commanded
+speed and a_x unrounded, and each controller's PI state, step by step."""
 from __future__ import annotations
 
 import math
@@ -46,19 +46,20 @@ def _same(a: list[tuple[Any, ...]], b: list[tuple[Any, ...]]) -> bool:
                                     and ra[0] == rb[0] and ra[3] == rb[3] for ra, rb in zip(a, b, strict=True))
 
 
-@pytest.mark.parametrize("study,extra", [("interchange", []), ("grid", []),
-                                         ("grid", ["--lateral-resolution", "0.3"])])
-def test_vectorised_substeps_command_the_per_vehicle_speeds_step_by_step(tmp_path: Path, study: str,
+@pytest.mark.parametrize("study,step_s,extra", [("interchange", 0.5, []), ("grid", 0.5, []),
+                                                 ("grid", 0.5, ["--lateral-resolution", "0.3"]),
+                                                 ("grid", 1.0, ["--lateral-resolution", "0.3"])])
+def test_vectorised_substeps_command_the_per_vehicle_speeds_step_by_step(tmp_path: Path, study: str, step_s: float,
                                                                          extra: list[str]) -> None:
     if study == "interchange":
-        cfg, until = interchange_study(tmp_path, step_length_s=0.5, end_s=120.0).sumocfg, 120.0
+        cfg, until = interchange_study(tmp_path, step_length_s=step_s, end_s=120.0).sumocfg, 120.0
     else:
-        cfg, until = grid_study(tmp_path, seed=1, step_length_s=0.5, trips_period_s=1.0, end_s=200.0,
+        cfg, until = grid_study(tmp_path, seed=1, step_length_s=step_s, trips_period_s=1.0, end_s=200.0,
                                 grid_number=5).sumocfg, 200.0
     ref = _records(cfg, until, extra, vectorised=False)
     # A real test: many vehicle-steps, with sub-steps that brake, accelerate and stop at signals.
     driving = [r for r in ref if r[0]["status"] == "driving"]
-    assert len(driving) > 2000
+    assert len(driving) > 2000 * 0.5 / step_s
     assert {r[0]["phase"] for r in driving} >= {"catch-up", "follow-up", "match"}
     assert min(r[2] for r in driving) < -0.5 and max(r[2] for r in driving) > 0.5
     if study == "grid":
