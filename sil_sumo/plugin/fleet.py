@@ -10,8 +10,11 @@ values and its follower are libsumo variable subscriptions, read for the whole f
 ``getAllSubscriptionResults`` per step; ``context`` adds a context subscription per vehicle
 (lanes filter: its lane and the adjacent ones) for the neighbours' speeds and lateral
 positions, one ``getAllContextSubscriptionResults`` per step. Both give the same values as
-the getters (``tests/test_plugin.py`` compares the decisions step by step); what each costs is
-measured in ``results/plugin.md``.
+the getters (``tests/plugin/test_plugin_studies.py`` compares the decisions step by step); what each costs is
+measured in ``results/plugin.md``. With ``vectorised`` (the default) the PI sub-steps of all
+vehicles run in one pass over arrays (``sil_sumo.plugin.substeps``) between each controller's
+``begin_step`` and ``finish_step``: the same speeds as each controller's own ``step``, bit for
+bit (``tests/plugin/test_fleet_substeps.py``).
 """
 from __future__ import annotations
 

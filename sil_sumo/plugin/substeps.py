@@ -22,14 +22,13 @@ import numpy as np
 
 from sil_sumo.core.decision import BRAKE, CATCH_UP, FOLLOW_UP, MATCH
 from sil_sumo.core.predicates import FRONT
+from sil_sumo.plugin.controller import _STEADY_MPS2
 from sil_sumo.policies.longitudinal import MIN_DISTANCE_M
 
 __all__ = ["integrate"]
 
 #: Phase -> code of the arrays (an unknown phase is the scalar path's ValueError).
 _PHASE = {CATCH_UP: 0, FOLLOW_UP: 1, BRAKE: 2, MATCH: 3}
-#: Equilibrium thresholds of the first sub-step (``controller._STEADY_MPS2``), m/s^2.
-_STEADY_MPS2 = 1e-2
 
 
 def _pymax(a: Any, b: Any) -> np.ndarray:
