@@ -64,6 +64,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
@@ -83,7 +84,7 @@ from sil_sumo.core.predicates import (
 
 __all__ = [
     "Ego", "Neighbours", "Perception", "FeatureScale", "FEATURE_NAMES", "FEATURE_NAMES_WITH_SPEEDS",
-    "perceive", "neighbours_from_frame", "front_to_centre",
+    "perceive", "perceive_fleet", "neighbours_from_frame", "front_to_centre",
 ]
 
 _N_SECT = len(SECTORS)
@@ -557,8 +558,15 @@ def _perceive(ego: Ego, nb: Neighbours, params: PerceptionParams) -> Perception:
     np.subtract(speed, ego.speed_mps, out=mat[4, :n])
     mat[:, n] = sentinel
     got = mat.take(index, axis=1)  # index -1 reads the sentinel column
-    gap_s, dv = got[0], got[4]
+    return _finish(ego, nb, params, valid, vel_bins, gap, present, index, got[0], got[1], got[2], got[3], got[4])
 
+
+def _finish(ego: Ego, nb: Neighbours, params: PerceptionParams, valid: tuple[bool, bool], vel_bins: np.ndarray,
+            gap: np.ndarray, present: np.ndarray, index: np.ndarray, gap_s: np.ndarray, ds_s: np.ndarray,
+            dy_s: np.ndarray, speed_s: np.ndarray, dv: np.ndarray) -> Perception:
+    """The predicates and the ``Perception`` from the sector assignment (``_perceive``,
+    ``perceive_fleet``): ``gap`` per neighbour, per sector ``present``, ``index`` and the
+    sector vehicle's gap, ds, dy, speed and v_TV - v_AV (m, m/s)."""
     pred = _PRED_TEMPLATES[valid].copy()
     pred[_BUSY0:_BUSY0 + _N_SECT] = present
     slot = _VEL_SLOT - vel_bins.searchsorted(dv, "right")
@@ -577,12 +585,88 @@ def _perceive(ego: Ego, nb: Neighbours, params: PerceptionParams) -> Perception:
     _gaps(pred, nb, gap, ego, valid, params)
     _lane_end(pred, ego, params)
     _signal(pred, ego, params)
-    pred[_FRONT_STOPPED] = bool(present[0]) and float(got[3][0]) < params.stopped_speed_mps
+    pred[_FRONT_STOPPED] = bool(present[0]) and float(speed_s[0]) < params.stopped_speed_mps
     crossing_gap, crossing_id = _crossing(nb, gap, ego, params)
     pred[_CROSSING] = crossing_gap != math.inf
-    return Perception(pred, present, index, gap_s, got[1], got[2], got[3], dv,
+    return Perception(pred, present, index, gap_s, ds_s, dy_s, speed_s, dv,
                       float(ego.speed_mps), nb.ids, float(ego.lane_remaining_m),
                       float(ego.signal_distance_m), ego.signal_state, crossing_gap, crossing_id)
+
+
+#: The sector-code tables of ``_CODE_TABLES`` stacked, row 2 x left_valid + right_valid.
+_CODE_STACK = np.stack([_CODE_TABLES[(lv, rv)] for lv in (False, True) for rv in (False, True)])
+
+
+def perceive_fleet(egos: Sequence[Ego], nbs: Sequence[Neighbours],
+                   params: Sequence[PerceptionParams]) -> list[Perception]:
+    """``perceive(egos[j], nbs[j], params[j])`` for every j, the sector assignment of all AVs
+    in one pass over their concatenated neighbours (one sort by AV, sector and gap: the same
+    order as each AV's own sort, which is stable). The same ``Perception`` values as
+    ``perceive``; AVs without neighbours or with lateral speeds (cut-ins, crossings) are
+    perceived one by one."""
+    out: list[Perception | None] = [None] * len(egos)
+    groups: dict[tuple[float, float, float, float], list[int]] = {}
+    for j, (ego, nb, p) in enumerate(zip(egos, nbs, params, strict=True)):
+        if nb.ds_m.shape[0] == 0 or nb.lat_speed_mps is not None:
+            out[j] = perceive(ego, nb, p)
+        else:
+            # AVs whose sector bins are the same (``_bins``) share one pass.
+            key = (float(p.side_buffer_m), float(p.radar_range_m), float(p.velocity_threshold_mps),
+                   float(p.empty_distance_m))
+            groups.setdefault(key, []).append(j)
+    for rows in groups.values():
+        for j, perc in zip(rows, _perceive_batch([egos[j] for j in rows], [nbs[j] for j in rows],
+                                                 [params[j] for j in rows]), strict=True):
+            out[j] = perc
+    return [p for p in out if p is not None]
+
+
+def _perceive_batch(egos: list[Ego], nbs: list[Neighbours], params: list[PerceptionParams]) -> list[Perception]:
+    """``_perceive`` of AVs that all have neighbours and the same sector bins (``perceive_fleet``)."""
+    gap_bins, vel_bins, sentinel = _bins(params[0])
+    m = len(egos)
+    counts = np.array([nb.ds_m.shape[0] for nb in nbs], dtype=np.intp)
+    starts = np.concatenate([np.zeros(1, dtype=np.intp), np.cumsum(counts)[:-1]])
+    ds = np.concatenate([nb.ds_m for nb in nbs])
+    length = np.concatenate([nb.length_m for nb in nbs])
+    rel = np.concatenate([nb.rel_lane for nb in nbs])
+    speed = np.concatenate([nb.speed_mps for nb in nbs])
+    dy = np.concatenate([nb.dy_m for nb in nbs])
+    valid = [(bool(e.left_valid), bool(e.right_valid)) for e in egos]
+    ego_len = np.repeat(np.array([e.length_m for e in egos], dtype=np.float64), counts)
+    ego_speed = np.repeat(np.array([e.speed_mps for e in egos], dtype=np.float64), counts)
+    table = np.repeat(np.array([2 * lv + rv for lv, rv in valid], dtype=np.intp), counts)
+    half = length + ego_len
+    half *= 0.5
+    gap = np.abs(ds)
+    gap -= half
+    flat = rel * _ROW
+    flat += gap_bins.searchsorted(gap, "right")
+    flat += _ZERO.searchsorted(ds)
+    code = _CODE_STACK[table, np.clip(flat, 0, _CODE_STACK.shape[1] - 1)]
+    key = _SIDE_KEY.take(code)
+    key *= half
+    key += gap
+    av = np.repeat(np.arange(m, dtype=np.intp), counts)
+    order = np.lexsort((key, code, av))
+    width = _N_SECT + 1
+    combined = (av * width + code).take(order)
+    wanted = (np.arange(m, dtype=np.intp)[:, None] * width + _ARANGE_SECT[None, :]).ravel()
+    first = combined.searchsorted(wanted)
+    present = (combined.take(first, mode="clip") == wanted).reshape(m, _N_SECT)
+    row = order.take(first, mode="clip").reshape(m, _N_SECT)
+    index = np.where(present, row - starts[:, None], -1)
+    gap_s = np.where(present, gap.take(row), sentinel[0])
+    ds_s = np.where(present, ds.take(row), sentinel[1])
+    dy_s = np.where(present, dy.take(row), sentinel[2])
+    speed_s = np.where(present, speed.take(row), sentinel[3])
+    dv = np.where(present, np.subtract(speed, ego_speed).take(row), sentinel[4])
+    out = []
+    for j in range(m):
+        a, b = int(starts[j]), int(starts[j] + counts[j])
+        out.append(_finish(egos[j], nbs[j], params[j], valid[j], vel_bins, gap[a:b], present[j], index[j],
+                           gap_s[j], ds_s[j], dy_s[j], speed_s[j], dv[j]))
+    return out
 
 
 def front_to_centre(xy: np.ndarray, heading_deg: np.ndarray | float,

@@ -54,7 +54,7 @@ from typing import Any
 from sil_sumo.core.decision import BRAKE, LANE_OFFSET, LK, Decision, EgoState
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.params import LaneEndParams, problems
-from sil_sumo.core.perception import Perception, perceive
+from sil_sumo.core.perception import Neighbours, Perception, perceive
 from sil_sumo.core.predicates import FRONT, SECTORS
 from sil_sumo.plugin.insertion import InsertionWatch
 from sil_sumo.plugin.params import FORCED_LANE_CHANGE_MODE, LANE_CHANGE_MODE, SPEED_MODE, ControllerParams
@@ -63,7 +63,7 @@ from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase, SILPolicy
 from sil_sumo.sim.controllers import LongitudinalController
 from sil_sumo.sim.session import DEFAULT_LANE_CHANGE_MODE, DEFAULT_SPEED_MODE, sumo_option, traci_errors
 
-__all__ = ["SILController", "ControlStep", "PendingStep", "SubSteps", "StepEvents", "VehicleLimits", "VehicleNotFoundError",
+__all__ = ["SILController", "ControlStep", "PendingStep", "Sensed", "SubSteps", "StepEvents", "VehicleLimits", "VehicleNotFoundError",
            "stop_speed_mps", "DRIVING", "ARRIVED", "COLLIDED", "TELEPORTED", "LEFT"]
 
 #: Step statuses: the vehicle is driven; or it is gone (terminal) because it reached the end of
@@ -293,6 +293,18 @@ class SubSteps:
 
 
 @dataclass
+class Sensed:
+    """A step's surroundings as sensed (``SILController.sense``): what ``perceive`` reads (the
+    neighbours, with a vehicle SUMO may insert, and the perception parameters of this step's
+    C) and the C of the phase equations, m."""
+
+    surroundings: Surroundings
+    neighbours: Neighbours
+    perception_params: Any
+    critical_m: float
+
+
+@dataclass
 class PendingStep:
     """A step decided and its lane action taken, its speed not yet integrated and commanded
     (``SILController.begin_step``; ``finish_step`` completes it)."""
@@ -415,7 +427,18 @@ class SILController:
     def begin_step(self, events: "StepEvents | None" = None, state: dict | None = None,
                    context: dict | None = None) -> "ControlStep | PendingStep":
         """Sense, perceive, decide and act on the lane: the ``PendingStep`` whose speed is still
-        to integrate, or a terminal ``ControlStep`` once gone (first half of ``step``).
+        to integrate, or a terminal ``ControlStep`` once gone (first half of ``step``):
+        ``sense``, ``perceive`` and ``decide_step`` in a row."""
+        sensed = self.sense(events, state, context)
+        if isinstance(sensed, ControlStep):
+            return sensed
+        return self.decide_step(sensed, perceive(sensed.surroundings.ego, sensed.neighbours,
+                                                 sensed.perception_params))
+
+    def sense(self, events: "StepEvents | None" = None, state: dict | None = None,
+              context: dict | None = None) -> "ControlStep | Sensed":
+        """Read the vehicle's surroundings: what ``perceive`` needs (``Sensed``), or a terminal
+        ``ControlStep`` once gone.
 
         ``events``: SUMO's teleport/arrival/collision lists of the last step (read here when
         not given; ``SILFleet`` reads them once for all its vehicles). A vehicle in one of them
@@ -437,7 +460,12 @@ class SILController:
         critical = self._critical_m(s.speed_mps)
         nb = s.neighbours if self.insertions is None else \
             self.insertions.neighbours(s, self.sensor.length_m, self.sensor.width_m)
-        perception = perceive(s.ego, nb, self._perception_params(critical[0]))
+        return Sensed(s, nb, self._perception_params(critical[0]), critical[1])
+
+    def decide_step(self, sensed: "Sensed", perception: Perception) -> "PendingStep":
+        """Decide on ``perception`` (``perceive`` of ``sensed``) and act on the lane: the
+        ``PendingStep`` whose speed is still to integrate."""
+        s = sensed.surroundings
         self._update_lane_change(s, perception)
         lc = self.lane_change
         if lc is None and self._sublane and not s.internal and abs(s.lateral_offset_m) > _STRADDLE_M:
@@ -449,7 +477,7 @@ class SILController:
                        changing_lanes=lc is not None, origin_lane=lc.origin if lc else s.lane_index,
                        target_lane=lc.target if lc else s.lane_index,
                        lateral_offset_m=s.lateral_offset_m, time_s=s.time_s)
-        self._set_desired_speed(s.allowed_speed_mps, critical[1])
+        self._set_desired_speed(s.allowed_speed_mps, sensed.critical_m)
         view = self._policy_view(perception)
         decision = self.policy.decide(view, ego)
         action, reason, note = self._lane(s, decision, perception)

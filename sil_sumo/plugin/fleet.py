@@ -25,10 +25,11 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from sil_sumo.core.errors import SilSumoError
+from sil_sumo.core.perception import perceive_fleet
 from sil_sumo.plugin.controller import (
     DRIVING,
     ControlStep,
-    PendingStep,
+    Sensed,
     SILController,
     StepEvents,
     collision_ends_vehicles,
@@ -123,23 +124,28 @@ class SILFleet:
         states = v.getAllSubscriptionResults() if self.subscriptions else {}
         contexts = v.getAllContextSubscriptionResults() if self.subscriptions and self.context else {}
         out: list[ControlStep] = []
-        pending: list[tuple[int, SILController, PendingStep]] = []
+        sensed: list[tuple[int, SILController, Sensed]] = []
         for vid in list(self.controllers):
             ctl = self.controllers[vid]
             if not self.vectorised:
                 st = ctl.step(events, states.get(vid), contexts.get(vid))
             else:
-                begun = ctl.begin_step(events, states.get(vid), contexts.get(vid))
-                if isinstance(begun, PendingStep):
-                    pending.append((len(out), ctl, begun))
+                got = ctl.sense(events, states.get(vid), contexts.get(vid))
+                if isinstance(got, Sensed):
+                    sensed.append((len(out), ctl, got))
                     out.append(_NOT_YET)
                     continue
-                st = begun
+                st = got
             out.append(st)
             if st.terminal:
                 self.finished[vid] = st
                 self.retired[vid] = self.controllers.pop(vid)
-        if pending:
+        if sensed:
+            perceptions = perceive_fleet([x.surroundings.ego for _, _, x in sensed],
+                                         [x.neighbours for _, _, x in sensed],
+                                         [x.perception_params for _, _, x in sensed])
+            pending = [(slot, ctl, ctl.decide_step(x, p))
+                       for (slot, ctl, x), p in zip(sensed, perceptions, strict=True)]
             speeds = integrate([(ctl, begun.substeps) for _, ctl, begun in pending])
             for (slot, ctl, begun), v_mps in zip(pending, speeds, strict=True):
                 out[slot] = ctl.finish_step(begun, v_mps)

@@ -16,6 +16,7 @@ from sil_sumo.core.perception import (
     front_to_centre,
     neighbours_from_frame,
     perceive,
+    perceive_fleet,
 )
 from sil_sumo.core.predicates import GAP, INDEX, PREDICATES, SECTORS
 
@@ -345,6 +346,48 @@ def test_matches_reference(rows, lv, rv, v_av) -> None:
             assert p[f"{s}Vel_isEqual"] == (abs(dv) <= 1.5)
         else:
             assert not any(p[f"{s}Vel_{c}"] for c in ("isBigger", "isEqual", "isLower"))
+
+
+def _same_perception(a, b) -> bool:
+    """Every field of two Perceptions equal (NaN equal to NaN), the cut-in view too."""
+    for name in ("predicates", "present", "index", "gap_m", "ds_m", "dy_m", "speed_mps", "rel_speed_mps"):
+        x, y = getattr(a, name), getattr(b, name)
+        if x.dtype != y.dtype or not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
+            return False
+    scalars = ("ego_speed_mps", "ids", "lane_remaining_m", "signal_distance_m", "signal_state",
+               "crossing_gap_m", "crossing_id")
+    if any(getattr(a, n) != getattr(b, n) for n in scalars):
+        return False
+    return (a.cut_in is None) == (b.cut_in is None) and (a.cut_in is None or _same_perception(a.cut_in, b.cut_in))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.lists(st.tuples(st.floats(-130, 130), st.integers(-2, 2), st.floats(0, 40),
+                                             st.sampled_from([3.0, 4.5, 12.0]), st.floats(-3.0, 3.0)),
+                                   max_size=14),
+                          st.booleans(), st.booleans(), st.floats(0, 40), st.sampled_from([2.0, 7.5, 15.0]),
+                          st.booleans(), st.sampled_from([float("inf"), 30.0]), st.booleans()),
+                min_size=1, max_size=12))
+def test_fleet_perception_is_each_avs_perception(avs) -> None:
+    # perceive_fleet (all AVs' neighbours in one sort) gives every AV exactly the Perception
+    # perceive gives it alone: ties, empty scenes, invalid sides, per-AV safe distances, lane
+    # ends, AVs with lateral speeds (perceived alone) and several sector-bin groups mixed.
+    egos, nbs, params = [], [], []
+    for rows, lv, rv, v_av, c, lat, lane_end, other_bins in avs:
+        egos.append(Ego(v_av, L_AV, W_AV, lv, rv, lane_remaining_m=lane_end, signal_distance_m=40.0,
+                        signal_state="r"))
+        # Rounded offsets make equal gaps (ties in the sort) common.
+        nb = scene([(round(ds), 3.5 * rl, rl, v, lt) for ds, rl, v, lt, _ in rows])
+        if lat and rows:
+            nb = Neighbours(nb.ds_m, nb.dy_m, nb.rel_lane, nb.speed_mps, nb.length_m, nb.width_m, nb.ids,
+                            np.array([r[4] for r in rows]))
+        nbs.append(nb)
+        params.append(PerceptionParams(safe_distance_m=c, cut_in_view=True,
+                                       radar_range_m=80.0 if other_bins else 100.0))
+    fleet = perceive_fleet(egos, nbs, params)
+    assert len(fleet) == len(egos)
+    for ego, nb, p, got in zip(egos, nbs, params, fleet, strict=True):
+        assert _same_perception(got, perceive(ego, nb, p))
 
 
 def test_lane_end_predicates_depend_on_speed() -> None:
