@@ -5,11 +5,11 @@
         [--step 0.5] [--until 230] [--from 200] [--path vectorised]
 
 Prints us per SIL vehicle-step (from --from s to --until s) and the share of ``SILFleet.step``
-for: ``SILController.begin_step`` (sensing, perception, decision, lane action), inside it
-``Sensor.read`` (with its lanes, limits-ahead, merge-foe and next-signal parts), ``perceive``
-and ``SILPolicy.decide``; the PI sub-steps (``substeps.integrate`` for all vehicles with
---path vectorised, ``SILController._substeps`` per vehicle with --path per-vehicle); and
-``SILController.finish_step`` (the caps and ``setSpeed``). The counters
+for: ``SILController.sense`` (inside it ``Sensor.read``, with its lanes, limits-ahead,
+merge-foe and next-signal parts); the perception (``perceive_fleet`` for all vehicles with
+--path vectorised, ``perceive`` per vehicle with --path per-vehicle); ``decide_step`` (inside
+it ``SILPolicy.decide``; the lane action); the PI sub-steps (``substeps.integrate`` /
+``SILController._substeps``); and ``finish_step`` (the caps and ``setSpeed``). The counters
 (``time.process_time`` around each call, about a microsecond each) add their own cost: the
 shares, not the absolute figures, are what it is for.
 
@@ -57,15 +57,17 @@ def _timed(fn: Callable[..., Any], label: str) -> Callable[..., Any]:
 
 def instrument() -> None:
     """Wrap the parts listed in the module docstring (for this process only)."""
-    for owner, name, label in ((SILController, "begin_step", "begin_step"), (Sensor, "read", "begin.read"),
-                               (Sensor, "lanes", "begin.read.lanes"),
-                               (Sensor, "speed_ahead_mps", "begin.read.speed_ahead"),
-                               (Sensor, "merge_foes", "begin.read.merge_foes"),
-                               (Sensor, "next_signal", "begin.read.next_signal"),
-                               (SILPolicy, "decide", "begin.decide"), (SILController, "_substeps", "substeps"),
-                               (SILController, "finish_step", "finish_step")):
+    for owner, name, label in ((SILController, "sense", "sense"), (Sensor, "read", "sense.read"),
+                               (Sensor, "lanes", "sense.read.lanes"),
+                               (Sensor, "speed_ahead_mps", "sense.read.speed_ahead"),
+                               (Sensor, "merge_foes", "sense.read.merge_foes"),
+                               (Sensor, "next_signal", "sense.read.next_signal"),
+                               (SILController, "decide_step", "decide_step"),
+                               (SILPolicy, "decide", "decide_step.decide"),
+                               (SILController, "_substeps", "substeps"), (SILController, "finish_step", "finish_step")):
         setattr(owner, name, _timed(getattr(owner, name), label))
-    controller_module.perceive = _timed(controller_module.perceive, "begin.perceive")  # type: ignore[assignment]
+    controller_module.perceive = _timed(controller_module.perceive, "perceive")  # type: ignore[assignment]
+    fleet_module.perceive_fleet = _timed(fleet_module.perceive_fleet, "perceive")  # type: ignore[assignment]
     fleet_module.integrate = _timed(fleet_module.integrate, "substeps")  # type: ignore[assignment]
 
 
