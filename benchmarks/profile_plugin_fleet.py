@@ -17,6 +17,8 @@ shares, not the absolute figures, are what it is for.
 steps (robust to the machine's load, which moves whole runs by 10-30 %): each step the fleet's
 pending steps are integrated by each controller's ``_substeps`` and by ``integrate``,
 alternately first, from the same PI states; the speeds and states must agree exactly.
+``--compare-perception`` does the same for the perception: ``perceive`` per vehicle against
+``perceive_fleet``, on the same sensed steps, alternately first; every field must agree.
 """
 from __future__ import annotations
 
@@ -26,8 +28,11 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+
 import sil_sumo.plugin.controller as controller_module
 import sil_sumo.plugin.fleet as fleet_module
+from sil_sumo.core.perception import perceive
 from sil_sumo.plugin.controller import SILController
 from sil_sumo.plugin.fleet import FleetSelection, SILFleet
 from sil_sumo.plugin.sensing import Sensor
@@ -103,6 +108,43 @@ class SubstepsComparison:
         return results["vectorised"][0]
 
 
+def _same(a: Any, b: Any) -> bool:
+    """Two Perceptions equal in every field (NaN equal to NaN), the cut-in view too."""
+    for name in ("predicates", "present", "index", "gap_m", "ds_m", "dy_m", "speed_mps", "rel_speed_mps"):
+        x, y = getattr(a, name), getattr(b, name)
+        if x.dtype != y.dtype or not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
+            return False
+    scalars = ("ego_speed_mps", "ids", "lane_remaining_m", "signal_distance_m", "signal_state",
+               "crossing_gap_m", "crossing_id")
+    return all(getattr(a, n) == getattr(b, n) for n in scalars) and (a.cut_in is None) == (b.cut_in is None) \
+        and (a.cut_in is None or _same(a.cut_in, b.cut_in))
+
+
+class PerceptionComparison:
+    """``--compare-perception``: CPU seconds of ``perceive`` per vehicle and of ``perceive_fleet``
+    on the same sensed steps (``SILFleet.step``'s ``perceive_fleet`` replaced by ``__call__``)."""
+
+    def __init__(self, fleet: Callable[..., Any]) -> None:
+        self.fleet = fleet
+        self.spent = {"per-vehicle": 0.0, "vectorised": 0.0}
+        self.calls = 0
+
+    def __call__(self, egos: list, nbs: list, params: list) -> list:
+        clock = time.process_time
+        results = {}
+        order = (("per-vehicle", lambda: [perceive(e, n, p) for e, n, p in zip(egos, nbs, params, strict=True)]),
+                 ("vectorised", lambda: self.fleet(egos, nbs, params)))
+        for name, fn in order if self.calls % 2 == 0 else order[::-1]:
+            t0 = clock()
+            results[name] = fn()
+            if ON[0]:
+                self.spent[name] += clock() - t0
+        self.calls += 1
+        if not all(_same(a, b) for a, b in zip(results["per-vehicle"], results["vectorised"], strict=True)):
+            raise SystemExit("perceive_fleet differs from perceive")
+        return results["vectorised"]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--grid", type=int, default=10)
@@ -114,14 +156,19 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--path", choices=("vectorised", "per-vehicle"), default="vectorised")
     ap.add_argument("--compare-substeps", action="store_true")
+    ap.add_argument("--compare-perception", action="store_true")
     ap.add_argument("--work", type=Path, default=Path("/tmp/profile_plugin_fleet"))
     a = ap.parse_args()
     st = grid_study(a.work, seed=a.seed, step_length_s=a.step, trips_period_s=a.period, end_s=a.until,
                     grid_number=a.grid)
-    comparison = None
+    comparison: SubstepsComparison | PerceptionComparison | None = None
     if a.compare_substeps:
         comparison = SubstepsComparison(fleet_module.integrate)
         fleet_module.integrate = comparison  # type: ignore[assignment]
+        a.path = "vectorised"
+    elif a.compare_perception:
+        comparison = PerceptionComparison(fleet_module.perceive_fleet)
+        fleet_module.perceive_fleet = comparison  # type: ignore[assignment]
         a.path = "vectorised"
     else:
         instrument()
@@ -143,7 +190,8 @@ def main() -> int:
     n = max(driven, 1)
     if comparison is not None:
         pv, vec = comparison.spent["per-vehicle"], comparison.spent["vectorised"]
-        print(f"sub-steps of {driven} SIL vehicle-steps, identical results: per-vehicle {1e6 * pv / n:.1f} us, "
+        what = "sub-steps" if a.compare_substeps else "perception"
+        print(f"{what} of {driven} SIL vehicle-steps, identical results: per-vehicle {1e6 * pv / n:.1f} us, "
               f"vectorised {1e6 * vec / n:.1f} us per vehicle-step (ratio {vec / max(pv, 1e-12):.2f})")
         return 0
     print(f"path {a.path}; SIL vehicle-steps {driven}; SILFleet.step {1e6 * total / n:.1f} us per vehicle-step")
