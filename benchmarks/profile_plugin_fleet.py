@@ -28,11 +28,9 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-
 import sil_sumo.plugin.controller as controller_module
 import sil_sumo.plugin.fleet as fleet_module
-from sil_sumo.core.perception import perceive
+from sil_sumo.core.perception import identical, perceive
 from sil_sumo.plugin.controller import SILController
 from sil_sumo.plugin.fleet import FleetSelection, SILFleet
 from sil_sumo.plugin.sensing import Sensor
@@ -108,18 +106,6 @@ class SubstepsComparison:
         return results["vectorised"][0]
 
 
-def _same(a: Any, b: Any) -> bool:
-    """Two Perceptions equal in every field (NaN equal to NaN), the cut-in view too."""
-    for name in ("predicates", "present", "index", "gap_m", "ds_m", "dy_m", "speed_mps", "rel_speed_mps"):
-        x, y = getattr(a, name), getattr(b, name)
-        if x.dtype != y.dtype or not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
-            return False
-    scalars = ("ego_speed_mps", "ids", "lane_remaining_m", "signal_distance_m", "signal_state",
-               "crossing_gap_m", "crossing_id")
-    return all(getattr(a, n) == getattr(b, n) for n in scalars) and (a.cut_in is None) == (b.cut_in is None) \
-        and (a.cut_in is None or _same(a.cut_in, b.cut_in))
-
-
 class PerceptionComparison:
     """``--compare-perception``: CPU seconds of ``perceive`` per vehicle and of ``perceive_fleet``
     on the same sensed steps (``SILFleet.step``'s ``perceive_fleet`` replaced by ``__call__``)."""
@@ -140,7 +126,7 @@ class PerceptionComparison:
             if ON[0]:
                 self.spent[name] += clock() - t0
         self.calls += 1
-        if not all(_same(a, b) for a, b in zip(results["per-vehicle"], results["vectorised"], strict=True)):
+        if not all(identical(a, b) for a, b in zip(results["per-vehicle"], results["vectorised"], strict=True)):
             raise SystemExit("perceive_fleet differs from perceive")
         return results["vectorised"]
 

@@ -84,7 +84,7 @@ from sil_sumo.core.predicates import (
 
 __all__ = [
     "Ego", "Neighbours", "Perception", "FeatureScale", "FEATURE_NAMES", "FEATURE_NAMES_WITH_SPEEDS",
-    "perceive", "perceive_fleet", "neighbours_from_frame", "front_to_centre",
+    "perceive", "perceive_fleet", "identical", "neighbours_from_frame", "front_to_centre",
 ]
 
 _N_SECT = len(SECTORS)
@@ -591,6 +591,20 @@ def _finish(ego: Ego, nb: Neighbours, params: PerceptionParams, valid: tuple[boo
     return Perception(pred, present, index, gap_s, ds_s, dy_s, speed_s, dv,
                       float(ego.speed_mps), nb.ids, float(ego.lane_remaining_m),
                       float(ego.signal_distance_m), ego.signal_state, crossing_gap, crossing_id)
+
+
+def identical(a: Perception, b: Perception) -> bool:
+    """Two Perceptions equal in every field, bit for bit (NaN equal to NaN), their cut-in views
+    too (``perceive_fleet`` against ``perceive``)."""
+    for name in ("predicates", "present", "index", "gap_m", "ds_m", "dy_m", "speed_mps", "rel_speed_mps"):
+        x, y = getattr(a, name), getattr(b, name)
+        if x.dtype != y.dtype or not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
+            return False
+    scalars = ("ego_speed_mps", "ids", "lane_remaining_m", "signal_distance_m", "signal_state",
+               "crossing_gap_m", "crossing_id")
+    if any(getattr(a, n) != getattr(b, n) for n in scalars):
+        return False
+    return (a.cut_in is None) == (b.cut_in is None) and (a.cut_in is None or identical(a.cut_in, b.cut_in))
 
 
 #: The sector-code tables of ``_CODE_TABLES`` stacked, row 2 x left_valid + right_valid.

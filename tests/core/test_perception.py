@@ -1,6 +1,8 @@
 """Perception on hand-built scenes: every sector, velocity class, threshold boundary, direction."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -14,6 +16,7 @@ from sil_sumo.core.perception import (
     FeatureScale,
     Neighbours,
     front_to_centre,
+    identical,
     neighbours_from_frame,
     perceive,
     perceive_fleet,
@@ -348,19 +351,6 @@ def test_matches_reference(rows, lv, rv, v_av) -> None:
             assert not any(p[f"{s}Vel_{c}"] for c in ("isBigger", "isEqual", "isLower"))
 
 
-def _same_perception(a, b) -> bool:
-    """Every field of two Perceptions equal (NaN equal to NaN), the cut-in view too."""
-    for name in ("predicates", "present", "index", "gap_m", "ds_m", "dy_m", "speed_mps", "rel_speed_mps"):
-        x, y = getattr(a, name), getattr(b, name)
-        if x.dtype != y.dtype or not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
-            return False
-    scalars = ("ego_speed_mps", "ids", "lane_remaining_m", "signal_distance_m", "signal_state",
-               "crossing_gap_m", "crossing_id")
-    if any(getattr(a, n) != getattr(b, n) for n in scalars):
-        return False
-    return (a.cut_in is None) == (b.cut_in is None) and (a.cut_in is None or _same_perception(a.cut_in, b.cut_in))
-
-
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(st.lists(st.tuples(st.floats(-130, 130), st.integers(-2, 2), st.floats(0, 40),
                                              st.sampled_from([3.0, 4.5, 12.0]), st.floats(-3.0, 3.0)),
@@ -387,7 +377,11 @@ def test_fleet_perception_is_each_avs_perception(avs) -> None:
     fleet = perceive_fleet(egos, nbs, params)
     assert len(fleet) == len(egos)
     for ego, nb, p, got in zip(egos, nbs, params, fleet, strict=True):
-        assert _same_perception(got, perceive(ego, nb, p))
+        assert identical(got, perceive(ego, nb, p))
+    # ... and identical sees a difference in the last bit of a gap or in one predicate.
+    first = fleet[0]
+    assert not identical(first, dataclasses.replace(first, gap_m=np.nextafter(first.gap_m, np.inf)))
+    assert not identical(first, dataclasses.replace(first, predicates=~first.predicates))
 
 
 def test_lane_end_predicates_depend_on_speed() -> None:
