@@ -6,7 +6,9 @@ vehicles (already expressed in the AV's frame, see ``neighbours_from_frame``) in
 (what the SIL rules read), the per-sector nearest vehicle with its gap and speeds (what the
 longitudinal phases read) and ``features()``, the continuous state of the neural baselines. The
 simulation calls it on SUMO's neighbours; the baseline trainers call it on recorded tracks, so
-both see one implementation. Pure numpy, no SUMO.
+both see one implementation. Pure numpy, no SUMO. ``perceive_fleet`` perceives many AVs at
+once (the plug-in's ``SILFleet``): the same ``Perception`` each, the sector assignment of all
+of them in one pass, the predicates by the same code as ``perceive`` (``_finish``).
 
 Sector rules (η_v = ``velocity_threshold_mps``, C = ``safe_distance_m``, R = ``radar_range_m``,
 B = ``side_buffer_m`` of ``PerceptionParams``; L = vehicle lengths):
@@ -604,7 +606,9 @@ def identical(a: Perception, b: Perception) -> bool:
                "crossing_gap_m", "crossing_id")
     if any(getattr(a, n) != getattr(b, n) for n in scalars):
         return False
-    return (a.cut_in is None) == (b.cut_in is None) and (a.cut_in is None or identical(a.cut_in, b.cut_in))
+    if a.cut_in is None or b.cut_in is None:
+        return a.cut_in is None and b.cut_in is None
+    return identical(a.cut_in, b.cut_in)
 
 
 #: The sector-code tables of ``_CODE_TABLES`` stacked, row 2 x left_valid + right_valid.

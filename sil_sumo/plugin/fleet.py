@@ -11,10 +11,10 @@ values and its follower are libsumo variable subscriptions, read for the whole f
 (lanes filter: its lane and the adjacent ones) for the neighbours' speeds and lateral
 positions, one ``getAllContextSubscriptionResults`` per step. Both give the same values as
 the getters (``tests/plugin/test_plugin_studies.py`` compares the decisions step by step); what each costs is
-measured in ``results/plugin.md``. With ``vectorised`` (the default) the PI sub-steps of all
-vehicles run in one pass over arrays (``sil_sumo.plugin.substeps``) between each controller's
-``begin_step`` and ``finish_step``: the same speeds as each controller's own ``step``, bit for
-bit (``tests/plugin/test_fleet_substeps.py``).
+measured in ``results/plugin.md``. With ``vectorised`` (the default) the perception and the PI sub-steps of
+all vehicles run in one pass each (``perceive_fleet``, ``sil_sumo.plugin.substeps``) between
+each controller's ``sense``, ``decide_step`` and ``finish_step``: the same records and speeds
+as each controller's own ``step``, bit for bit (``tests/plugin/test_fleet_vectorised.py``).
 """
 from __future__ import annotations
 
@@ -91,8 +91,8 @@ class SILFleet:
     subscriptions: bool = True
     #: Read the neighbours' speeds and lateral positions through context subscriptions.
     context: bool = False
-    #: Integrate the PI sub-steps of all vehicles in one pass over arrays
-    #: (``sil_sumo.plugin.substeps``; the same speeds), else each vehicle's own ``step``.
+    #: Perceive and integrate the PI sub-steps of all vehicles in one pass each
+    #: (``perceive_fleet``, ``sil_sumo.plugin.substeps``; the same steps), else each vehicle's own ``step``.
     vectorised: bool = True
 
     def __post_init__(self) -> None:

@@ -6,7 +6,7 @@ re-evaluated at the predicted speed, gap and distance travelled (``SILPolicy.acc
 its phase equation ``phase_acceleration`` and fallbacks). ``integrate`` does the same for all
 vehicles at once, sub-step by sub-step, with numpy arrays over the vehicles: the same float
 operations in the same order, so the result is the per-vehicle loop's to the bit
-(``tests/plugin/test_fleet_substeps.py`` compares them step by step in SUMO studies). Three
+(``tests/plugin/test_fleet_vectorised.py`` compares them step by step in SUMO studies). Three
 details keep it exact: Python's ``min``/``max`` are ``_pymin``/``_pymax`` (``np.where`` of the
 same comparison: the same operand wins on ties and NaN), ``x ** 2`` of a Python float is C
 ``pow`` and so ``np.float_power`` here (numpy's ``**`` squares, which differs in the last bit

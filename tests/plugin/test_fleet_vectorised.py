@@ -1,5 +1,6 @@
-"""``SILFleet(vectorised=True)`` (the PI sub-steps of all vehicles in one pass over arrays,
-``sil_sumo.plugin.substeps``) drives exactly as each controller's own ``step``: in real SUMO
+"""``SILFleet(vectorised=True)`` (the perception and the PI sub-steps of all vehicles in one
+pass over arrays: ``perceive_fleet``, ``sil_sumo.plugin.substeps``) drives exactly as each
+controller's own ``step``: in real SUMO
 studies at 0.5 s (13 sub-steps a step; and 1 s, 25), every ``ControlStep`` record, the commanded
 speed and a_x unrounded, and each controller's PI state, step by step."""
 from __future__ import annotations
@@ -49,7 +50,7 @@ def _same(a: list[tuple[Any, ...]], b: list[tuple[Any, ...]]) -> bool:
 @pytest.mark.parametrize("study,step_s,extra", [("interchange", 0.5, []), ("grid", 0.5, []),
                                                  ("grid", 0.5, ["--lateral-resolution", "0.3"]),
                                                  ("grid", 1.0, ["--lateral-resolution", "0.3"])])
-def test_vectorised_substeps_command_the_per_vehicle_speeds_step_by_step(tmp_path: Path, study: str, step_s: float,
+def test_the_vectorised_fleet_drives_as_the_per_vehicle_path_step_by_step(tmp_path: Path, study: str, step_s: float,
                                                                          extra: list[str]) -> None:
     if study == "interchange":
         cfg, until = interchange_study(tmp_path, step_length_s=step_s, end_s=120.0).sumocfg, 120.0
