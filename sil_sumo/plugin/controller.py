@@ -54,7 +54,7 @@ from typing import Any
 from sil_sumo.core.decision import BRAKE, LANE_OFFSET, LK, Decision, EgoState
 from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.params import LaneEndParams, problems
-from sil_sumo.core.perception import Perception, perceive
+from sil_sumo.core.perception import Neighbours, Perception, perceive
 from sil_sumo.core.predicates import FRONT, SECTORS
 from sil_sumo.plugin.insertion import InsertionWatch
 from sil_sumo.plugin.params import FORCED_LANE_CHANGE_MODE, LANE_CHANGE_MODE, SPEED_MODE, ControllerParams
@@ -63,7 +63,7 @@ from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase, SILPolicy
 from sil_sumo.sim.controllers import LongitudinalController
 from sil_sumo.sim.session import DEFAULT_LANE_CHANGE_MODE, DEFAULT_SPEED_MODE, sumo_option, traci_errors
 
-__all__ = ["SILController", "ControlStep", "StepEvents", "VehicleLimits", "VehicleNotFoundError",
+__all__ = ["SILController", "ControlStep", "PendingStep", "Sensed", "SubSteps", "StepEvents", "VehicleLimits", "VehicleNotFoundError",
            "stop_speed_mps", "DRIVING", "ARRIVED", "COLLIDED", "TELEPORTED", "LEFT"]
 
 #: Step statuses: the vehicle is driven; or it is gone (terminal) because it reached the end of
@@ -87,6 +87,26 @@ _STEADY_MPS2 = 1e-2
 #: The standstill guard assumes the leader may brake this hard in one step (SUMO's default
 #: emergencyDecel of a passenger car), m/s^2.
 _LEADER_EMERGENCY_DECEL_MPS2 = 9.0
+
+
+#: Parameter copies of this step's V_d and C (``_replaced``), shared by every controller of
+#: the process: (id of the base, changes) -> (base, copy); at most _REPLACED_MAX entries.
+_REPLACED: dict[tuple[int, tuple[tuple[str, float], ...]], tuple[Any, Any]] = {}
+_REPLACED_MAX = 4096
+
+
+def _replaced(base: Any, **changes: float) -> Any:
+    """``dataclasses.replace(base, **changes)``, one copy per base object and values for the whole
+    process (a fleet's controllers share them, and so ``perceive``'s per-params tables)."""
+    key = (id(base), tuple(changes.items()))
+    hit = _REPLACED.get(key)
+    if hit is not None and hit[0] is base:
+        return hit[1]
+    if len(_REPLACED) >= _REPLACED_MAX:
+        _REPLACED.clear()
+    copy = dataclasses.replace(base, **changes)
+    _REPLACED[key] = (base, copy)
+    return copy
 
 
 def _mingap_factor(conn: Any) -> float:
@@ -252,6 +272,53 @@ class ControlStep:
         return d
 
 
+@dataclass
+class SubSteps:
+    """Where one step's PI sub-steps start (``SILController._speed_begin``): the policy's view,
+    the decision's ``AccelContext`` (None: a_x stays the decision's), whether a leader is in
+    front, its bumper gap (m; +inf without one) and speed (m/s; 0 without one), the number of
+    sub-steps (0: a cap already set the speed) and their length (s), the speed (m/s), the
+    decision's a_x (m/s^2) and the emergency note of the brake phase ('' if none)."""
+
+    view: Perception
+    ctx: Any
+    front: bool
+    gap_m: float
+    v_front_mps: float
+    n: int
+    h_s: float
+    v_mps: float
+    a_x_mps2: float
+    note: str
+
+
+@dataclass
+class Sensed:
+    """A step's surroundings as sensed (``SILController.sense``): what ``perceive`` reads (the
+    neighbours, with a vehicle SUMO may insert, and the perception parameters of this step's
+    C) and the C of the phase equations, m."""
+
+    surroundings: Surroundings
+    neighbours: Neighbours
+    perception_params: Any
+    critical_m: float
+
+
+@dataclass
+class PendingStep:
+    """A step decided and its lane action taken, its speed not yet integrated and commanded
+    (``SILController.begin_step``; ``finish_step`` completes it)."""
+
+    surroundings: Surroundings
+    decision: Decision
+    perception: Perception
+    view: Perception
+    action: str
+    reason: str
+    note: str
+    substeps: SubSteps
+
+
 class SILController:
     """SIL drives ``vehicle_id`` of the running simulation ``conn`` (libsumo or a traci connection).
 
@@ -286,7 +353,7 @@ class SILController:
         self.params: ControllerParams = params
         rulebase = rules if isinstance(rules, RuleBase) else RuleBase.load(rules or DEFAULT_RULES)
         # One lane-end profile: SIL's lane-end fallback uses the plug-in's decel and margin, so
-        # its a_x cap and the hard speed cap below (``_speed``) agree.
+        # its a_x cap and the hard speed cap below (``_speed_end``) agree.
         lane_end = LaneEndParams(decel_mps2=params.plugin.lane_end_decel_mps2,
                                  stop_margin_m=params.plugin.lane_end_margin_m)
         self.policy = SILPolicy(rulebase, params.perception, params.longitudinal, lane_end)
@@ -313,8 +380,6 @@ class SILController:
             if pp.watch_insertions and (self._sublane or float(sumo_option(conn, "lanechange.duration", "0")) > 0.0) else None
         #: Unexecuted route lane-change requests in a row (``route_change_retries``).
         self._route_misses = 0
-        self._lon_by_speed: dict[tuple[float, float], Any] = {}
-        self._perception_by_c: dict[float, Any] = {}
         self.lane_change: LaneChange | None = None
         #: Counters over the controlled run.
         self.lane_changes = 0
@@ -352,6 +417,28 @@ class SILController:
     def step(self, events: "StepEvents | None" = None, state: dict | None = None,
              context: dict | None = None) -> ControlStep:
         """Sense, decide and act once; returns what was done (a terminal status once gone).
+        ``begin_step``, the PI sub-steps (``_substeps``) and ``finish_step`` in a row; a
+        ``SILFleet`` with ``vectorised`` runs the sub-steps of all its vehicles at once."""
+        begun = self.begin_step(events, state, context)
+        if isinstance(begun, ControlStep):
+            return begun
+        return self.finish_step(begun, self._substeps(begun.substeps))
+
+    def begin_step(self, events: "StepEvents | None" = None, state: dict | None = None,
+                   context: dict | None = None) -> "ControlStep | PendingStep":
+        """Sense, perceive, decide and act on the lane: the ``PendingStep`` whose speed is still
+        to integrate, or a terminal ``ControlStep`` once gone (first half of ``step``):
+        ``sense``, ``perceive`` and ``decide_step`` in a row."""
+        sensed = self.sense(events, state, context)
+        if isinstance(sensed, ControlStep):
+            return sensed
+        return self.decide_step(sensed, perceive(sensed.surroundings.ego, sensed.neighbours,
+                                                 sensed.perception_params))
+
+    def sense(self, events: "StepEvents | None" = None, state: dict | None = None,
+              context: dict | None = None) -> "ControlStep | Sensed":
+        """Read the vehicle's surroundings: what ``perceive`` needs (``Sensed``), or a terminal
+        ``ControlStep`` once gone.
 
         ``events``: SUMO's teleport/arrival/collision lists of the last step (read here when
         not given; ``SILFleet`` reads them once for all its vehicles). A vehicle in one of them
@@ -373,7 +460,12 @@ class SILController:
         critical = self._critical_m(s.speed_mps)
         nb = s.neighbours if self.insertions is None else \
             self.insertions.neighbours(s, self.sensor.length_m, self.sensor.width_m)
-        perception = perceive(s.ego, nb, self._perception_params(critical[0]))
+        return Sensed(s, nb, self._perception_params(critical[0]), critical[1])
+
+    def decide_step(self, sensed: "Sensed", perception: Perception) -> "PendingStep":
+        """Decide on ``perception`` (``perceive`` of ``sensed``) and act on the lane: the
+        ``PendingStep`` whose speed is still to integrate."""
+        s = sensed.surroundings
         self._update_lane_change(s, perception)
         lc = self.lane_change
         if lc is None and self._sublane and not s.internal and abs(s.lateral_offset_m) > _STRADDLE_M:
@@ -385,15 +477,22 @@ class SILController:
                        changing_lanes=lc is not None, origin_lane=lc.origin if lc else s.lane_index,
                        target_lane=lc.target if lc else s.lane_index,
                        lateral_offset_m=s.lateral_offset_m, time_s=s.time_s)
-        self._set_desired_speed(s.allowed_speed_mps, critical[1])
+        self._set_desired_speed(s.allowed_speed_mps, sensed.critical_m)
         view = self._policy_view(perception)
         decision = self.policy.decide(view, ego)
         action, reason, note = self._lane(s, decision, perception)
-        v_cmd, limit = self._speed(s, decision, perception, view)
+        return PendingStep(s, decision, perception, view, action, reason, note,
+                           self._speed_begin(s, decision, view))
+
+    def finish_step(self, pending: "PendingStep", v_mps: float) -> ControlStep:
+        """Apply the speed caps to ``v_mps`` (m/s, the sub-steps' end speed of ``pending``),
+        command the result and return the step's ``ControlStep`` (second half of ``step``)."""
+        s = pending.surroundings
+        v_cmd, limit = self._speed_end(s, pending.perception, pending.view, pending.substeps, v_mps)
         lc = self.lane_change
-        return ControlStep(DRIVING, s.time_s, decision, action, reason, note, s.speed_mps,
-                           v_cmd, s.edge_id, s.lane_index, lc.target if lc else s.lane_index,
-                           perception, self.vehicle_id, s.allowed_speed_mps, limit)
+        return ControlStep(DRIVING, s.time_s, pending.decision, pending.action, pending.reason, pending.note,
+                           s.speed_mps, v_cmd, s.edge_id, s.lane_index, lc.target if lc else s.lane_index,
+                           pending.perception, self.vehicle_id, s.allowed_speed_mps, limit)
 
     def _policy_view(self, p: Perception) -> Perception:
         """The perception the phase equations see: the front gap beyond SUMO's standstill
@@ -549,10 +648,7 @@ class SILController:
         pe = self.params.perception
         if safe_distance_m == pe.safe_distance_m:
             return pe
-        hit = self._perception_by_c.get(safe_distance_m)
-        if hit is None:
-            hit = self._perception_by_c[safe_distance_m] = dataclasses.replace(pe, safe_distance_m=safe_distance_m)
-        return hit
+        return _replaced(pe, safe_distance_m=safe_distance_m)
 
     def _set_desired_speed(self, allowed_speed_mps: float, critical_distance_m: float) -> None:
         """V_d = the vehicle's own desired speed in SUMO (lane limit x speedFactor, maxSpeed,
@@ -564,20 +660,11 @@ class SILController:
         if pp.respect_speed_limit:
             v_d = round(allowed_speed_mps if pp.vehicle_desired_speed
                         else min(base.desired_speed_mps, allowed_speed_mps), 3)
-        key = (v_d, critical_distance_m)
-        lon = self._lon_by_speed.get(key)
-        if lon is None:
-            if len(self._lon_by_speed) > 256:
-                self._lon_by_speed.clear()
-            lon = self._lon_by_speed[key] = dataclasses.replace(base, desired_speed_mps=v_d,
-                                                                critical_distance_m=critical_distance_m)
-        self.policy.lon = lon
+        self.policy.lon = _replaced(base, desired_speed_mps=v_d, critical_distance_m=critical_distance_m)
 
-    def _speed(self, s: Surroundings, decision: Decision, p: Perception,
-               view: Perception) -> tuple[float, str]:
-        """The speed commanded for the end of this step, m/s, and the cap or emergency that set
-        it ('' if none). The paper's PI runs at ``substep_s`` along the step on the speed it
-        commands itself (SUMO applies a commanded speed exactly), re-evaluating the decision's
+    def _speed_begin(self, s: Surroundings, decision: Decision, view: Perception) -> "SubSteps":
+        """What the sub-steps of this step start from (``SubSteps``). The paper's PI runs at
+        ``substep_s`` along the step on the speed it commands itself (SUMO applies a commanded speed exactly), re-evaluating the decision's
         a_x at the predicted speed, front gap and lane-end distance (the leader at constant
         speed); the caps then hold within the vehicle's decel, or its emergencyDecel in an
         emergency they name."""
@@ -596,7 +683,6 @@ class SILController:
         front = bool(view.present[FRONT])
         gap = float(view.gap_m[FRONT]) if front else math.inf
         v_front = float(view.speed_mps[FRONT]) if front else 0.0
-        travelled = 0.0
         n = self.substeps
         h = dt / n
         v = s.speed_mps
@@ -613,6 +699,14 @@ class SILController:
         if a_x > 0.0 and held <= v + lim.accel_mps2 * h:
             n = 0                        # held at a stop line / lane end: the cap sets the speed
             v = min(v + lim.accel_mps2 * dt, held)
+        return SubSteps(view, ctx, front, gap, v_front, n, h, v, a_x, note)
+
+    def _substeps(self, sub: "SubSteps") -> float:
+        """The speed at the end of the step, m/s: ``sub.n`` steps of the PI at ``sub.h_s``
+        (the reference of ``sil_sumo.plugin.substeps.integrate``, which does the same over arrays)."""
+        view, ctx, front, gap, v_front = sub.view, sub.ctx, sub.front, sub.gap_m, sub.v_front_mps
+        n, h, v, a_x, dt = sub.n, sub.h_s, sub.v_mps, sub.a_x_mps2, self.dt_s
+        travelled = 0.0
         for k in range(n):
             if k and ctx is not None:
                 a_x = self.policy.acceleration(view, v, ctx, gap if front else None, travelled)[0]
@@ -626,6 +720,18 @@ class SILController:
             v = max(v + a * h, 0.0)
             gap += (v_front - v) * h
             travelled += v * h
+        return v
+
+    def _speed_end(self, s: Surroundings, p: Perception, view: Perception, sub: "SubSteps",
+                   v: float) -> tuple[float, str]:
+        """The caps on the sub-steps' end speed ``v`` (m/s): the commanded speed, m/s (sent to
+        SUMO here), and the cap or emergency that set it ('' if none)."""
+        lim = self.limits
+        dt = self.dt_s
+        note = sub.note
+        ctx = sub.ctx
+        pp = self.params.plugin
+        here = s.here
         v_cmd = v
         floor = max(s.speed_mps - lim.decel_mps2 * dt, 0.0)
         floor_emergency = max(s.speed_mps - lim.emergency_decel_mps2 * dt, 0.0)

@@ -10,22 +10,39 @@ values and its follower are libsumo variable subscriptions, read for the whole f
 ``getAllSubscriptionResults`` per step; ``context`` adds a context subscription per vehicle
 (lanes filter: its lane and the adjacent ones) for the neighbours' speeds and lateral
 positions, one ``getAllContextSubscriptionResults`` per step. Both give the same values as
-the getters (``tests/test_plugin.py`` compares the decisions step by step); what each costs is
-measured in ``results/plugin.md``.
+the getters (``tests/plugin/test_plugin_studies.py`` compares the decisions step by step); what each costs is
+measured in ``results/plugin.md``. With ``vectorised`` (the default) the perception and the PI sub-steps of
+all vehicles run in one pass each (``perceive_fleet``, ``sil_sumo.plugin.substeps``) between
+each controller's ``sense``, ``decide_step`` and ``finish_step``: the same records and speeds
+as each controller's own ``step``, bit for bit (``tests/plugin/test_fleet_vectorised.py``).
 """
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
 from sil_sumo.core.errors import SilSumoError
-from sil_sumo.plugin.controller import DRIVING, ControlStep, SILController, StepEvents, collision_ends_vehicles
+from sil_sumo.core.perception import perceive_fleet
+from sil_sumo.plugin.controller import (
+    DRIVING,
+    ControlStep,
+    Sensed,
+    SILController,
+    StepEvents,
+    collision_ends_vehicles,
+)
+from sil_sumo.plugin.params import ControllerParams
+from sil_sumo.plugin.substeps import integrate
 from sil_sumo.policies.sil import DEFAULT_RULES, RuleBase
 from sil_sumo.sim.session import traci_errors
 
 __all__ = ["SILFleet", "FleetSelection"]
+
+#: Placeholder of a vehicle whose step ``SILFleet.step`` completes after the sub-steps.
+_NOT_YET = ControlStep(DRIVING, math.nan)
 
 
 @dataclass(frozen=True)
@@ -74,10 +91,16 @@ class SILFleet:
     subscriptions: bool = True
     #: Read the neighbours' speeds and lateral positions through context subscriptions.
     context: bool = False
+    #: Perceive and integrate the PI sub-steps of all vehicles in one pass each
+    #: (``perceive_fleet``, ``sil_sumo.plugin.substeps``; the same steps), else each vehicle's own ``step``.
+    vectorised: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.rules, RuleBase):
             self.rules = RuleBase.load(self.rules or DEFAULT_RULES)
+        if self.params is None:
+            # One parameter object for every controller: their per-step copies are shared.
+            self.params = ControllerParams()
         self._collision_ends = collision_ends_vehicles(self.conn)
         # Vehicles already in the network when the fleet starts are candidates too.
         self._adopt(self.conn.vehicle.getIDList())
@@ -100,14 +123,32 @@ class SILFleet:
         v = self.conn.vehicle
         states = v.getAllSubscriptionResults() if self.subscriptions else {}
         contexts = v.getAllContextSubscriptionResults() if self.subscriptions and self.context else {}
-        out = []
+        out: list[ControlStep] = []
+        sensed: list[tuple[int, SILController, Sensed]] = []
         for vid in list(self.controllers):
             ctl = self.controllers[vid]
-            st = ctl.step(events, states.get(vid), contexts.get(vid))
+            if not self.vectorised:
+                st = ctl.step(events, states.get(vid), contexts.get(vid))
+            else:
+                got = ctl.sense(events, states.get(vid), contexts.get(vid))
+                if isinstance(got, Sensed):
+                    sensed.append((len(out), ctl, got))
+                    out.append(_NOT_YET)
+                    continue
+                st = got
             out.append(st)
             if st.terminal:
                 self.finished[vid] = st
                 self.retired[vid] = self.controllers.pop(vid)
+        if sensed:
+            perceptions = perceive_fleet([x.surroundings.ego for _, _, x in sensed],
+                                         [x.neighbours for _, _, x in sensed],
+                                         [x.perception_params for _, _, x in sensed])
+            pending = [(slot, ctl, ctl.decide_step(x, p))
+                       for (slot, ctl, x), p in zip(sensed, perceptions, strict=True)]
+            speeds = integrate([(ctl, begun.substeps) for _, ctl, begun in pending])
+            for (slot, ctl, begun), v_mps in zip(pending, speeds, strict=True):
+                out[slot] = ctl.finish_step(begun, v_mps)
         return out
 
     def release(self) -> None:

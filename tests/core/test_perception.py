@@ -1,6 +1,8 @@
 """Perception on hand-built scenes: every sector, velocity class, threshold boundary, direction."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -14,8 +16,10 @@ from sil_sumo.core.perception import (
     FeatureScale,
     Neighbours,
     front_to_centre,
+    identical,
     neighbours_from_frame,
     perceive,
+    perceive_fleet,
 )
 from sil_sumo.core.predicates import GAP, INDEX, PREDICATES, SECTORS
 
@@ -345,6 +349,39 @@ def test_matches_reference(rows, lv, rv, v_av) -> None:
             assert p[f"{s}Vel_isEqual"] == (abs(dv) <= 1.5)
         else:
             assert not any(p[f"{s}Vel_{c}"] for c in ("isBigger", "isEqual", "isLower"))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.lists(st.tuples(st.floats(-130, 130), st.integers(-2, 2), st.floats(0, 40),
+                                             st.sampled_from([3.0, 4.5, 12.0]), st.floats(-3.0, 3.0)),
+                                   max_size=14),
+                          st.booleans(), st.booleans(), st.floats(0, 40), st.sampled_from([2.0, 7.5, 15.0]),
+                          st.booleans(), st.sampled_from([float("inf"), 30.0]), st.booleans()),
+                min_size=1, max_size=12))
+def test_fleet_perception_is_each_avs_perception(avs) -> None:
+    # perceive_fleet (all AVs' neighbours in one sort) gives every AV exactly the Perception
+    # perceive gives it alone: ties, empty scenes, invalid sides, per-AV safe distances, lane
+    # ends, AVs with lateral speeds (perceived alone) and several sector-bin groups mixed.
+    egos, nbs, params = [], [], []
+    for rows, lv, rv, v_av, c, lat, lane_end, other_bins in avs:
+        egos.append(Ego(v_av, L_AV, W_AV, lv, rv, lane_remaining_m=lane_end, signal_distance_m=40.0,
+                        signal_state="r"))
+        # Rounded offsets make equal gaps (ties in the sort) common.
+        nb = scene([(round(ds), 3.5 * rl, rl, v, lt) for ds, rl, v, lt, _ in rows])
+        if lat and rows:
+            nb = Neighbours(nb.ds_m, nb.dy_m, nb.rel_lane, nb.speed_mps, nb.length_m, nb.width_m, nb.ids,
+                            np.array([r[4] for r in rows]))
+        nbs.append(nb)
+        params.append(PerceptionParams(safe_distance_m=c, cut_in_view=True,
+                                       radar_range_m=80.0 if other_bins else 100.0))
+    fleet = perceive_fleet(egos, nbs, params)
+    assert len(fleet) == len(egos)
+    for ego, nb, p, got in zip(egos, nbs, params, fleet, strict=True):
+        assert identical(got, perceive(ego, nb, p))
+    # ... and identical sees a difference in the last bit of a gap or in one predicate.
+    first = fleet[0]
+    assert not identical(first, dataclasses.replace(first, gap_m=np.nextafter(first.gap_m, np.inf)))
+    assert not identical(first, dataclasses.replace(first, predicates=~first.predicates))
 
 
 def test_lane_end_predicates_depend_on_speed() -> None:
