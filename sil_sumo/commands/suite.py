@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import resource
 import sys
 import time
 from pathlib import Path
@@ -17,7 +16,7 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import NEURAL_POLICIES
 from sil_sumo.core.paths import results_root
 from sil_sumo.core.spec import EpisodeSpec
-from sil_sumo.experiments.batch import execute
+from sil_sumo.experiments.batch import cpu_s, execute
 from sil_sumo.experiments.benchmark import suite_section
 from sil_sumo.experiments.store import ResultStore
 from sil_sumo.experiments.suite import REFERENCE_POLICY, classify, render_suite_report, suite_specs, summary_table
@@ -59,13 +58,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=cmd_suite)
     register_alks(ssub)
-
-
-def _cpu_s() -> float:
-    """CPU time of this process and its finished children, s."""
-    me = resource.getrusage(resource.RUSAGE_SELF)
-    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime + ch.ru_utime + ch.ru_stime
 
 
 def _run_cases(args: argparse.Namespace, store: ResultStore, specs: list[EpisodeSpec], pol: str,
@@ -152,9 +144,9 @@ def cmd_suite(args: argparse.Namespace) -> int:
         specs = suite_specs(fams, cases, pol, vd, options, checked.checkpoint,
                             record_dir=str(Path(out).resolve()) if args.explain else "", explain=args.explain,
                             rss=not args.no_rss)
-        t0, w0 = _cpu_s(), time.perf_counter()
+        t0, w0 = cpu_s(), time.perf_counter()
         n_run = _run_cases(args, store, specs, pol, cases[fams[0].name][0])
-        cpu, wall = _cpu_s() - t0, time.perf_counter() - w0
+        cpu, wall = cpu_s() - t0, time.perf_counter() - w0
         print(f"{pol}: {n_run} cases run now ({len(specs) - n_run} already stored), CPU time "
               f"{cpu:.1f} s, wall {wall:.1f} s, {args.workers} worker(s)")
     rows = store.all_rows()

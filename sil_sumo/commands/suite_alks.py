@@ -16,6 +16,7 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import POLICY_NAMES
 from sil_sumo.core.paths import results_root
 from sil_sumo.experiments.alks import alks_table, run_alks, write_outputs
+from sil_sumo.experiments.batch import cpu_s
 from sil_sumo.suite.alks import AlksParams, catalogue
 
 
@@ -33,6 +34,8 @@ def register_alks(sub: argparse._SubParsersAction) -> None:
                    help="only these scenarios (" + ", ".join(s.key for s in catalogue()) + ")")
     p.add_argument("--seed", type=int, default=0, help="seed of the sample and of the cases")
     p.add_argument("--out", type=Path, default=None, help="results folder (default results/suite/alks)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="worker processes (one simulation each)")
     p.add_argument("--no-rss", action="store_true", help="do not judge every step with RSS (ad-rss; on by default)")
     p.add_argument("--explain", action="store_true",
                    help="store each step's decision in OUT/traces/KEY/POLICY/explanations/ (read them with "
@@ -47,13 +50,16 @@ def cmd_alks(args: argparse.Namespace) -> int:
     bad = [k for k in args.scenario or () if k not in known]
     if bad:
         raise SilSumoError(f"--scenario {' '.join(bad)}: no such ALKS scenario (known: {', '.join(known)})")
+    if args.workers < 1:
+        raise SilSumoError("--workers must be >= 1")
     params = AlksParams(sample_per_scenario=args.sample)
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0 = time.perf_counter(), cpu_s()
     report = run_alks(args.policy, out, seed=args.seed, full_grid=args.full_grid, keys=args.scenario,
                       params=params, progress=lambda msg: print(msg, flush=True), explain=args.explain,
-                      rss=not args.no_rss)
+                      rss=not args.no_rss, workers=args.workers)
     table, summary = write_outputs(report, out)
     print(alks_table(report), end="")
     print(f"rows: {out / 'episodes.jsonl'}; table: {table}; summary: {summary}")
-    print(f"time: {time.perf_counter() - t0:.1f} s wall, {time.process_time() - c0:.1f} s CPU (this process)")
+    print(f"time: {time.perf_counter() - t0:.1f} s wall, {cpu_s() - c0:.1f} s CPU (this process and its workers), "
+          f"{args.workers} worker(s)")
     return 0

@@ -539,7 +539,7 @@ class Episode:
         if self._jumped:
             self._jumped = False
             reinsert_av(conn, self.road, av, self.av_params, False, self.traffic)
-        self._move_av(AV_ID, seg.edge_id, max(av.lane, 0), fx, fy, heading, 2)
+        self._move_av(AV_ID, seg.edge_id, max(av.lane, 0), fx, fy, heading, road.keep_route)
         self._set_av_speed(AV_ID, av.speed)
 
     def _read_back(self, conn: Any, av: AVMotion) -> None:

@@ -1,10 +1,11 @@
 """The ALKS set (UN R157 test scenarios, ASAM OpenSCENARIO): run it with policies, classify with cc.
 
 ``run_alks`` builds each scenario's cases (``sil_sumo.suite.alks.select``: the concrete file and
-a seeded sample of its variation grid, or the full grid), runs them with each policy in this
-process (the suite's runtime), and stores one row per case and policy in the result store of
-``run`` (``ResultStore``: resume, one writer, inputs checked). The ``cc`` driver (UN R157's
-competent and careful driver) always runs too: a case whose collision cc avoids is
+a seeded sample of its variation grid, or the full grid), runs them with each policy (the
+suite's runtime, through ``batch.execute``: one or more worker processes), and stores one
+row per case and policy in the result store of ``run`` (``ResultStore``: resume, one writer,
+inputs checked). The ``cc`` driver (UN R157's competent and careful driver) always runs too: a
+case whose collision cc avoids is
 *preventable*, one where cc collides is *unpreventable* (the cut-in file: its unavoidable
 cases, 4.4_2, must not count as failures; cc decides which they are). ``alks_table`` is the
 ALKS table: per scenario, the cases run, what could not run and why, and per policy the
@@ -24,12 +25,14 @@ from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.names import POLICY_NAMES
 from sil_sumo.core.provenance import code_provenance
 from sil_sumo.core.scenario import load_scenario
-from sil_sumo.experiments.failures import failed_result, failure_cause
+from sil_sumo.core.spec import EpisodeSpec
+from sil_sumo.experiments.batch import execute
 from sil_sumo.experiments.inputs import policy_inputs
 from sil_sumo.experiments.store import ResultStore
+from sil_sumo.metrics import EpisodeResult
 from sil_sumo.policies.neural import default_checkpoint
 from sil_sumo.suite.alks import AlksParams, AlksScenario, Selection, catalogue, select
-from sil_sumo.suite.runtime import case_spec, run_case
+from sil_sumo.suite.runtime import case_spec, run_spec
 
 #: The reference driver that classifies the cases.
 JUDGE = "cc"
@@ -106,16 +109,19 @@ def _inputs(sc: AlksScenario, policy: str) -> dict[str, Any]:
 def run_alks(policies: Sequence[str], out_dir: str | Path, seed: int = 0, full_grid: bool = False,
              keys: Sequence[str] | None = None, params: AlksParams = AlksParams(),
              progress: Callable[[str], None] | None = None, explain: bool = False,
-             rss: bool = True) -> AlksReport:
-    """Run the ALKS set (module docstring); rows already in ``out_dir``'s store are reused. With
-    ``explain``, each step's decision goes to ``out_dir/traces/KEY/POLICY/explanations/``; with
-    ``rss`` (the suite's default) every step is judged by RSS (ad-rss), the rows' ``rss_*`` fields."""
+             rss: bool = True, workers: int = 1) -> AlksReport:
+    """Run the ALKS set (module docstring); rows already in ``out_dir``'s store are reused. The
+    cases run through ``batch.execute`` (``workers`` processes, each rebuilding its cases from
+    the files: ``runtime.run_spec``). With ``explain``, each step's decision goes to
+    ``out_dir/traces/KEY/POLICY/explanations/``; with ``rss`` (the suite's default) every step is
+    judged by RSS (ad-rss), the rows' ``rss_*`` fields."""
     t0 = time.perf_counter()
     todo, skipped = runnable_policies(policies, params.av_scenario)
     store = ResultStore(out_dir)
     store.lock("suite alks")
     report = AlksReport([], todo, skipped)
     try:
+        specs: list[tuple[str, int, EpisodeSpec]] = []
         for sc in catalogue():
             if keys and sc.key not in keys:
                 continue
@@ -125,20 +131,19 @@ def run_alks(policies: Sequence[str], out_dir: str | Path, seed: int = 0, full_g
                 for pol in todo:
                     traces = Path(out_dir).resolve() / "traces" / sc.key / pol
                     trace = {"explain": True, "record_dir": str(traces)} if explain else {}
-                    spec = case_spec(case, pol, inputs=tuple(sorted(_inputs(sc, pol).items())), rss=rss,
-                                     **trace)
-                    if not store.done(spec):
-                        store.check_inputs([spec])
-                        try:
-                            res = run_case(case, pol, spec=spec)
-                        except KeyboardInterrupt:
-                            raise
-                        except Exception as exc:  # noqa: BLE001 - one case's failure is a failed row
-                            res = failed_result(spec, f"{type(exc).__name__}: {exc}", failure_cause(exc))
-                        store.append(res, dict(spec.inputs))
-                    report.rows[(sc.key, case.index, pol)] = store.rows[spec.key()]
+                    specs.append((sc.key, case.index, case_spec(
+                        case, pol, inputs=tuple(sorted(_inputs(sc, pol).items())), rss=rss, **trace)))
             if progress:
                 progress(f"{sc.key}: {len(sel.cases)} cases, {len(sel.unsupported)} not runnable")
+
+        def done(res: EpisodeResult) -> None:
+            if progress:
+                progress(f"{res.scenario} {res.episode} {res.policy}: {res.status} {res.end_reason}"
+                         + (" collision" if res.collided else ""))
+
+        execute([s for _, _, s in specs], store, workers=workers, runner=run_spec, on_result=done)
+        for key, index, spec in specs:
+            report.rows[(key, index, spec.policy)] = store.rows[spec.key()]
     finally:
         store.unlock()
     report.wall_s = time.perf_counter() - t0

@@ -15,6 +15,7 @@ memory) costs only its own episode, which becomes a failed row; workers die with
 """
 from __future__ import annotations
 
+import resource
 import sys
 from typing import Any, Callable, Iterable, Sequence
 
@@ -31,6 +32,13 @@ def plan(scenario: str, policy: str, directions: Sequence[str], mode: str, seeds
     """Every episode of a batch, in a deterministic order (seed, direction, episode)."""
     return [EpisodeSpec(scenario, d, mode, policy, int(s), e, **common)
             for s in seeds for d in directions for e in range(episodes)]
+
+
+def cpu_s() -> float:
+    """CPU time of this process and its finished children (``execute``'s workers), s."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + ch.ru_utime + ch.ru_stime
 
 
 def execute(specs: Iterable[EpisodeSpec], store: ResultStore, workers: int = 1,
@@ -82,4 +90,4 @@ def execute(specs: Iterable[EpisodeSpec], store: ResultStore, workers: int = 1,
     return len(todo)
 
 
-__all__ = ["execute", "plan"]
+__all__ = ["cpu_s", "execute", "plan"]

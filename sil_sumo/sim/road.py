@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 import sumolib
 
+from sil_sumo.sim.session import KEEP_ROUTE_FREE, KEEP_ROUTE_ON_ROUTE
+
 #: An edge belongs to a carriageway when its shape deviates from the x axis by less than this.
 MAX_SLOPE = 0.05
 
@@ -234,6 +236,12 @@ class Carriageway:
     def lateral(self, y: float) -> float:
         """Lateral coordinate, + to the left of the driving direction (y for l2r, -y for r2l)."""
         return self.sign * y
+
+    @property
+    def keep_route(self) -> int:
+        """moveToXY's keepRoute mode on this carriageway: free on a straight road; on a curved
+        one (its one edge is every vehicle's route) matched on the route, the same placement cheaper."""
+        return KEEP_ROUTE_FREE if self.frame is None else KEEP_ROUTE_ON_ROUTE
 
     def to_world(self, x: float, y: float, heading_deg: float) -> tuple[float, float, float]:
         """SUMO-frame centre (m) and navigational heading (degrees) of a body at carriageway

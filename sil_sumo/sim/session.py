@@ -44,6 +44,11 @@ DEFAULT_LANE_CHANGE_MODE = 1621
 NO_CHECKS_MODE = 0
 #: moveToXY keepRoute=2: place the vehicle exactly at x, y (off its route if need be).
 KEEP_ROUTE_FREE = 2
+#: moveToXY keepRoute=3: the same exact placement, its lane searched on the vehicle's route only.
+#: On a curved carriageway (one edge per direction, lane shapes a vertex every 2 m) the free
+#: search scores every lane of both edges along their whole shapes: ~3x the cost of this one,
+#: which places a vehicle on its route's edge identically (docs/alks.md, Run time).
+KEEP_ROUTE_ON_ROUTE = 3
 
 
 def sumo_args(sumocfg: str | Path | None, step_length_s: float, seed: int,

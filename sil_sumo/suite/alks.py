@@ -562,6 +562,34 @@ class Selection:
     unsupported: tuple[tuple[int, str], ...]
 
 
+@functools.lru_cache(maxsize=2)
+def _expanded(sc: AlksScenario) -> tuple[int, osc.Expansion]:
+    """The grid size and the constraint-expanded variation grid of ``sc`` (read once per
+    process for the last two scenarios asked: a batch asks for one scenario's cases in a row)."""
+    assert sc.variation is not None
+    var = osc.read_variation(sc.variation)
+    if var.template != sc.template.resolve():
+        var = replace(var, template=sc.template.resolve())
+    return var.grid_size, osc.expand(var)
+
+
+def case_at(sc: AlksScenario, index: int, seed: int, params: AlksParams = AlksParams()) -> Case:
+    """Case ``index`` of ``sc`` as ``select`` numbers them: 0 the concrete file (its declared
+    defaults), k >= 1 combination k-1 of the expanded valid grid (raises :class:`Unsupported`)."""
+    if index == 0:
+        return to_case(sc, {}, 0, seed, params)
+    valid = _expanded(sc)[1].valid if sc.variation is not None else ()
+    if not 1 <= index <= len(valid):
+        raise SilSumoError(f"ALKS {sc.key}: no case {index} (cases 0..{len(valid)})")
+    return to_case(sc, valid[index - 1], index, seed, params)
+
+
+def case_for_spec(family: str, index: int, inputs: dict[str, Any], seed: int) -> Case:
+    """The case of an ALKS row (``runtime.case_for``): scenario ``family`` ('4.4_1'), case
+    ``index``, built with the row's ``seed`` (a worker rebuilds it from the files)."""
+    return case_at(load(family), index, seed)
+
+
 def select(sc: AlksScenario, seed: int, full_grid: bool = False, params: AlksParams = AlksParams()) -> Selection:
     """The concrete file itself (index 0, its declared defaults) and a seeded sample of the
     variation grid's valid combinations (or all of them) that run: combinations are drawn in a
@@ -569,15 +597,12 @@ def select(sc: AlksScenario, seed: int, full_grid: bool = False, params: AlksPar
     cases: list[Case] = []
     bad: list[tuple[int, str]] = []
     try:
-        cases.append(to_case(sc, {}, 0, seed, params))
+        cases.append(case_at(sc, 0, seed, params))
     except Unsupported as exc:
         bad.append((0, str(exc)))
     if sc.variation is None:
         return Selection(sc, 1, 0, 1, tuple(cases), tuple(bad))
-    var = osc.read_variation(sc.variation)
-    if var.template != sc.template.resolve():
-        var = replace(var, template=sc.template.resolve())
-    exp = osc.expand(var)
+    grid_size, exp = _expanded(sc)
     order = list(range(len(exp.valid)))
     if not full_grid:
         random.Random(seed).shuffle(order)
@@ -587,11 +612,11 @@ def select(sc: AlksScenario, seed: int, full_grid: bool = False, params: AlksPar
         if n >= want or (not full_grid and tried >= params.max_tries_per_scenario):
             break
         try:
-            cases.append(to_case(sc, exp.valid[i], i + 1, seed, params))
+            cases.append(case_at(sc, i + 1, seed, params))
             n += 1
         except Unsupported as exc:
             bad.append((i + 1, str(exc)))
-    return Selection(sc, var.grid_size, exp.discarded, len(exp.valid), tuple(cases), tuple(bad))
+    return Selection(sc, grid_size, exp.discarded, len(exp.valid), tuple(cases), tuple(bad))
 
 
 def load(path: str | Path) -> AlksScenario:

@@ -328,11 +328,15 @@ def expand(family: Family, desired_speed_kmh: float = DESIRED_SPEED_KMH) -> list
 _FAMILY_CACHE: dict[str, Family] = {}
 
 
-def case_for_spec(family: str, index: int, inputs: dict[str, Any]) -> Case:
-    """Case ``index`` of ``family`` with the desired speed of a row's inputs (``run_spec``)."""
+def case_for_spec(family: str, index: int, inputs: dict[str, Any], seed: int) -> Case:
+    """Case ``index`` of ``family`` with the desired speed of a row's inputs (``run_spec``); the
+    row's ``seed`` must be the family's (a case's seed is its family file's)."""
     if family not in _FAMILY_CACHE:
         _FAMILY_CACHE[family] = find_family(family)
-    return case_of(_FAMILY_CACHE[family], index, float(inputs.get("desired_speed_kmh", DESIRED_SPEED_KMH)))
+    fam = _FAMILY_CACHE[family]
+    if seed != fam.seed:
+        raise ScenarioError(f"critical {family}/{index:03d}: row seed {seed}, the family file's is {fam.seed}")
+    return case_of(fam, index, float(inputs.get("desired_speed_kmh", DESIRED_SPEED_KMH)))
 
 
 def find_family(name: str, folder: Path | None = None) -> Family:

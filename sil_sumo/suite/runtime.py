@@ -348,7 +348,7 @@ class ScriptedTraffic:
             x, y, h = self.road.to_world(x, y, h)
         hr = math.radians(h)
         fx, fy = x + a.length_m / 2 * math.sin(hr), y + a.length_m / 2 * math.cos(hr)
-        self.conn.vehicle.moveToXY(a.id, seg.edge_id, max(lane, 0), fx, fy, h, 2)
+        self.conn.vehicle.moveToXY(a.id, seg.edge_id, max(lane, 0), fx, fy, h, self.road.keep_route)
         self.conn.vehicle.setSpeed(a.id, k.speed)
 
     # --- neighbours -------------------------------------------------------------------------
@@ -509,9 +509,9 @@ def run_case(case: Case, policy: str, spec: EpisodeSpec | None = None, gui: bool
     return CaseEpisode(case, spec, pol, sc, gui=gui).run()
 
 
-#: Suite name -> the module whose ``case_for_spec(family, index, inputs)`` rebuilds a case from
-#: its row (a suite adds itself here).
-SUITES: dict[str, str] = {"critical": "sil_sumo.suite.critical"}
+#: Suite name -> the module whose ``case_for_spec(family, index, inputs, seed)`` rebuilds a case
+#: from its row (a suite adds itself here).
+SUITES: dict[str, str] = {"critical": "sil_sumo.suite.critical", "alks": "sil_sumo.suite.alks"}
 
 
 def case_for(spec: EpisodeSpec) -> Case:
@@ -519,7 +519,7 @@ def case_for(spec: EpisodeSpec) -> Case:
     suite, _, family = spec.scenario.partition("/")
     if suite not in SUITES or not family:
         raise SilSumoError(f"{spec.scenario!r} is no suite case (suites: {', '.join(SUITES)})")
-    return importlib.import_module(SUITES[suite]).case_for_spec(family, spec.episode, dict(spec.inputs))
+    return importlib.import_module(SUITES[suite]).case_for_spec(family, spec.episode, dict(spec.inputs), spec.seed)
 
 
 def run_spec(spec: EpisodeSpec) -> EpisodeResult:

@@ -8,6 +8,7 @@ import pytest
 
 from converters import openscenario as osc
 from sil_sumo.cli import main
+from sil_sumo.core.errors import SilSumoError
 from sil_sumo.core.scenario import load_scenario
 from sil_sumo.episode.recorder import scenario_token
 from sil_sumo.suite import alks
@@ -193,3 +194,32 @@ def test_e2e_sil_stops_for_the_crossing_pedestrian():
     r = run_case(c, "sil")
     assert r.status == "ok" and not r.collided, r.end_reason
     assert r.min_gap_m > 0
+
+
+def _outcome(row: dict) -> dict:
+    """A row without its timing (wall time) and where it ran (the code's git fields are the same)."""
+    return {k: v for k, v in row.items() if k != "wall_s"}
+
+
+def test_e2e_two_workers_give_the_rows_of_one(tmp_path, capsys):
+    # The same cases through batch.execute on 2 worker processes (each rebuilds its cases from
+    # the files: runtime.case_for -> alks.case_for_spec) and in this process: the same rows.
+    args = ["suite", "alks", "--policy", "keep", "--scenario", "4.6_2", "4.3_2", "--sample", "1", "--no-rss"]
+    assert main([*args, "--out", str(tmp_path / "w1")]) == 0
+    assert main([*args, "--workers", "2", "--out", str(tmp_path / "w2")]) == 0
+    assert "2 worker(s)" in capsys.readouterr().out
+    rows = {}
+    for w in ("w1", "w2"):
+        got = [json.loads(x) for x in (tmp_path / w / "episodes.jsonl").read_text().splitlines()]
+        rows[w] = {(r["scenario"], r["episode"], r["policy"]): _outcome(r) for r in got}
+    assert len(rows["w1"]) == 2 * (2 + 2) and {k[0] for k in rows["w1"]} == {"alks/4.6_2", "alks/4.3_2"}
+    assert rows["w1"] == rows["w2"]
+    assert (tmp_path / "w1" / "alks_table.md").read_text() == (tmp_path / "w2" / "alks_table.md").read_text()
+
+
+def test_case_for_spec_rebuilds_the_selected_case():
+    sel = alks.select(_sc("4.4_1"), seed=3)
+    for c in sel.cases[:3]:
+        assert alks.case_for_spec("4.4_1", c.index, {}, 3) == c
+    with pytest.raises(SilSumoError, match="no case"):
+        alks.case_for_spec("4.4_1", sel.valid + 1, {}, 3)

@@ -11,7 +11,8 @@ import sumolib
 
 from sil_sumo.core.names import AV_ID
 from sil_sumo.policies import make_policy
-from sil_sumo.sim.road import read_carriageways
+from sil_sumo.sim.road import Carriageway, read_carriageways
+from sil_sumo.sim.session import KEEP_ROUTE_FREE, KEEP_ROUTE_ON_ROUTE
 from sil_sumo.suite import alks
 from sil_sumo.suite.runtime import CaseEpisode, case_scenario, case_spec
 
@@ -133,3 +134,17 @@ def test_e2e_side_vehicle_stays_beside_the_ego_on_the_curve():
     ds = [(s["others"][side][2][0] - s["xy"][0]) * math.sin(math.radians(s["angle"]))
           + (s["others"][side][2][1] - s["xy"][1]) * math.cos(math.radians(s["angle"])) for s in seen[10:]]
     assert max(ds) - min(ds) < 0.5
+
+
+def test_e2e_route_matched_placement_is_sumos_free_placement_on_the_curve(monkeypatch):
+    # On a curved carriageway moveToXY matches the AV and the scripted actors on their route
+    # (keepRoute 3, ~3x cheaper there than the free search, 2): SUMO's state after every step is
+    # the same, field by field (4.1_3: the ego and the side vehicle, 20 s along the S-curve).
+    cw = alks.road_net((ROADS / "alks_road_different_curvatures.xodr").resolve())[2]["l2r"]
+    assert cw.keep_route == KEEP_ROUTE_ON_ROUTE
+    _, on_route, seen_on_route = _run("4.1_3", {}, "keep", duration_s=20.0)
+    monkeypatch.setattr(Carriageway, "keep_route", property(lambda self: KEEP_ROUTE_FREE))
+    _, free, seen_free = _run("4.1_3", {}, "keep", duration_s=20.0)
+    assert len(seen_on_route) == len(seen_free) > 400
+    assert seen_on_route == seen_free
+    assert on_route.row() | {"wall_s": 0} == free.row() | {"wall_s": 0}
