@@ -161,7 +161,8 @@ def _reasons(sel: Selection, detail: bool = False) -> str:
 
 
 def summary(report: AlksReport) -> list[dict[str, Any]]:
-    """Per scenario and policy: cases run, failed runs, collisions and how cc classes them."""
+    """Per scenario and policy: cases, failed runs, cases without a row (a store whose run was
+    stopped), collisions and how cc classes them."""
     out = []
     for sf in report.facts:
         key, idx = sf.key, sf.cases
@@ -171,10 +172,11 @@ def summary(report: AlksReport) -> list[dict[str, Any]]:
         for pol in report.policies:
             rows = {i: report.rows.get((key, i, pol)) for i in idx}
             ok = {i: r for i, r in rows.items() if r and r.get("status") == "ok"}
+            missing = sum(1 for r in rows.values() if r is None)
             coll = {i for i, r in ok.items() if r.get("collided")}
             out.append({"scenario": key, "name": sf.name, "policy": pol,
                         "grid": sf.grid, "discarded": sf.discarded, "valid": sf.valid,
-                        "cases": len(idx), "failed": len(idx) - len(ok),
+                        "cases": len(idx), "failed": len(idx) - len(ok) - missing, "missing": missing,
                         "not_runnable": sf.not_runnable, "not_runnable_why": sf.why,
                         "not_runnable_detail": sf.why_detail,
                         "preventable_cases": len(preventable), "unpreventable_cases": len(unpreventable),
@@ -231,7 +233,8 @@ def alks_table(report: AlksReport) -> str:
                  f"{j['preventable_cases']} / {j['unpreventable_cases']}"]
         for p in pols:
             r = by[(k, p)]
-            fail = f", {r['failed']} failed" if r["failed"] else ""
+            fail = ((f", {r['failed']} failed" if r["failed"] else "")
+                    + (f", {r['missing']} not run" if r["missing"] else ""))
             cells.append(f"{r['collisions']} ({r['collisions_preventable']}/{r['collisions_unpreventable']}){fail}")
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "| policy | cases | km | collisions | in preventable cases | in unpreventable cases | at fault "

@@ -223,3 +223,19 @@ def test_case_for_spec_rebuilds_the_selected_case():
         assert alks.case_for_spec("4.4_1", c.index, {}, 3) == c
     with pytest.raises(SilSumoError, match="no case"):
         alks.case_for_spec("4.4_1", sel.valid + 1, {}, 3)
+
+
+def test_a_case_without_a_row_counts_as_not_run_not_as_failed():
+    # A stopped run leaves cases without a row for some policy: the table says so, apart from
+    # the runs that failed.
+    from sil_sumo.experiments.alks import AlksReport, ScenarioFacts, alks_table, summary
+
+    facts = ScenarioFacts("4.6_2", "lateral_detection_range", 2, 0, 2, (0, 1, 2), 0, "", "")
+    ok = {"status": "ok", "collided": False, "at_fault": False, "distance_m": 100.0}
+    rows = {("4.6_2", i, p): dict(ok) for i in (0, 1, 2) for p in ("keep", "cc")}
+    del rows[("4.6_2", 2, "keep")]
+    rows[("4.6_2", 1, "keep")] = {**ok, "status": "failed"}
+    rep = AlksReport([facts], ["keep", "cc"], rows=rows)
+    keep = next(r for r in summary(rep) if r["policy"] == "keep")
+    assert (keep["failed"], keep["missing"]) == (1, 1)
+    assert "0 (0/0), 1 failed, 1 not run" in alks_table(rep)
