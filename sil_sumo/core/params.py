@@ -93,14 +93,16 @@ class PerceptionParams:
     #: The AV stops this far behind a crossing object, m (ours: a person is not a stop line).
     crossing_stop_margin_m: float = 3.0
     # --- ours: vehicles cutting in (``Perception.cut_in``, read by SIL) -----------------
-    # A vehicle wholly ahead (bumper gap >= 0) in an adjacent lane that moves towards the AV's
-    # lane at |v_lat| >= cut_in_lateral_speed_mps and whose body enters the AV's corridor (the
-    # two half widths + crossing_corridor_margin_m) within cut_in_horizon_s counts in the AV's
-    # lane too in ``Perception.cut_in``: SIL's phase rules brake for it while it drifts in, not
-    # only once its body is body_overlap_m into the lane.
-    #: Build the cut-in view at all (off by default: on, the suite's preventable cut-in collision
-    #: goes, but the full results/safety rerun had 3 at-fault NGSIM collisions; docs/sil_policy.md).
-    cut_in_view: bool = False
+    # A vehicle wholly ahead (bumper gap >= 0) in an adjacent lane, moving along the road (at
+    # least stopped_speed_mps), that moves towards the AV's lane at |v_lat| >=
+    # cut_in_lateral_speed_mps and whose body enters the AV's corridor (the two half widths +
+    # crossing_corridor_margin_m) within cut_in_horizon_s counts in the AV's lane too in
+    # ``Perception.cut_in``: SIL's phase rules brake for it while it drifts in, not only once its
+    # body is body_overlap_m into the lane, unless the follower makes braking a risk (the
+    # rear-threat fallback's trigger; ``SILPolicy.decide``, docs/sil_policy.md "Cut-ins").
+    #: Build the cut-in view at all (on; off reproduces the rows made before it, where SIL
+    #: braked for a drifting car only once it was in the lane).
+    cut_in_view: bool = True
     #: Lateral speed towards the AV's lane above which a vehicle is moving in, m/s (ours: above
     #: the lateral jitter of lane keeping, below the lateral speed of a lane change).
     cut_in_lateral_speed_mps: float = 0.3

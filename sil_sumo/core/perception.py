@@ -52,7 +52,8 @@ Ours (thresholds in ``PerceptionParams``):
   g <= v_AV^2 / (2 crossing_decel_mps2) + v_AV * crossing_time_s + crossing_margin_m.
   ``Perception.crossing_gap_m`` is the smallest such g (+inf: none), for the stop (h21).
 * ``Perception.cut_in`` (ours): a vehicle with ``rel_lane`` +1/-1, bumper gap >= 0 ahead,
-  moving towards the AV (dy * v_lat < 0, |v_lat| >= cut_in_lateral_speed_mps) whose body
+  moving along the road (|v| >= stopped_speed_mps: slower, it is crossing, h21's domain) and
+  towards the AV (dy * v_lat < 0, |v_lat| >= cut_in_lateral_speed_mps) whose body
   enters the AV's corridor (|dy| < (W_TV + W_AV)/2 + crossing_corridor_margin_m) within
   cut_in_horizon_s, (|dy| - corridor) / |v_lat|, is cutting in. When one is, ``cut_in`` is the
   perception of the same scene in which it is also a vehicle of the AV's lane (a second row
@@ -496,7 +497,8 @@ def _with_cut_ins(ego: Ego, nb: Neighbours, params: PerceptionParams) -> Neighbo
     if lat is None or lat.shape[0] == 0:
         return nb
     dy = nb.dy_m
-    moving_in = (np.abs(nb.rel_lane) == 1) & (dy * lat < 0.0) & (np.abs(lat) >= params.cut_in_lateral_speed_mps)
+    moving_in = ((np.abs(nb.rel_lane) == 1) & (dy * lat < 0.0) & (np.abs(lat) >= params.cut_in_lateral_speed_mps)
+                 & (np.abs(nb.speed_mps) >= params.stopped_speed_mps))
     if not moving_in.any():
         return nb
     ahead = nb.ds_m - 0.5 * (nb.length_m + ego.length_m) >= 0.0

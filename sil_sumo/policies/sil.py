@@ -45,6 +45,9 @@ PHASE_RULES = ((BRAKE, "brake"), (FOLLOW_UP, "reachFrontSpeed"), (CATCH_UP, "rea
 #: The heads of the longitudinal phase (h8-h10), which read the cut-in view, and their indices.
 PHASE_HEADS = frozenset(h for _, h in PHASE_RULES)
 _PHASE_HEAD_INDEX = frozenset(i for i, h in enumerate(ALL_HEADS) if h in PHASE_HEADS)
+#: The heads that make the follower a threat (h5, h17, h18): the rear-threat fallback's trigger.
+REAR_HEADS = ("lk_isRisky", "lkGap_isRisky", "lc_isTooLate")
+_REAR_HEAD_INDEX = tuple(ALL_HEADS.index(h) for h in REAR_HEADS)
 _SECT = SECTOR_INDEX
 #: Target-lane sectors a blocked mandatory change merges behind: (alongside, ahead) per action.
 _MERGE_BEHIND = {LLC: (_SECT["left"], _SECT["frontLeft"]), RLC: (_SECT["right"], _SECT["frontRight"])}
@@ -422,12 +425,21 @@ class SILPolicy(Policy):
             return p, tuple(self.rules.evaluate(p))
         return p, tuple(self.rules.evaluate(p.tolist()))
 
+    def _rear_threat(self, perception: Perception, truth: Sequence[bool]) -> bool:
+        """The follower in the AV's lane makes braking a risk: h5, h17 or h18 holds, or it
+        follows inside the gap the gap rules demand (``_tailgated``); the rear-threat fallback."""
+        return any(truth[i] for i in _REAR_HEAD_INDEX) or self._tailgated(perception)
+
     def decide(self, perception: Perception, ego: EgoState) -> Decision:
         p, truth = self._truth(perception)
+        rear_threat = self._rear_threat(perception, truth)
         view, phase_p = perception, None
-        if perception.cut_in is not None:
+        cut_in_dropped = perception.cut_in is not None and rear_threat
+        if perception.cut_in is not None and not rear_threat:
             # A vehicle cutting in is already the leader of the longitudinal phase (h8-h10 and
-            # the a_x law read the cut-in view); the lane-change rules read the plain view.
+            # the a_x law read the cut-in view); the lane-change rules read the plain view. Not
+            # under a rear threat: braking for a car not yet in the lane would drive the
+            # follower into the AV (it is braked for once it is in the lane, the plain view).
             view = perception.cut_in
             phase_p, cut_truth = self._truth(view)
             truth = tuple(cut_truth[i] if i in _PHASE_HEAD_INDEX else t for i, t in enumerate(truth))
@@ -504,9 +516,10 @@ class SILPolicy(Policy):
         if mandatory is not None and mandatory in removed and chosen != mandatory:
             side, ahead = _MERGE_BEHIND[mandatory]
             merge_sector = side if perception.present[side] else (ahead if perception.present[ahead] else -1)
-        ctx = AccelContext(phase, bool(lk_risky or lk_gap or too_late or self._tailgated(perception)),
-                           merge_sector, bool(signal_stop), bool(crossing_stop))
+        ctx = AccelContext(phase, rear_threat, merge_sector, bool(signal_stop), bool(crossing_stop))
         a_x, limit = self.acceleration(view, ego.speed_mps, ctx)
+        if cut_in_dropped and not limit:
+            limit = "follower behind: no braking for a car not yet in the lane"
         expl = Explanation(chosen=chosen, reason=reason, winner_rule=winner, removed=removed,
                            truth=truth, phase=phase, phase_rule=phase_rule, predicates=p,
                            rulebase=self.rules, limit=limit, accel_context=ctx,

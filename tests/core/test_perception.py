@@ -442,10 +442,10 @@ def _drifting(dy: float, lat: float | None, ds: float = 20.0 + 4.5, speed: float
     return perceive(EGO, nb, PerceptionParams(cut_in_view=True))
 
 
-def test_the_cut_in_view_is_off_by_default() -> None:
+def test_the_cut_in_view_is_on_by_default_and_can_be_turned_off() -> None:
     nb = Neighbours([24.5], [3.5], [1], [25.0], [4.5], [1.9], ids=("cut",), lat_speed_mps=[-0.5])
-    assert perceive(EGO, nb, PerceptionParams()).cut_in is None
-    assert _drifting(3.5, -0.5).cut_in is not None
+    assert perceive(EGO, nb, PerceptionParams()).cut_in is not None
+    assert perceive(EGO, nb, PerceptionParams(cut_in_view=False)).cut_in is None
 
 
 def test_a_car_drifting_in_ahead_is_the_leader_of_the_cut_in_view() -> None:
@@ -469,3 +469,11 @@ def test_a_car_drifting_in_ahead_is_the_leader_of_the_cut_in_view() -> None:
 ])
 def test_what_is_not_cutting_in(dy, lat, ds, why) -> None:
     assert _drifting(dy, lat, ds).cut_in is None, why
+
+
+def test_an_object_crossing_is_no_cut_in() -> None:
+    """Slower along the road than stopped_speed_mps, a drifting object crosses (h21's stop), it
+    does not cut in; at stopped_speed_mps it does."""
+    slow = PerceptionParams().stopped_speed_mps
+    assert _drifting(3.5, -0.5, speed=0.9 * slow).cut_in is None
+    assert _drifting(3.5, -0.5, speed=slow).cut_in is not None

@@ -416,12 +416,12 @@ def test_stop_for_an_object_crossing_ahead_whatever_the_sectors_say(policy, ship
 
 def test_with_the_cut_in_view_only_the_longitudinal_phase_reads_it(shipped) -> None:
     """A slower car 20 m ahead in the left lane drifting right (0.5 m/s, in the AV's corridor
-    within 2.2 s): with ``cut_in_view`` h10 brakes for it as the leader, while the lane-change
+    within 2.2 s): with ``cut_in_view`` (the default) h10 brakes for it as the leader, while the lane-change
     rules still read the plain view (no h6/h7 change to get away from it)."""
     ego_p = Ego(V, 4.5, 1.9, True, True)
     nb = Neighbours([24.5], [3.5], [1], [V - 6.0], [4.5], [1.9], ids=("cut",), lat_speed_mps=[-0.5])
-    plain = shipped.decide(perceive(ego_p, nb, PP), ego())
-    p = perceive(ego_p, nb, PerceptionParams(cut_in_view=True))
+    plain = shipped.decide(perceive(ego_p, nb, PerceptionParams(cut_in_view=False)), ego())
+    p = perceive(ego_p, nb, PP)
     view = shipped.decide(p, ego())
     assert p.cut_in is not None and not p["front_isBusy"] and p.cut_in["front_isBusy"]
     assert plain.phase == CATCH_UP and view.phase in (BRAKE, FOLLOW_UP)
@@ -430,3 +430,28 @@ def test_with_the_cut_in_view_only_the_longitudinal_phase_reads_it(shipped) -> N
     assert {h for h in view.explanation.fired if h not in ("brake", "reachFrontSpeed", "reachDesiredSpeed")} \
         == {h for h in plain.explanation.fired if h not in ("brake", "reachFrontSpeed", "reachDesiredSpeed")}
     assert "front_isBusy" in str(view.explanation)       # the phase rule's why, on the cut-in view
+
+
+def test_a_follower_closing_in_vetoes_braking_for_a_car_not_yet_in_the_lane(shipped) -> None:
+    """The same drifter with a follower 10 m behind closing at 3 m/s: 10 m <= gap_min_m + c
+    (gap_reaction_s + c / (2 b)) = 10.5 m (h17) and inside gap_min_m + gap_headway_s v_TV: the
+    rear-threat fallback's trigger. SIL then decides on the plain view (no braking for a car not
+    yet in the AV's lane, which would drive the follower into it), and says so."""
+    ego_p = Ego(V, 4.5, 1.9, True, True)
+    drifter = ([24.5], [3.5], [1], [V - 6.0], [-0.5])
+    follower = ([-14.5], [0.0], [0], [V + 3.0], [0.0])
+    both = [a + b for a, b in zip(drifter, follower, strict=True)]
+    nb = Neighbours(both[0], both[1], both[2], both[3], [4.5, 4.5], [1.9, 1.9], ids=("cut", "rear"),
+                    lat_speed_mps=both[4])
+    p = perceive(ego_p, nb, PP)
+    assert p.cut_in is not None and p.cut_in["front_isBusy"] and not p["backGap_isSafe"]
+    d = shipped.decide(p, ego())
+    plain = shipped.decide(perceive(ego_p, nb, PerceptionParams(cut_in_view=False)), ego())
+    assert d.phase == plain.phase == CATCH_UP and d.accel_mps2 == pytest.approx(plain.accel_mps2)
+    assert d.accel_mps2 >= 0.0 and d.explanation.accel_context.rear_threat
+    assert d.explanation.limit == "follower behind: no braking for a car not yet in the lane"
+    # The follower 40 m behind (no threat): the cut-in view is braked for again.
+    far = Neighbours(both[0][:1] + [-44.5], both[1], both[2], both[3], [4.5, 4.5], [1.9, 1.9],
+                     ids=("cut", "rear"), lat_speed_mps=both[4])
+    d_far = shipped.decide(perceive(ego_p, far, PP), ego())
+    assert d_far.phase in (BRAKE, FOLLOW_UP) and d_far.accel_mps2 < 0.0 and not d_far.explanation.limit
