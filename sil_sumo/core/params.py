@@ -100,9 +100,10 @@ class PerceptionParams:
     # ``Perception.cut_in``: SIL's phase rules brake for it while it drifts in, not only once its
     # body is body_overlap_m into the lane, unless the follower makes braking a risk (the
     # rear-threat fallback's trigger; ``SILPolicy.decide``, docs/sil_policy.md "Cut-ins").
-    #: Build the cut-in view at all (on; off reproduces the rows made before it, where SIL
-    #: braked for a drifting car only once it was in the lane).
-    cut_in_view: bool = True
+    #: Build the cut-in view at all (off by default: with it, SIL has no collision in a preventable
+    #: suite case but one at-fault collision in the results/safety rerun, docs/sil_policy.md
+    #: "Cut-ins"; off reproduces the stored rows, where SIL brakes for a car once it is in the lane).
+    cut_in_view: bool = False
     #: Lateral speed towards the AV's lane above which a vehicle is moving in, m/s (ours: above
     #: the lateral jitter of lane keeping, below the lateral speed of a lane change).
     cut_in_lateral_speed_mps: float = 0.3

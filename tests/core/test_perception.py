@@ -479,10 +479,10 @@ def _drifting(dy: float, lat: float | None, ds: float = 20.0 + 4.5, speed: float
     return perceive(EGO, nb, PerceptionParams(cut_in_view=True))
 
 
-def test_the_cut_in_view_is_on_by_default_and_can_be_turned_off() -> None:
+def test_the_cut_in_view_is_off_by_default_and_can_be_turned_on() -> None:
     nb = Neighbours([24.5], [3.5], [1], [25.0], [4.5], [1.9], ids=("cut",), lat_speed_mps=[-0.5])
-    assert perceive(EGO, nb, PerceptionParams()).cut_in is not None
-    assert perceive(EGO, nb, PerceptionParams(cut_in_view=False)).cut_in is None
+    assert perceive(EGO, nb, PerceptionParams()).cut_in is None
+    assert perceive(EGO, nb, PerceptionParams(cut_in_view=True)).cut_in is not None
 
 
 def test_a_car_drifting_in_ahead_is_the_leader_of_the_cut_in_view() -> None:

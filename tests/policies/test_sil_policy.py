@@ -12,6 +12,8 @@ from sil_sumo.policies.sil import RuleBase, RuleFileError, SILPolicy
 
 PAPER_RULES = DATA / "sil_rules_paper.pl"
 PP = PerceptionParams()
+#: The opt-in cut-in view (off by default, docs/sil_policy.md "Cut-ins").
+PP_CUT_IN = PerceptionParams(cut_in_view=True)
 V = 30.0  # AV speed, m/s
 
 # Sector placements in the AV frame: (ds, rel_lane) for a 4.5 m car next to a 4.5 m AV.
@@ -416,12 +418,12 @@ def test_stop_for_an_object_crossing_ahead_whatever_the_sectors_say(policy, ship
 
 def test_with_the_cut_in_view_only_the_longitudinal_phase_reads_it(shipped) -> None:
     """A slower car 20 m ahead in the left lane drifting right (0.5 m/s, in the AV's corridor
-    within 2.2 s): with ``cut_in_view`` (the default) h10 brakes for it as the leader, while the lane-change
+    within 2.2 s): with ``cut_in_view`` (opt-in) h10 brakes for it as the leader, while the lane-change
     rules still read the plain view (no h6/h7 change to get away from it)."""
     ego_p = Ego(V, 4.5, 1.9, True, True)
     nb = Neighbours([24.5], [3.5], [1], [V - 6.0], [4.5], [1.9], ids=("cut",), lat_speed_mps=[-0.5])
     plain = shipped.decide(perceive(ego_p, nb, PerceptionParams(cut_in_view=False)), ego())
-    p = perceive(ego_p, nb, PP)
+    p = perceive(ego_p, nb, PP_CUT_IN)
     view = shipped.decide(p, ego())
     assert p.cut_in is not None and not p["front_isBusy"] and p.cut_in["front_isBusy"]
     assert plain.phase == CATCH_UP and view.phase in (BRAKE, FOLLOW_UP)
@@ -443,7 +445,7 @@ def test_a_follower_closing_in_vetoes_braking_for_a_car_not_yet_in_the_lane(ship
     both = [a + b for a, b in zip(drifter, follower, strict=True)]
     nb = Neighbours(both[0], both[1], both[2], both[3], [4.5, 4.5], [1.9, 1.9], ids=("cut", "rear"),
                     lat_speed_mps=both[4])
-    p = perceive(ego_p, nb, PP)
+    p = perceive(ego_p, nb, PP_CUT_IN)
     assert p.cut_in is not None and p.cut_in["front_isBusy"] and not p["backGap_isSafe"]
     d = shipped.decide(p, ego())
     plain = shipped.decide(perceive(ego_p, nb, PerceptionParams(cut_in_view=False)), ego())
@@ -453,5 +455,5 @@ def test_a_follower_closing_in_vetoes_braking_for_a_car_not_yet_in_the_lane(ship
     # The follower 40 m behind (no threat): the cut-in view is braked for again.
     far = Neighbours(both[0][:1] + [-44.5], both[1], both[2], both[3], [4.5, 4.5], [1.9, 1.9],
                      ids=("cut", "rear"), lat_speed_mps=both[4])
-    d_far = shipped.decide(perceive(ego_p, far, PP), ego())
+    d_far = shipped.decide(perceive(ego_p, far, PP_CUT_IN), ego())
     assert d_far.phase in (BRAKE, FOLLOW_UP) and d_far.accel_mps2 < 0.0 and not d_far.explanation.limit

@@ -1,5 +1,5 @@
 """SIL's one preventable suite collision, cut_in_left/049, end to end through libsumo: avoided
-with the cut-in view (the default), hit without it (docs/sil_policy.md "Cut-ins")."""
+with the opt-in cut-in view, hit without it (the default) (docs/sil_policy.md "Cut-ins")."""
 from __future__ import annotations
 
 from dataclasses import replace
